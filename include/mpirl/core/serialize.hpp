@@ -1,0 +1,319 @@
+// mpirl/core/serialize.hpp
+// The versioned binary archive behind every save/load in mpirl (networks,
+// optimisers, normalisers, buffers, RNGs, whole algorithms).
+//
+// File layout (little-endian):
+//   magic    8 bytes   identifies the kind of file (e.g. "MPIRLNET")
+//   version  u32       format version of that kind
+//   size     u64       payload size in bytes
+//   payload  size bytes  a sequence of named, typed records
+//   checksum u64       FNV-1a of the payload
+// Readers reject a wrong magic, an unsupported version, a truncated file, a
+// checksum mismatch, a record with an unexpected name, type or shape, and any
+// non-finite stored value, each with a FormatError naming the file and field.
+// Writers build the payload in memory and publish it atomically (temporary
+// file + rename), so a failed save never leaves a half-written file.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <vector>
+
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/rng.hpp"
+#include "mpirl/core/types.hpp"
+
+namespace mpirl {
+
+namespace detail {
+
+inline std::uint64_t fnv1a(const unsigned char* data, std::size_t n) {
+    std::uint64_t h = 0xcbf29ce484222325ULL;
+    for (std::size_t i = 0; i < n; ++i) {
+        h ^= data[i];
+        h *= 0x100000001b3ULL;
+    }
+    return h;
+}
+
+enum class RecordType : std::uint8_t { U64 = 1, I64 = 2, F64 = 3, String = 4, F32Array = 5, F64Array = 6, Bytes = 7 };
+
+template <class S>
+constexpr RecordType array_type() {
+    static_assert(std::is_same_v<S, float> || std::is_same_v<S, double>,
+                  "mpirl archives store float or double arrays");
+    return std::is_same_v<S, float> ? RecordType::F32Array : RecordType::F64Array;
+}
+
+inline const char* type_name(RecordType t) {
+    switch (t) {
+        case RecordType::U64: return "u64";
+        case RecordType::I64: return "i64";
+        case RecordType::F64: return "f64";
+        case RecordType::String: return "string";
+        case RecordType::F32Array: return "float array";
+        case RecordType::F64Array: return "double array";
+        case RecordType::Bytes: return "bytes";
+    }
+    return "unknown";
+}
+
+}  // namespace detail
+
+/// Builds an archive in memory; `save` publishes it atomically.
+class ArchiveWriter {
+public:
+    void write_u64(std::string_view name, std::uint64_t v) { header(name, detail::RecordType::U64); raw(&v, 8); }
+    void write_i64(std::string_view name, std::int64_t v) { header(name, detail::RecordType::I64); raw(&v, 8); }
+    void write_f64(std::string_view name, double v) { header(name, detail::RecordType::F64); raw(&v, 8); }
+    void write_bool(std::string_view name, bool v) { write_u64(name, v ? 1 : 0); }
+    void write_string(std::string_view name, std::string_view v) {
+        header(name, detail::RecordType::String);
+        const std::uint64_t n = v.size();
+        raw(&n, 8);
+        raw(v.data(), v.size());
+    }
+    void write_bytes(std::string_view name, const void* data, std::size_t n) {
+        header(name, detail::RecordType::Bytes);
+        const std::uint64_t len = n;
+        raw(&len, 8);
+        raw(data, n);
+    }
+
+    /// A dense matrix or vector of float or double, with its shape.
+    template <class Derived>
+    void write_array(std::string_view name, const Eigen::DenseBase<Derived>& m) {
+        using S = typename Derived::Scalar;
+        header(name, detail::array_type<S>());
+        const std::uint64_t rows = static_cast<std::uint64_t>(m.rows());
+        const std::uint64_t cols = static_cast<std::uint64_t>(m.cols());
+        raw(&rows, 8);
+        raw(&cols, 8);
+        const Matrix<S> plain = m;  // column-major copy
+        raw(plain.data(), sizeof(S) * static_cast<std::size_t>(plain.size()));
+    }
+
+    /// A flat array given as pointer and length (e.g. a network's parameter span).
+    template <class S>
+    void write_span(std::string_view name, const S* data, std::size_t n) {
+        header(name, detail::array_type<S>());
+        const std::uint64_t rows = n, cols = 1;
+        raw(&rows, 8);
+        raw(&cols, 8);
+        raw(data, sizeof(S) * n);
+    }
+
+    void write_rng(std::string_view name, const Rng& rng) {
+        const std::string base(name);
+        const auto& st = rng.state();
+        for (int i = 0; i < 4; ++i) write_u64(base + ".s" + std::to_string(i), st.s[static_cast<std::size_t>(i)]);
+        write_f64(base + ".cached", st.cached_normal);
+        write_bool(base + ".has_cached", st.has_cached_normal);
+    }
+
+    const std::vector<unsigned char>& payload() const { return buf_; }
+
+    /// Writes magic, version, payload and checksum to `path` through a
+    /// temporary file in the same folder, renamed into place on success.
+    void save(const std::filesystem::path& path, std::string_view magic, std::uint32_t version) const {
+        if (magic.size() != 8) throw InvalidArgument("ArchiveWriter::save: magic must be 8 characters");
+        const std::filesystem::path tmp = path.string() + ".tmp";
+        {
+            std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+            if (!out) throw IoError("cannot open '" + tmp.string() + "' for writing");
+            const std::uint64_t size = buf_.size();
+            const std::uint64_t sum = detail::fnv1a(buf_.data(), buf_.size());
+            out.write(magic.data(), 8);
+            out.write(reinterpret_cast<const char*>(&version), 4);
+            out.write(reinterpret_cast<const char*>(&size), 8);
+            out.write(reinterpret_cast<const char*>(buf_.data()), static_cast<std::streamsize>(buf_.size()));
+            out.write(reinterpret_cast<const char*>(&sum), 8);
+            out.flush();
+            if (!out) {
+                out.close();
+                std::error_code ec;
+                std::filesystem::remove(tmp, ec);
+                throw IoError("failed writing '" + tmp.string() + "'");
+            }
+        }
+        std::error_code ec;
+        std::filesystem::rename(tmp, path, ec);
+        if (ec) {
+            std::filesystem::remove(tmp, ec);
+            throw IoError("cannot move '" + tmp.string() + "' to '" + path.string() + "'");
+        }
+    }
+
+private:
+    void raw(const void* p, std::size_t n) {
+        const auto* c = static_cast<const unsigned char*>(p);
+        buf_.insert(buf_.end(), c, c + n);
+    }
+    void header(std::string_view name, detail::RecordType t) {
+        const std::uint32_t len = static_cast<std::uint32_t>(name.size());
+        raw(&len, 4);
+        raw(name.data(), name.size());
+        const auto tb = static_cast<std::uint8_t>(t);
+        raw(&tb, 1);
+    }
+
+    std::vector<unsigned char> buf_;
+};
+
+/// Reads an archive written by ArchiveWriter, checking everything it reads.
+class ArchiveReader {
+public:
+    /// Opens and validates `path`: magic must match, version must lie in
+    /// [min_version, max_version], size and checksum must agree.
+    ArchiveReader(const std::filesystem::path& path, std::string_view magic, std::uint32_t min_version,
+                  std::uint32_t max_version)
+        : source_(path.string()) {
+        std::ifstream in(path, std::ios::binary);
+        if (!in) throw IoError("cannot open '" + source_ + "' for reading");
+        std::vector<unsigned char> all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        if (all.size() < 20) throw FormatError(source_ + ": file too short to be an mpirl archive (truncated?)");
+        if (std::memcmp(all.data(), magic.data(), 8) != 0)
+            throw FormatError(source_ + ": wrong magic (expected '" + std::string(magic) + "'), not this kind of mpirl file");
+        std::memcpy(&version_, all.data() + 8, 4);
+        if (version_ < min_version || version_ > max_version)
+            throw FormatError(source_ + ": unsupported format version " + std::to_string(version_) + " (supported " +
+                              std::to_string(min_version) + ".." + std::to_string(max_version) + ")");
+        std::uint64_t size = 0;
+        std::memcpy(&size, all.data() + 12, 8);
+        if (all.size() != 20 + size + 8)
+            throw FormatError(source_ + ": file size does not match its header (truncated or appended to)");
+        buf_.assign(all.begin() + 20, all.begin() + 20 + static_cast<std::ptrdiff_t>(size));
+        std::uint64_t sum = 0;
+        std::memcpy(&sum, all.data() + 20 + size, 8);
+        if (sum != detail::fnv1a(buf_.data(), buf_.size()))
+            throw FormatError(source_ + ": checksum mismatch (corrupted file)");
+    }
+
+    std::uint32_t version() const { return version_; }
+    const std::string& source() const { return source_; }
+    bool at_end() const { return pos_ == buf_.size(); }
+
+    std::uint64_t read_u64(std::string_view name) { header(name, detail::RecordType::U64); std::uint64_t v; raw(&v, 8, name); return v; }
+    std::int64_t read_i64(std::string_view name) { header(name, detail::RecordType::I64); std::int64_t v; raw(&v, 8, name); return v; }
+    bool read_bool(std::string_view name) {
+        const auto v = read_u64(name);
+        if (v > 1) fail(name, "is not a boolean");
+        return v == 1;
+    }
+    /// A finite double.
+    double read_f64(std::string_view name) {
+        header(name, detail::RecordType::F64);
+        double v;
+        raw(&v, 8, name);
+        if (!std::isfinite(v)) fail(name, "holds a non-finite value");
+        return v;
+    }
+    std::string read_string(std::string_view name) {
+        header(name, detail::RecordType::String);
+        std::uint64_t n;
+        raw(&n, 8, name);
+        if (n > remaining()) fail(name, "is truncated");
+        std::string s(n, '\0');
+        raw(s.data(), n, name);
+        return s;
+    }
+    std::vector<unsigned char> read_bytes(std::string_view name) {
+        header(name, detail::RecordType::Bytes);
+        std::uint64_t n;
+        raw(&n, 8, name);
+        if (n > remaining()) fail(name, "is truncated");
+        std::vector<unsigned char> v(n);
+        raw(v.data(), n, name);
+        return v;
+    }
+
+    /// Reads an array of any shape into a new matrix (checked finite).
+    template <class S>
+    Matrix<S> read_array(std::string_view name) {
+        header(name, detail::array_type<S>());
+        std::uint64_t rows, cols;
+        raw(&rows, 8, name);
+        raw(&cols, 8, name);
+        if (rows != 0 && cols > remaining() / sizeof(S) / rows) fail(name, "is truncated");
+        Matrix<S> m(static_cast<Index>(rows), static_cast<Index>(cols));
+        raw(m.data(), sizeof(S) * rows * cols, name);
+        if (!m.allFinite()) fail(name, "holds a non-finite value");
+        return m;
+    }
+
+    /// Reads an array that must have shape rows x cols (negative = any).
+    template <class S>
+    Matrix<S> read_array(std::string_view name, Index rows, Index cols) {
+        Matrix<S> m = read_array<S>(name);
+        if ((rows >= 0 && m.rows() != rows) || (cols >= 0 && m.cols() != cols))
+            fail(name, "has shape " + detail::shape_string(m.rows(), m.cols()) + ", expected " +
+                           detail::shape_string(rows < 0 ? m.rows() : rows, cols < 0 ? m.cols() : cols));
+        return m;
+    }
+
+    /// Reads a flat array of exactly n values into `out`.
+    template <class S>
+    void read_span(std::string_view name, S* out, std::size_t n) {
+        const Matrix<S> m = read_array<S>(name);
+        if (static_cast<std::size_t>(m.size()) != n || m.cols() != 1)
+            fail(name, "has " + std::to_string(m.size()) + " values, expected " + std::to_string(n));
+        std::memcpy(out, m.data(), sizeof(S) * n);
+    }
+
+    void read_rng(std::string_view name, Rng& rng) {
+        const std::string base(name);
+        Rng::State st;
+        for (int i = 0; i < 4; ++i) st.s[static_cast<std::size_t>(i)] = read_u64(base + ".s" + std::to_string(i));
+        st.cached_normal = read_f64(base + ".cached");
+        st.has_cached_normal = read_bool(base + ".has_cached");
+        try {
+            rng.set_state(st);
+        } catch (const InvalidArgument& e) {
+            fail(name, e.what());
+        }
+    }
+
+    /// Throws unless every record has been consumed.
+    void expect_end() const {
+        if (!at_end()) throw FormatError(source_ + ": unexpected trailing records");
+    }
+
+    [[noreturn]] void fail(std::string_view name, const std::string& why) const {
+        throw FormatError(source_ + ": field '" + std::string(name) + "' " + why);
+    }
+
+private:
+    std::size_t remaining() const { return buf_.size() - pos_; }
+    void raw(void* out, std::size_t n, std::string_view name) {
+        if (n > remaining()) fail(name, "is truncated");
+        std::memcpy(out, buf_.data() + pos_, n);
+        pos_ += n;
+    }
+    void header(std::string_view name, detail::RecordType expected) {
+        std::uint32_t len;
+        raw(&len, 4, name);
+        if (len > remaining()) fail(name, "record header is corrupt");
+        const std::string got(reinterpret_cast<const char*>(buf_.data() + pos_), len);
+        pos_ += len;
+        if (got != name) fail(name, "expected here, found '" + got + "' (file written by a different model?)");
+        std::uint8_t t;
+        raw(&t, 1, name);
+        if (t != static_cast<std::uint8_t>(expected))
+            fail(name, std::string("has the wrong type, expected ") + detail::type_name(expected));
+    }
+
+    std::string source_;
+    std::vector<unsigned char> buf_;
+    std::size_t pos_ = 0;
+    std::uint32_t version_ = 0;
+};
+
+}  // namespace mpirl

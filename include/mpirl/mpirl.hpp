@@ -1,0 +1,7 @@
+// mpirl/mpirl.hpp
+// Umbrella header: the whole library except the optional Box2D
+// environments (mpirl/envs/box2d/...) and HDF5 files (mpirl/data/hdf5.hpp).
+// Prefer including the headers you use; this one is for quick starts.
+#pragma once
+
+#include "mpirl/core/core.hpp"

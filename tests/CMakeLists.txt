@@ -1,0 +1,86 @@
+find_package(Catch2 2.13 REQUIRED)
+include(Catch)
+
+# One Catch2 main shared by every test executable.
+add_library(mpirl_catch_main OBJECT catch_main.cpp)
+target_link_libraries(mpirl_catch_main PUBLIC Catch2::Catch2)
+
+set(MPIRL_TEST_SPEC "")
+if(MPIRL_FAST_TESTS_ONLY)
+  set(MPIRL_TEST_SPEC "~[slow]")
+endif()
+
+# One executable per layer: every .cpp in tests/<layer>/ is compiled into
+# mpirl_test_<layer>, and each Catch2 test case becomes a ctest test.
+function(mpirl_add_test_layer layer)
+  cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/*.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(mpirl_test_${layer} ${sources} $<TARGET_OBJECTS:mpirl_catch_main>)
+  target_link_libraries(mpirl_test_${layer} PRIVATE mpirl::mpirl Catch2::Catch2 mpirl_dev_flags ${ARG_LIBS})
+  target_compile_definitions(mpirl_test_${layer} PRIVATE
+    MPIRL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+    MPIRL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  catch_discover_tests(mpirl_test_${layer}
+    TEST_PREFIX "${layer}: "
+    TEST_SPEC ${MPIRL_TEST_SPEC}
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+    PROPERTIES LABELS ${layer})
+endfunction()
+
+mpirl_add_test_layer(core)
+mpirl_add_test_layer(nn)
+mpirl_add_test_layer(rl)
+mpirl_add_test_layer(envs)
+if(MPIRL_WITH_HDF5)
+  mpirl_add_test_layer(data LIBS mpirl::hdf5)
+endif()
+mpirl_add_test_layer(reward)
+mpirl_add_test_layer(irl)
+mpirl_add_test_layer(eval)
+if(MPIRL_WITH_BOX2D)
+  mpirl_add_test_layer(box2d LIBS mpirl::box2d_envs)
+endif()
+
+# Every public header compiles on its own (include what you use).
+file(GLOB_RECURSE mpirl_headers CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/include
+  ${PROJECT_SOURCE_DIR}/include/mpirl/*.hpp)
+set(header_sources "")
+foreach(h IN LISTS mpirl_headers)
+  if(h MATCHES "envs/box2d/" AND NOT MPIRL_WITH_BOX2D)
+    continue()
+  endif()
+  if(h MATCHES "data/hdf5" AND NOT MPIRL_WITH_HDF5)
+    continue()
+  endif()
+  string(MAKE_C_IDENTIFIER "${h}" id)
+  set(src ${CMAKE_CURRENT_BINARY_DIR}/header_check/${id}.cpp)
+  file(CONFIGURE OUTPUT ${src} CONTENT "#include \"${h}\"\n#include \"${h}\"\n")
+  list(APPEND header_sources ${src})
+endforeach()
+add_library(mpirl_header_check OBJECT ${header_sources})
+target_link_libraries(mpirl_header_check PRIVATE mpirl::mpirl mpirl_dev_flags)
+if(MPIRL_WITH_BOX2D)
+  target_link_libraries(mpirl_header_check PRIVATE mpirl::box2d_envs)
+endif()
+if(MPIRL_WITH_HDF5)
+  target_link_libraries(mpirl_header_check PRIVATE mpirl::hdf5)
+endif()
+
+# Consumer test: install this build into a private prefix, then configure and
+# build a separate project against it with find_package(mpirl CONFIG).
+set(consumer_prefix ${CMAKE_CURRENT_BINARY_DIR}/consumer-prefix)
+set(consumer_build ${CMAKE_CURRENT_BINARY_DIR}/consumer-build)
+add_test(NAME "consumer: install"
+  COMMAND ${CMAKE_COMMAND} --install ${PROJECT_BINARY_DIR} --prefix ${consumer_prefix})
+add_test(NAME "consumer: configure and build"
+  COMMAND ${CMAKE_COMMAND} -E env CCACHE_DISABLE=0
+          ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/consumer ${consumer_build}
+          --build-generator ${CMAKE_GENERATOR}
+          --build-options -DCMAKE_PREFIX_PATH=${consumer_prefix} -DCMAKE_BUILD_TYPE=Release
+                          -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
+          --test-command ${consumer_build}/mpirl_consumer)
+set_tests_properties("consumer: install" PROPERTIES FIXTURES_SETUP mpirl_consumer LABELS consumer)
+set_tests_properties("consumer: configure and build" PROPERTIES FIXTURES_REQUIRED mpirl_consumer LABELS consumer)
