@@ -5,3 +5,8 @@
 #pragma once
 
 #include "mpirl/core/core.hpp"
+#include "mpirl/eval/csv.hpp"
+#include "mpirl/eval/evaluate.hpp"
+#include "mpirl/eval/plot.hpp"
+#include "mpirl/eval/progress.hpp"
+#include "mpirl/reward/proximity_dataset.hpp"
