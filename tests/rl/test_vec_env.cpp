@@ -1,0 +1,196 @@
+// The vectorised environment: lockstep stepping, auto-reset with the final
+// observation kept, episode recording, thread-count independence, errors
+// naming the environment at fault, and checkpoints.
+#include <catch2/catch.hpp>
+
+#include <mpirl/envs/sanity.hpp>
+#include <mpirl/rl/vec_env.hpp>
+
+#include <filesystem>
+#include <limits>
+
+using namespace mpirl;
+using envs::PointGoal;
+using envs::PointGoalOptions;
+using rl::VecEnv;
+
+namespace {
+
+PointGoalOptions short_episodes(Index horizon) {
+    PointGoalOptions o;
+    o.horizon = horizon;
+    return o;
+}
+
+MatrixF fixed_actions(Index n, int t) {
+    MatrixF a(2, n);
+    for (Index i = 0; i < n; ++i) {
+        a(0, i) = std::sin(0.3f * static_cast<float>(t + i));
+        a(1, i) = std::cos(0.7f * static_cast<float>(t * i + 1));
+    }
+    return a;
+}
+
+// Returns a NaN observation from step `bad_step` on (never when bad_step < 0).
+struct BrokenEnv {
+    using Scalar = float;
+    int bad_step = -1;
+    int t = 0;
+    Index obs_dim() const { return 1; }
+    Index act_dim() const { return 1; }
+    VectorF reset(Rng&) {
+        t = 0;
+        return VectorF::Zero(1);
+    }
+    StepResult<float> step(const VectorF&) {
+        ++t;
+        const float v = t == bad_step ? std::numeric_limits<float>::quiet_NaN() : 0.f;
+        return {VectorF::Constant(1, v), 0.f, false, false, false};
+    }
+};
+static_assert(Environment<BrokenEnv>);
+static_assert(!rl::SaveableEnvironment<BrokenEnv>);
+static_assert(rl::SaveableEnvironment<PointGoal<float>>);
+
+}  // namespace
+
+TEST_CASE("VecEnv: steps N copies together; each copy matches a lone env on its split Rng", "[rl][vecenv]") {
+    const Index n = 3;
+    VecEnv<PointGoal<float>> vec(PointGoal<float>(short_episodes(4)), n);
+    Rng rng(7);
+    const MatrixF obs0 = vec.reset(rng);
+    REQUIRE(obs0.rows() == 4);
+    REQUIRE(obs0.cols() == n);
+
+    Rng replay(7);
+    std::vector<PointGoal<float>> lone(n, PointGoal<float>(short_episodes(4)));
+    std::vector<Rng> rngs;
+    for (Index i = 0; i < n; ++i) {
+        rngs.push_back(replay.split());
+        REQUIRE(lone[static_cast<std::size_t>(i)].reset(rngs.back()) == obs0.col(i));
+    }
+    for (int t = 0; t < 10; ++t) {
+        const MatrixF a = fixed_actions(n, t);
+        const auto& s = vec.step(a);
+        for (Index i = 0; i < n; ++i) {
+            auto& env = lone[static_cast<std::size_t>(i)];
+            const auto r = env.step(a.col(i));
+            REQUIRE(s.final_obs.col(i) == r.obs);
+            REQUIRE(s.reward(i) == r.reward);
+            REQUIRE(static_cast<bool>(s.truncated[static_cast<std::size_t>(i)]) == r.truncated);
+            if (r.truncated) {
+                // auto-reset: obs is the new episode's first observation
+                const VectorF o = env.reset(rngs[static_cast<std::size_t>(i)]);
+                REQUIRE(s.obs.col(i) == o);
+                REQUIRE(s.obs.col(i) != s.final_obs.col(i));
+            } else {
+                REQUIRE(s.obs.col(i) == r.obs);
+            }
+        }
+    }
+    REQUIRE(vec.total_steps() == 30);
+}
+
+TEST_CASE("VecEnv: records whole episodes with their final observation", "[rl][vecenv]") {
+    VecEnv<PointGoal<float>> vec(PointGoal<float>(short_episodes(3)), 2);
+    Rng rng(1);
+    MatrixF first = vec.reset(rng);
+    std::vector<MatrixF> acts, finals;
+    for (int t = 0; t < 3; ++t) {
+        acts.push_back(fixed_actions(2, t));
+        finals.push_back(vec.step(acts.back()).final_obs);
+    }
+    auto eps = vec.take_episodes();
+    REQUIRE(eps.size() == 2);
+    for (Index i = 0; i < 2; ++i) {
+        const auto& ep = eps[static_cast<std::size_t>(i)];
+        REQUIRE(ep.env_index == i);
+        REQUIRE(ep.length() == 3);
+        REQUIRE(ep.obs.cols() == 4);
+        REQUIRE(ep.obs.col(0) == first.col(i));
+        for (int t = 0; t < 3; ++t) {
+            REQUIRE(ep.act.col(t) == acts[static_cast<std::size_t>(t)].col(i));
+            REQUIRE(ep.obs.col(t + 1) == finals[static_cast<std::size_t>(t)].col(i));
+        }
+        REQUIRE(ep.task == 0);
+        REQUIRE_FALSE(ep.terminated);
+    }
+    REQUIRE(vec.take_episodes().empty());
+    const auto stats = vec.take_episode_stats();
+    REQUIRE(stats.size() == 2);
+    REQUIRE(stats[0].length == 3);
+    REQUIRE(stats[0].env_return == Approx(static_cast<double>(eps[0].env_rewards.sum())));
+}
+
+TEST_CASE("VecEnv: two threads give bit-identical results to one", "[rl][vecenv]") {
+    auto run = [](int threads) {
+        rl::VecEnvOptions o;
+        o.threads = threads;
+        VecEnv<PointGoal<double>> vec(PointGoal<double>(short_episodes(5)), 5, o);
+        Rng rng(42);
+        vec.reset(rng);
+        MatrixD acc = MatrixD::Zero(4, 5);
+        for (int t = 0; t < 23; ++t) {
+            MatrixD a = fixed_actions(5, t).cast<double>();
+            acc += vec.step(a).final_obs;
+        }
+        return std::make_pair(acc, vec.take_episodes().size());
+    };
+    const auto one = run(1), two = run(2);
+    REQUIRE(one.first == two.first);
+    REQUIRE(one.second == two.second);
+    REQUIRE(one.second == 20);
+}
+
+TEST_CASE("VecEnv: a wrong-shaped action or a non-finite observation raises a clear error", "[rl][vecenv]") {
+    VecEnv<PointGoal<float>> vec(PointGoal<float>(), 2);
+    Rng rng(0);
+    REQUIRE_THROWS_AS(vec.step(MatrixF::Zero(2, 2)), StateError);  // before reset
+    vec.reset(rng);
+    REQUIRE_THROWS_AS(vec.step(MatrixF::Zero(3, 2)), ShapeError);
+    REQUIRE_THROWS_WITH(vec.step(MatrixF::Zero(2, 3)), Catch::Contains("act_dim x num_envs") && Catch::Contains("2x2"));
+    MatrixF bad = MatrixF::Zero(2, 2);
+    bad(1, 1) = std::numeric_limits<float>::infinity();
+    REQUIRE_THROWS_AS(vec.step(bad), NumericError);
+
+    std::vector<BrokenEnv> envs(3);
+    envs[1].bad_step = 2;
+    VecEnv<BrokenEnv> broken(std::move(envs));
+    broken.reset(rng);
+    REQUIRE_NOTHROW(broken.step(MatrixF::Zero(1, 3)));
+    REQUIRE_THROWS_WITH(broken.step(MatrixF::Zero(1, 3)),
+                        Catch::Contains("environment 1") && Catch::Contains("non-finite observation"));
+}
+
+TEST_CASE("VecEnv: save mid-episode, load, and continue identically", "[rl][vecenv]") {
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_test_rl_vecenv.bin";
+    VecEnv<PointGoal<float>> a(PointGoal<float>(short_episodes(6)), 3);
+    Rng rng(5);
+    a.reset(rng);
+    for (int t = 0; t < 8; ++t) a.step(fixed_actions(3, t));
+    {
+        ArchiveWriter w;
+        a.save(w, "vec");
+        w.save(path, "MPIRLTST", 1);
+    }
+    VecEnv<PointGoal<float>> b(PointGoal<float>(short_episodes(6)), 3);
+    ArchiveReader r(path, "MPIRLTST", 1, 1);
+    b.load(r, "vec");
+    REQUIRE(r.at_end());
+    REQUIRE(b.observations() == a.observations());
+    for (int t = 8; t < 30; ++t) {
+        const MatrixF act = fixed_actions(3, t);
+        const MatrixF fa = a.step(act).final_obs;
+        REQUIRE(b.step(act).final_obs == fa);
+    }
+    const auto ea = a.take_episodes(), eb = b.take_episodes();
+    REQUIRE(ea.size() == eb.size());
+    for (std::size_t k = 0; k < ea.size(); ++k) {
+        REQUIRE(ea[k].obs == eb[k].obs);
+        REQUIRE(ea[k].act == eb[k].act);
+    }
+    VecEnv<PointGoal<float>> wrong(PointGoal<float>(), 2);
+    ArchiveReader r2(path, "MPIRLTST", 1, 1);
+    REQUIRE_THROWS_AS(wrong.load(r2, "vec"), FormatError);
+    std::filesystem::remove(path);
+}
