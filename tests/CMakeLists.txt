@@ -41,6 +41,27 @@ mpirl_add_test_layer(envs)
 if(MPIRL_WITH_HDF5)
   mpirl_add_test_layer(data LIBS mpirl::hdf5)
 endif()
+
+# Python users can open our demo files: a Catch2 case writes one, then h5py
+# reads it and checks the arrays and attributes. Skipped without h5py.
+set(MPIRL_H5PY_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python interpreter with h5py for the demo-file check")
+if(TARGET mpirl_test_data AND EXISTS "${MPIRL_H5PY_PYTHON}")
+  execute_process(COMMAND "${MPIRL_H5PY_PYTHON}" -c "import h5py" RESULT_VARIABLE mpirl_no_h5py
+                  OUTPUT_QUIET ERROR_QUIET)
+  if(mpirl_no_h5py EQUAL 0)
+    set(h5py_file ${CMAKE_CURRENT_BINARY_DIR}/h5py_check.hdf5)
+    add_test(NAME "data: write a demo file for h5py"
+             COMMAND mpirl_test_data "HDF5: file for the h5py check")
+    set_tests_properties("data: write a demo file for h5py" PROPERTIES
+      ENVIRONMENT "MPIRL_H5PY_FILE=${h5py_file}" FIXTURES_SETUP mpirl_h5py_file LABELS data)
+    add_test(NAME "data: h5py reads mpirl demo files"
+             COMMAND "${MPIRL_H5PY_PYTHON}" ${CMAKE_CURRENT_SOURCE_DIR}/data/check_h5py.py ${h5py_file})
+    set_tests_properties("data: h5py reads mpirl demo files" PROPERTIES
+      FIXTURES_REQUIRED mpirl_h5py_file LABELS data)
+  else()
+    message(STATUS "h5py not importable by ${MPIRL_H5PY_PYTHON}: the h5py demo-file test is skipped")
+  endif()
+endif()
 mpirl_add_test_layer(reward)
 mpirl_add_test_layer(irl)
 mpirl_add_test_layer(eval)
