@@ -1,0 +1,553 @@
+// mpirl/envs/box2d/stacking.hpp
+// Block Stacking simulated with Box2D: a side view with gravity, a two-finger
+// gripper and 5 coloured blocks, with the tasks, colours, layouts, grip
+// mapping and success test of the analytic BlockStacking (SPiRL, Pertsch et
+// al. 2021; MPIRL appendix B.2), whose header provides them.
+//
+// Length scale. The task is specified in metres with blocks of half-size
+// 0.04. Box2D 2.4 is built for objects of 0.1 to 10 m: its linear slop
+// (0.005 m) and polygon skin (0.01 m) would be an eighth of such a block and
+// break the success test's 5 mm height tolerance. So the world is simulated
+// `length_scale` (default 10) times larger, with gravity and forces scaled by
+// the same factor, so motion in task metres and seconds is unchanged (free
+// fall, toppling and dt * sqrt(g / L) are scale invariant). Every shape is
+// also shrunk by the skin so that collision surfaces sit at the nominal
+// sizes: a block resting on another has dz = 0.08 to within 0.5 mm. The API
+// speaks task metres, kilograms and Newtons only.
+#pragma once
+
+#include <box2d/box2d.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "mpirl/core/environment.hpp"
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/image.hpp"
+#include "mpirl/core/rng.hpp"
+#include "mpirl/core/types.hpp"
+#include "mpirl/envs/block_stacking.hpp"
+#include "mpirl/envs/box2d/world.hpp"
+
+namespace mpirl::envs {
+
+/// Settings of Box2DBlockStacking. Lengths in metres, times in seconds,
+/// masses in kg and forces in N, all at task scale (conversion to Box2D
+/// units is internal).
+struct Box2DStackingOptions {
+    // ---- episode (as BlockStackingOptions) ----
+    Index horizon = 500;                ///< steps per episode, then truncation (the paper: 500)
+    bool terminate_on_success = false;  ///< off by default: episodes run to the horizon
+    BlockStackingReward reward = BlockStackingReward::Sparse;
+    bool random_gripper_start = false;  ///< start y uniform over the workspace (SPiRL: fixed at 0)
+
+    // ---- control ----
+    double max_step = 0.05;     ///< palm target displacement per step at |action| = 1, per axis (m)
+    double control_dt = 0.1;    ///< simulated seconds per step
+    int substeps = 8;           ///< Box2D steps per environment step (dt = control_dt / substeps)
+    int velocity_iterations = 8;
+    int position_iterations = 3;
+    double finger_speed = 0.3;  ///< largest rate of change of the finger opening (m/s)
+
+    // ---- physics ----
+    double length_scale = 10.0;    ///< Box2D metres per task metre (see the header comment)
+    double gravity = 9.8;          ///< m/s^2, downwards
+    double block_mass = 0.1;       ///< kg per block
+    double finger_mass = 0.05;     ///< kg per finger
+    double palm_mass = 0.2;        ///< kg
+    double block_friction = 0.8;   ///< Box2D friction coefficient of blocks, table and walls
+    double finger_friction = 1.5;  ///< mixed with block_friction as sqrt(a * b) = 1.1
+    double grip_force = 5.0;       ///< N each finger squeezes with at most (a block needs m g / (2 mu) = 0.45)
+    double arm_force = 40.0;       ///< N the arm drives the palm with at most
+    double arm_correction = 0.5;   ///< Box2D motor-joint position correction per substep, in (0, 1]
+};
+
+/// The scene in task metres. Gripper fields as in BlockStackingState (the
+/// palm's underside centre; fingers hang 0.14 below it); blocks also carry
+/// their angle, since Box2D blocks can tilt and topple.
+struct Box2DStackingState {
+    double gripper_y = 0.0;
+    double gripper_z = BlockStacking::start_z;
+    double velocity_y = 0.0;  ///< palm velocity, m/s
+    double velocity_z = 0.0;
+    double opening = BlockStacking::max_opening;  ///< gap between the fingers' inner faces
+    int grip_command = 1;                         ///< last mapped grip command: +1 open, 0 close, -1 squeeze
+    int held = -1;  ///< colour index of the block both fingers touch while closed, -1 when none
+    std::array<double, num_block_colors> block_y{};
+    std::array<double, num_block_colors> block_z{};
+    std::array<double, num_block_colors> block_angle{};  ///< radians, counter-clockwise
+    Index t = 0;                                          ///< steps taken in this episode
+};
+
+namespace detail::box2d_stacking {
+
+/// Fills a rectangle of half extents (hx, hy) pixels centred at (cx, cy),
+/// rotated by `angle` radians (clockwise on screen, where y points down),
+/// with an outline of `border` pixels.
+inline void fill_box(Image& img, double cx, double cy, double hx, double hy, double angle, Rgb fill, Rgb outline,
+                     double border) {
+    const double c = std::cos(angle), s = std::sin(angle);
+    const double ex = std::abs(c) * hx + std::abs(s) * hy, ey = std::abs(s) * hx + std::abs(c) * hy;
+    const int xa = std::max(0, static_cast<int>(std::floor(cx - ex)));
+    const int xb = std::min(img.width(), static_cast<int>(std::ceil(cx + ex)) + 1);
+    const int ya = std::max(0, static_cast<int>(std::floor(cy - ey)));
+    const int yb = std::min(img.height(), static_cast<int>(std::ceil(cy + ey)) + 1);
+    border = std::min({border, 0.5 * hx, 0.5 * hy});
+    for (int y = ya; y < yb; ++y)
+        for (int x = xa; x < xb; ++x) {
+            const double dx = x + 0.5 - cx, dy = y + 0.5 - cy;
+            const double lx = std::abs(c * dx + s * dy), ly = std::abs(-s * dx + c * dy);
+            if (lx > hx || ly > hy) continue;
+            img.set(x, y, (lx > hx - border || ly > hy - border) ? outline : fill);
+        }
+}
+
+}  // namespace detail::box2d_stacking
+
+/// Block Stacking in Box2D; models mpirl::MultiTaskEnvironment.
+///
+/// Scene (side view; y to the right, z up, table top at z = 0, walls at
+/// y = +-0.6): the analytic env's 5 blocks and layouts, now dynamic bodies.
+/// The gripper is a palm (a dynamic body driven toward a commanded target by
+/// a force-limited Box2D motor joint: velocity control that yields at
+/// contact) with two fingers on prismatic joints, coupled by a gear joint to
+/// move symmetrically, whose motors squeeze with at most grip_force. Blocks
+/// are held by finger friction only: no weld.
+///
+/// Action (3, clipped to [-1, 1]): (dy, dz, grip). The palm target is the
+/// palm's position plus max_step * (dy, dz), clamped to the workspace; it is
+/// reached over the step's substeps. grip: BlockStacking::map_grip (SPiRL's
+/// mapping with hysteresis; +1 opens to 0.12, 0 closes to 0.04, -1 squeezes
+/// to 0); the fingers move toward that opening at finger_speed.
+///
+/// Observation (22): entries 0..16 as BlockStacking's (gripper y, z, vy, vz,
+/// finger opening, grip command, held flag, then y, z of each block in colour
+/// order blue, green, white, purple, black), then the 5 block angles (rad).
+///
+/// Tasks and success: BlockStacking's (task_index, task_pick, task_place;
+/// stacked_on within |dy| < 0.04, |dz - 0.08| < 0.005, no block held, fingers
+/// open wider than 0.09, palm more than 0.2 above the pick block).
+///
+/// Determinism: reset builds a fresh Box2D world, so one seed and one action
+/// sequence give bit-identical observations on one build. reset draws the
+/// layout exactly as BlockStacking::reset does, so one seed gives both
+/// environments the same layout.
+class Box2DBlockStacking {
+public:
+    using Scalar = double;
+    using Options = Box2DStackingOptions;
+    using State = Box2DStackingState;
+    using Analytic = BlockStacking;
+
+    static constexpr int num_blocks = BlockStacking::num_blocks;
+    static constexpr Index observation_size = BlockStacking::observation_size + num_blocks;
+    static constexpr Index action_size = 3;
+
+    // Gripper geometry, metres (as BlockStacking's, plus the palm's width).
+    static constexpr double finger_length = BlockStacking::finger_length;
+    static constexpr double finger_thickness = BlockStacking::finger_thickness;
+    static constexpr double palm_height = BlockStacking::palm_height;
+    static constexpr double palm_half_width = BlockStacking::max_opening / 2 + BlockStacking::finger_thickness;
+    // Workspace of the palm reference point: the gripper stays between the
+    // walls, under the ceiling, and its fingertips above the table.
+    static constexpr double wall_y = BlockStacking::table_half_width;
+    static constexpr double palm_y_limit = wall_y - palm_half_width;
+    static constexpr double palm_z_min = finger_length;
+    static constexpr double palm_z_max = BlockStacking::ceiling;
+
+    explicit Box2DBlockStacking(Options options = {}, Index task = BlockStacking::target_task) : opt_(options) {
+        validate(opt_);
+        set_task(task);
+    }
+
+    Index obs_dim() const { return observation_size; }
+    Index act_dim() const { return action_size; }
+    Index horizon() const { return opt_.horizon; }
+    const Options& options() const { return opt_; }
+    Index num_tasks() const { return BlockStacking::num_task_pairs; }
+    Index task() const { return task_; }
+
+    /// Takes effect at once for success and reward (the layout is sampled at
+    /// reset), as in BlockStacking.
+    void set_task(Index task) {
+        if (task < 0 || task >= BlockStacking::num_task_pairs)
+            throw InvalidArgument("Box2DBlockStacking::set_task: task " + std::to_string(task) + " outside [0, " +
+                                  std::to_string(BlockStacking::num_task_pairs) + ")");
+        task_ = task;
+    }
+
+    /// New episode: BlockStacking's layout distribution (same draws from
+    /// `rng`), gripper open at rest, in a freshly built world.
+    Vector<double> reset(Rng& rng) {
+        BlockStackingOptions ao;
+        ao.random_gripper_start = opt_.random_gripper_start;
+        BlockStacking layout(ao, task_);
+        layout.reset(rng);
+        const BlockStackingState& a = layout.state();
+        State s;
+        s.gripper_y = std::clamp(a.gripper_y, -palm_y_limit, palm_y_limit);
+        s.gripper_z = a.gripper_z;
+        s.block_y = a.block_y;
+        s.block_z = a.block_z;
+        build(s);
+        return observation();
+    }
+
+    /// Rebuilds the world in configuration `s` (bodies at rest unless the
+    /// gripper velocity is set; t, grip command as given); for tests and
+    /// figures. InvalidArgument if a body leaves the workspace or the fingers
+    /// would be out of their range; NumericError for NaN or inf.
+    Vector<double> reset_to(const State& s) {
+        check_state(s);
+        build(s);
+        return observation();
+    }
+
+    StepResult<double> step(const Vector<double>& action) {
+        check_action(action, action_size, "Box2DBlockStacking");
+        if (!world_) throw StateError("Box2DBlockStacking::step: call reset() (or reset_to) before the first step");
+        if (done_ || t_ >= opt_.horizon) throw StateError("Box2DBlockStacking::step: the episode is over; call reset()");
+
+        const double k = opt_.length_scale;
+        const double ay = std::clamp(action(0), -1.0, 1.0);
+        const double az = std::clamp(action(1), -1.0, 1.0);
+        grip_command_ = BlockStacking::map_grip(std::clamp(action(2), -1.0, 1.0), grip_command_);
+        const double half_target = 0.5 * BlockStacking::target_opening(grip_command_) * k;
+
+        const b2Vec2 start = palm_->GetPosition();
+        const double ty = std::clamp(start.x / k + ay * opt_.max_step, -palm_y_limit, palm_y_limit) * k;
+        const double tz = std::clamp(start.y / k + az * opt_.max_step, palm_z_min, palm_z_max) * k;
+        const double h = opt_.control_dt / opt_.substeps;
+        const double finger_vmax = 0.5 * opt_.finger_speed * k;
+        for (int j = 1; j <= opt_.substeps; ++j) {
+            // Moving the target across the substeps gives the palm a steady
+            // velocity instead of a jump at every control step.
+            const double f = static_cast<double>(j) / opt_.substeps;
+            arm_->SetLinearOffset(b2Vec2(static_cast<float>(start.x + f * (ty - start.x)),
+                                         static_cast<float>(start.y + f * (tz - start.y))));
+            for (b2PrismaticJoint* joint : {left_joint_, right_joint_}) {
+                const double err = half_target - joint->GetJointTranslation();
+                joint->SetMotorSpeed(static_cast<float>(std::clamp(err / (2.0 * h), -finger_vmax, finger_vmax)));
+            }
+            world_->step(static_cast<float>(h), opt_.velocity_iterations, opt_.position_iterations);
+        }
+        ++t_;
+
+        StepResult<double> r;
+        const State s = state();
+        r.obs = observation_of(s);
+        if (!r.obs.allFinite())
+            throw NumericError("Box2DBlockStacking::step: the simulation produced a non-finite state at step " +
+                               std::to_string(t_));
+        r.success = success_test(s, task_);
+        r.reward = reward_of(s, r.success);
+        r.terminated = opt_.terminate_on_success && r.success;
+        r.truncated = !r.terminated && t_ >= opt_.horizon;
+        done_ = r.terminated;
+        return r;
+    }
+
+    /// The current scene.
+    State state() const {
+        if (!world_) throw StateError("Box2DBlockStacking::state: call reset() first");
+        const double k = opt_.length_scale;
+        State s;
+        s.gripper_y = palm_->GetPosition().x / k;
+        s.gripper_z = palm_->GetPosition().y / k;
+        s.velocity_y = palm_->GetLinearVelocity().x / k;
+        s.velocity_z = palm_->GetLinearVelocity().y / k;
+        s.opening = (right_->GetPosition().x - left_->GetPosition().x) / k - finger_thickness;
+        s.grip_command = grip_command_;
+        s.held = held_block();
+        for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b) {
+            s.block_y[b] = blocks_[b]->GetPosition().x / k;
+            s.block_z[b] = blocks_[b]->GetPosition().y / k;
+            s.block_angle[b] = blocks_[b]->GetAngle();
+        }
+        s.t = t_;
+        return s;
+    }
+
+    Vector<double> observation() const { return observation_of(state()); }
+
+    /// The observation of a scene (layout in the class comment).
+    static Vector<double> observation_of(const State& s) {
+        BlockStackingState a;
+        a.gripper_y = s.gripper_y;
+        a.gripper_z = s.gripper_z;
+        a.velocity_y = s.velocity_y;
+        a.velocity_z = s.velocity_z;
+        a.opening = s.opening;
+        a.grip_command = s.grip_command;
+        a.held = s.held;
+        a.block_y = s.block_y;
+        a.block_z = s.block_z;
+        Vector<double> o(observation_size);
+        o.head(BlockStacking::observation_size) = BlockStacking::observe(a);
+        for (int b = 0; b < num_blocks; ++b)
+            o(BlockStacking::observation_size + b) = s.block_angle[static_cast<std::size_t>(b)];
+        return o;
+    }
+
+    /// BlockStacking's success test of `task` on scene `s`.
+    static bool success_test(const State& s, Index task) {
+        const auto p = static_cast<std::size_t>(BlockStacking::task_pick(task));
+        const auto q = static_cast<std::size_t>(BlockStacking::task_place(task));
+        BlockStackingState a;
+        a.block_y = s.block_y;
+        a.block_z = s.block_z;
+        return BlockStacking::stacked_on(a, p, q) && s.held < 0 && s.opening > BlockStacking::open_threshold &&
+               s.gripper_z - s.block_z[p] > BlockStacking::lift_clearance;
+    }
+
+    /// The success test of the current task on the current scene.
+    bool success() const { return success_test(state(), task_); }
+
+    /// A hash of the full Box2D state (positions, angles and velocities of
+    /// every body): equal for two runs exactly when they are bit-identical.
+    std::uint64_t state_hash() const {
+        if (!world_) throw StateError("Box2DBlockStacking::state_hash: call reset() first");
+        return world_->state_hash();
+    }
+
+    /// Side view of the scene: table, walls, blocks in BlockStacking's
+    /// colours (rotated as simulated), palm and fingers; `width` pixels
+    /// across the 1.3 m wide scene (the analytic render's framing).
+    Image render(int width = 520) const {
+        if (width < 40 || width > 4000)
+            throw InvalidArgument("Box2DBlockStacking::render: width must lie in [40, 4000] pixels, got " +
+                                  std::to_string(width));
+        const State s = state();
+        constexpr double y_lo = -0.65, y_hi = 0.65, z_lo = -0.06, z_hi = 0.78;
+        const double scale = width / (y_hi - y_lo);
+        Image img(width, static_cast<int>(std::lround((z_hi - z_lo) * scale)), Rgb{236, 240, 246});
+        const auto px = [&](double y) { return (y - y_lo) * scale; };
+        const auto pz = [&](double z) { return (z_hi - z) * scale; };
+        const double border = std::max(1.0, scale * 0.003);
+        img.fill_rect(px(-wall_y), pz(0.0), px(wall_y), pz(z_lo), Rgb{150, 112, 80});
+        for (double y : {-wall_y, wall_y})
+            img.line(px(y), pz(0.0), px(y), pz(BlockStacking::ceiling), Rgb{170, 170, 180}, 2.0);
+        for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b)
+            detail::box2d_stacking::fill_box(img, px(s.block_y[b]), pz(s.block_z[b]), BlockStacking::block_half * scale,
+                                             BlockStacking::block_half * scale, -s.block_angle[b],
+                                             BlockStacking::block_rgb(static_cast<BlockColor>(b)), Rgb{40, 40, 40},
+                                             border);
+        const Rgb metal{95, 100, 110}, edge{30, 30, 35};
+        detail::box2d_stacking::fill_box(img, px(s.gripper_y), pz(s.gripper_z + palm_height / 2),
+                                         palm_half_width * scale, palm_height / 2 * scale, 0.0, metal, edge, border);
+        const double off = 0.5 * (s.opening + finger_thickness);
+        for (double side : {-1.0, 1.0})
+            detail::box2d_stacking::fill_box(img, px(s.gripper_y + side * off), pz(s.gripper_z - finger_length / 2),
+                                             finger_thickness / 2 * scale, finger_length / 2 * scale, 0.0, metal,
+                                             edge, border);
+        return img;
+    }
+
+    /// Renders the scene and writes it as a PNG (IoError if not writable).
+    void save_png(const std::filesystem::path& path, int width = 520) const { write_png(path, render(width)); }
+
+private:
+    static void validate(const Options& o) {
+        const auto need = [](bool ok, const std::string& msg) {
+            if (!ok) throw InvalidArgument("Box2DStackingOptions: " + msg);
+        };
+        const auto positive = [&](double v, const char* name) {
+            need(std::isfinite(v) && v > 0.0, std::string(name) + " must be finite and > 0, got " + std::to_string(v));
+        };
+        need(o.horizon >= 1, "horizon must be >= 1, got " + std::to_string(o.horizon));
+        positive(o.max_step, "max_step");
+        positive(o.control_dt, "control_dt");
+        need(o.substeps >= 1 && o.substeps <= 1000, "substeps must be in [1, 1000], got " + std::to_string(o.substeps));
+        need(o.velocity_iterations >= 1 && o.position_iterations >= 1, "solver iterations must be >= 1");
+        positive(o.finger_speed, "finger_speed");
+        need(o.length_scale >= 1.0 && o.length_scale <= 100.0,
+             "length_scale must be in [1, 100], got " + std::to_string(o.length_scale));
+        need(std::isfinite(o.gravity) && o.gravity >= 0.0, "gravity must be finite and >= 0");
+        positive(o.block_mass, "block_mass");
+        positive(o.finger_mass, "finger_mass");
+        positive(o.palm_mass, "palm_mass");
+        need(std::isfinite(o.block_friction) && o.block_friction >= 0.0, "block_friction must be finite and >= 0");
+        need(std::isfinite(o.finger_friction) && o.finger_friction >= 0.0, "finger_friction must be finite and >= 0");
+        positive(o.grip_force, "grip_force");
+        positive(o.arm_force, "arm_force");
+        need(o.arm_correction > 0.0 && o.arm_correction <= 1.0, "arm_correction must be in (0, 1]");
+    }
+
+    static void check_state(const State& s) {
+        const auto finite = [](double v, const char* name) {
+            if (!std::isfinite(v)) throw NumericError(std::string("Box2DBlockStacking::reset_to: ") + name + " is not finite");
+        };
+        finite(s.gripper_y, "gripper_y");
+        finite(s.gripper_z, "gripper_z");
+        finite(s.velocity_y, "velocity_y");
+        finite(s.velocity_z, "velocity_z");
+        finite(s.opening, "opening");
+        for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b) {
+            finite(s.block_y[b], "block_y");
+            finite(s.block_z[b], "block_z");
+            finite(s.block_angle[b], "block_angle");
+        }
+        const auto bad = [](const std::string& what) { throw InvalidArgument("Box2DBlockStacking::reset_to: " + what); };
+        if (s.opening < 0.0 || s.opening > BlockStacking::max_opening)
+            bad("opening " + std::to_string(s.opening) + " outside [0, 0.12]");
+        if (std::abs(s.gripper_y) > palm_y_limit + 1e-9 || s.gripper_z < palm_z_min - 1e-9 ||
+            s.gripper_z > palm_z_max + 1e-9)
+            bad("gripper (" + std::to_string(s.gripper_y) + ", " + std::to_string(s.gripper_z) +
+                ") outside the workspace |y| <= 0.53, 0.14 <= z <= 0.7");
+        if (s.grip_command < -1 || s.grip_command > 1) bad("grip_command must be -1, 0 or 1");
+        if (s.t < 0) bad("t must be >= 0");
+        for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b)
+            if (std::abs(s.block_y[b]) > wall_y - BlockStacking::block_half + 1e-9 ||
+                s.block_z[b] < BlockStacking::block_half - 1e-9)
+                bad("block " + std::string(block_color_name(static_cast<BlockColor>(b))) +
+                    " outside the table (centre within |y| <= 0.56, z >= 0.04)");
+    }
+
+    // The block both fingers touch while the gripper is closed on it.
+    int held_block() const {
+        if (grip_command_ > 0) return -1;
+        for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b)
+            if (mpirl::detail::World::touching(left_, blocks_[b]) && mpirl::detail::World::touching(right_, blocks_[b]))
+                return static_cast<int>(b);
+        return -1;
+    }
+
+    double reward_of(const State& s, bool success) const {
+        if (opt_.reward == BlockStackingReward::Sparse) return success ? 1.0 : 0.0;
+        // BlockStacking's staged values, on the simulated scene.
+        const auto p = static_cast<std::size_t>(BlockStacking::task_pick(task_));
+        const auto q = static_cast<std::size_t>(BlockStacking::task_place(task_));
+        constexpr double half = BlockStacking::block_half;
+        if (success) return 2.0;
+        const bool held = s.held == static_cast<int>(p);
+        if (held && std::abs(s.block_y[p] - s.block_y[q]) < half &&
+            s.block_z[p] - s.block_z[q] > BlockStacking::block_width - BlockStacking::stack_tolerance_z)
+            return 0.75;
+        if (held && s.block_z[p] > half + (std::sqrt(3.0) - 1.0) * half) return 0.25;
+        const double above = s.gripper_z - s.block_z[p];
+        if (std::abs(s.gripper_y - s.block_y[p]) < BlockStacking::block_width && above > 0.16 && above < 0.22)
+            return 0.125;
+        return 0.0;
+    }
+
+    void build(const State& s) {
+        const double k = opt_.length_scale;
+        const auto m = [k](double x) { return static_cast<float>(x * k); };
+        const float skin = b2_polygonRadius;
+        world_.emplace(b2Vec2(0.0f, static_cast<float>(-opt_.gravity * k)));
+        mpirl::detail::World& w = *world_;
+        t_ = s.t;
+        done_ = false;
+        grip_command_ = s.grip_command;
+
+        // Box2D masses follow from density times the core area (the skin does
+        // not count), so choose densities that give the masses asked for.
+        const auto density = [&](double mass, double hx, double hy) {
+            return static_cast<float>(mass / ((2.0 * hx * k - 2.0 * skin) * (2.0 * hy * k - 2.0 * skin)));
+        };
+        const auto box = [&](b2Body* body, double hx, double hy, const mpirl::detail::FixtureParams& f, double cy = 0.0) {
+            mpirl::detail::World::add_box(body, m(hx) - skin, m(hy) - skin, f, b2Vec2(0.0f, m(cy)));
+        };
+        const auto static_box = [&](double y0, double y1, double z0, double z1, const mpirl::detail::FixtureParams& f) {
+            mpirl::detail::World::add_box(w.ground(), m(0.5 * (y1 - y0)) - skin, m(0.5 * (z1 - z0)) - skin, f,
+                                   b2Vec2(m(0.5 * (y0 + y1)), m(0.5 * (z0 + z1))));
+        };
+
+        constexpr std::uint16_t scene_bits = 0x0001, gripper_bits = 0x0002;
+        mpirl::detail::FixtureParams scenery;
+        scenery.friction = static_cast<float>(opt_.block_friction);
+        scenery.category = scene_bits;
+        static_box(-wall_y - 0.05, wall_y + 0.05, -0.1, 0.0, scenery);  // table
+        static_box(-wall_y - 0.05, -wall_y, 0.0, BlockStacking::ceiling + 0.2, scenery);
+        static_box(wall_y, wall_y + 0.05, 0.0, BlockStacking::ceiling + 0.2, scenery);
+
+        mpirl::detail::FixtureParams block = scenery;
+        constexpr double half = BlockStacking::block_half;
+        block.density = density(opt_.block_mass, half, half);
+        for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b) {
+            blocks_[b] = w.add_body(b2_dynamicBody, b2Vec2(m(s.block_y[b]), m(s.block_z[b])),
+                                    mpirl::detail::BodyParams{.angle = static_cast<float>(s.block_angle[b])});
+            box(blocks_[b], half, half, block);
+        }
+
+        // The gripper's parts never collide with each other, and the arm
+        // carries their weight (gravity scale 0) as a position-controlled
+        // robot arm would; sleeping would freeze them between commands.
+        mpirl::detail::FixtureParams part;
+        part.friction = static_cast<float>(opt_.finger_friction);
+        part.category = gripper_bits;
+        part.mask = static_cast<std::uint16_t>(~gripper_bits);
+        palm_ = w.add_body(b2_dynamicBody, b2Vec2(m(s.gripper_y), m(s.gripper_z)),
+                           mpirl::detail::BodyParams{.fixed_rotation = true});
+        part.density = density(opt_.palm_mass, palm_half_width, palm_height / 2);
+        box(palm_, palm_half_width, palm_height / 2, part, palm_height / 2);
+        palm_->SetGravityScale(0.0f);
+        palm_->SetSleepingAllowed(false);
+        palm_->SetLinearVelocity(b2Vec2(m(s.velocity_y), m(s.velocity_z)));
+
+        part.density = density(opt_.finger_mass, finger_thickness / 2, finger_length / 2);
+        const float fz = m(s.gripper_z - finger_length / 2);
+        const float travel = m(BlockStacking::max_opening / 2);
+        b2Body** fingers[2] = {&left_, &right_};
+        b2PrismaticJoint** joints[2] = {&left_joint_, &right_joint_};
+        for (int side = 0; side < 2; ++side) {
+            const double sign = side == 0 ? -1.0 : 1.0;
+            // Joint translation 0 is the closed pose (inner faces touching);
+            // positive opens, on both sides.
+            b2Body* finger = w.add_body(b2_dynamicBody, b2Vec2(m(s.gripper_y + sign * finger_thickness / 2), fz));
+            box(finger, finger_thickness / 2, finger_length / 2, part);
+            finger->SetGravityScale(0.0f);
+            finger->SetSleepingAllowed(false);
+            b2PrismaticJoint* joint = w.add_prismatic(palm_, finger, finger->GetPosition(),
+                                                      b2Vec2(static_cast<float>(sign), 0.0f), 0.0f, travel);
+            joint->EnableMotor(true);
+            joint->SetMaxMotorForce(static_cast<float>(opt_.grip_force * k));
+            joint->SetMotorSpeed(0.0f);
+            finger->SetTransform(b2Vec2(m(s.gripper_y + sign * (s.opening + finger_thickness) / 2), fz), 0.0f);
+            finger->SetLinearVelocity(palm_->GetLinearVelocity());
+            *fingers[side] = finger;
+            *joints[side] = joint;
+        }
+        // A parallel gripper's fingers move symmetrically: without this
+        // coupling two force-saturated finger motors let a grasped block
+        // drift sideways between them.
+        b2GearJointDef gear;
+        gear.bodyA = left_;
+        gear.bodyB = right_;
+        gear.joint1 = left_joint_;
+        gear.joint2 = right_joint_;
+        gear.ratio = -1.0f;
+        w->CreateJoint(&gear);
+
+        b2MotorJointDef arm;
+        arm.Initialize(w.ground(), palm_);
+        arm.maxForce = static_cast<float>(opt_.arm_force * k);
+        arm.maxTorque = 0.0f;
+        arm.correctionFactor = static_cast<float>(opt_.arm_correction);
+        arm.collideConnected = true;  // the palm still rests on the table and walls
+        arm_ = static_cast<b2MotorJoint*>(w->CreateJoint(&arm));
+    }
+
+    Options opt_;
+    Index task_ = BlockStacking::target_task;
+    Index t_ = 0;
+    bool done_ = false;
+    int grip_command_ = 1;
+    std::optional<mpirl::detail::World> world_;
+    std::array<b2Body*, num_block_colors> blocks_{};
+    b2Body* palm_ = nullptr;
+    b2Body* left_ = nullptr;
+    b2Body* right_ = nullptr;
+    b2PrismaticJoint* left_joint_ = nullptr;
+    b2PrismaticJoint* right_joint_ = nullptr;
+    b2MotorJoint* arm_ = nullptr;
+};
+
+static_assert(MultiTaskEnvironment<Box2DBlockStacking>, "Box2DBlockStacking must model mpirl::MultiTaskEnvironment");
+
+}  // namespace mpirl::envs
