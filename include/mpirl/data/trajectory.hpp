@@ -190,6 +190,13 @@ public:
     }
     void set_seed(std::uint64_t seed) { seed_ = seed; }
 
+    /// The same episode with another scalar type (e.g. double env, float file).
+    template <class T>
+    Trajectory<T> cast() const {
+        return Trajectory<T>(observations().template cast<T>(), actions().template cast<T>(),
+                             rewards().template cast<T>(), term_, trunc_, success_, task_id_, seed_);
+    }
+
     /// Checks shapes and values; `where` names the episode in messages
     /// (e.g. "demo 3"). Throws ShapeError or NumericError naming the field.
     void validate(const std::string& where = "trajectory") const {
