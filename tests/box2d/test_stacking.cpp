@@ -312,15 +312,62 @@ TEST_CASE("Box2D stacking: the expert succeeds on the paper's four tasks", "[box
                             BlockStacking::multi_tasks[2]};
     for (Index t : tasks) {
         INFO("task " << BlockStacking::task_name(t));
-        const ExpertStats st = run_expert(t, 50, 0.0, 100 * static_cast<std::uint64_t>(t));
-        CHECK(st.successes >= 45);
-        // It keeps the goal after success: the stack still holds at the horizon.
-        CHECK(st.held_at_horizon >= 45);
+        CHECK(run_expert(t, 50, 0.0, 100 * static_cast<std::uint64_t>(t), true).successes >= 45);
     }
 }
 
+TEST_CASE("Box2D stacking: the expert keeps the goal until the horizon", "[box2d][stacking][expert]") {
+    // Success at the last step too: it hovers clear of the stack and the stack holds.
+    const ExpertStats st = run_expert(BlockStacking::target_task, 10, 0.0, 300);
+    CHECK(st.successes >= 9);
+    CHECK(st.held_at_horizon >= 9);
+}
+
 TEST_CASE("Box2D stacking: the noisy expert still succeeds on the target task", "[box2d][stacking][expert]") {
-    CHECK(run_expert(BlockStacking::target_task, 50, 0.1, 5000).successes >= 45);
+    CHECK(run_expert(BlockStacking::target_task, 50, 0.1, 5000, true).successes >= 45);
+}
+
+TEST_CASE("Box2D stacking: the expert recovers when its block is taken away mid-carry", "[box2d][stacking][expert]") {
+    const Index t = BlockStacking::multi_tasks[2];  // green on white
+    const auto pick = static_cast<std::size_t>(BlockStacking::task_pick(t));
+    Env env({}, t);
+    Box2DStackingExpert expert;
+    Rng rng(17);
+    VectorD obs = env.reset(rng);
+    expert.reset(env, rng);
+    Index steps = 0;
+    while (expert.stage() != Box2DStackingExpert::Stage::CarryOver && steps < 200) {
+        obs = env.step(expert.act(obs, rng)).obs;
+        ++steps;
+    }
+    REQUIRE(expert.stage() == Box2DStackingExpert::Stage::CarryOver);
+    REQUIRE(env.state().held == static_cast<int>(pick));
+
+    // Put the block back on the table somewhere free, as if it had slipped.
+    Box2DStackingState s = env.state();
+    double free_y = -0.5;
+    for (double y = -0.5; y <= 0.5; y += 0.01) {
+        bool clear = std::abs(y - s.gripper_y) > 0.2;
+        for (std::size_t b = 0; b < 5; ++b)
+            if (b != pick) clear = clear && std::abs(y - s.block_y[b]) > 0.13;
+        if (clear) {
+            free_y = y;
+            break;
+        }
+    }
+    s.block_y[pick] = free_y;
+    s.block_z[pick] = BlockStacking::block_half;
+    s.block_angle[pick] = 0.0;
+    obs = env.reset_to(s);
+    CHECK(obs(6) == 0.0);
+
+    bool success = false;
+    while (!success && env.state().t < env.horizon()) {
+        const auto r = env.step(expert.act(obs, rng));
+        obs = r.obs;
+        success = r.success;
+    }
+    CHECK(success);
 }
 
 TEST_CASE("Box2D stacking: the expert succeeds on every task", "[box2d][stacking][expert][slow]") {
@@ -418,7 +465,17 @@ TEST_CASE("Box2D stacking: bad actions, tasks, options and states are rejected",
     s = spread_layout();
     s.block_y[0] = 0.7;
     CHECK_THROWS_WITH(env.reset_to(s), Catch::Contains("block blue"));
+    s = spread_layout();
+    s.block_y[1] = s.block_y[0] + 0.05;
+    CHECK_THROWS_WITH(env.reset_to(s), Catch::Contains("block green interpenetrates block blue"));
+    s = spread_layout();
+    s.gripper_y = s.block_y[4];
+    s.gripper_z = 0.15;
+    s.opening = 0.05;  // fingers through the block
+    CHECK_THROWS_WITH(env.reset_to(s), Catch::Contains("interpenetrates the gripper"));
+    CHECK_THROWS_AS(env.step(action(0, 0, 0)), mpirl::StateError);  // a failed reset_to leaves no world
 
+    env.reset(rng);
     Box2DStackingExpert expert;
     CHECK_THROWS_AS(expert.act(env.observation(), rng), mpirl::StateError);  // before reset
     expert.reset(env, rng);

@@ -16,6 +16,7 @@
 // speaks task metres, kilograms and Newtons only.
 #pragma once
 
+#include <box2d/b2_distance.h>
 #include <box2d/box2d.h>
 
 #include <algorithm>
@@ -105,6 +106,28 @@ inline void fill_box(Image& img, double cx, double cy, double hx, double hy, dou
             if (lx > hx || ly > hy) continue;
             img.set(x, y, (lx > hx - border || ly > hy - border) ? outline : fill);
         }
+}
+
+/// True if a fixture of `a` and one of `b` overlap by more than `tolerance`
+/// (Box2D metres) beyond their skins: shapes that merely touch, as resting
+/// ones do, pass.
+inline bool interpenetrate(const b2Body* a, const b2Body* b, float tolerance) {
+    for (const b2Fixture* fa = a->GetFixtureList(); fa != nullptr; fa = fa->GetNext())
+        for (const b2Fixture* fb = b->GetFixtureList(); fb != nullptr; fb = fb->GetNext()) {
+            b2DistanceInput in;
+            in.proxyA.Set(fa->GetShape(), 0);
+            in.proxyB.Set(fb->GetShape(), 0);
+            in.transformA = a->GetTransform();
+            in.transformB = b->GetTransform();
+            in.useRadii = false;  // distance between the cores
+            b2SimplexCache cache;
+            cache.count = 0;
+            b2DistanceOutput out;
+            b2Distance(&out, &cache, &in);
+            const float skins = fa->GetShape()->m_radius + fb->GetShape()->m_radius;
+            if (out.distance < skins - tolerance) return true;
+        }
+    return false;
 }
 
 }  // namespace detail::box2d_stacking
@@ -199,12 +222,36 @@ public:
     }
 
     /// Rebuilds the world in configuration `s` (bodies at rest unless the
-    /// gripper velocity is set; t, grip command as given); for tests and
-    /// figures. InvalidArgument if a body leaves the workspace or the fingers
-    /// would be out of their range; NumericError for NaN or inf.
+    /// gripper velocity is set; t, grip command as given; `held` is ignored:
+    /// contacts decide it); for tests and figures. InvalidArgument if a body
+    /// leaves the workspace, bodies interpenetrate or the opening is out of
+    /// range (the environment then needs a reset); NumericError for NaN/inf.
     Vector<double> reset_to(const State& s) {
         check_state(s);
         build(s);
+        // Interpenetrating bodies would be flung apart by the solver; allow
+        // 1 mm, the scale of resting contacts and rounding in given states.
+        const auto tol = static_cast<float>(0.001 * opt_.length_scale);
+        const auto deep = [tol](const b2Body* a, const b2Body* b) {
+            return detail::box2d_stacking::interpenetrate(a, b, tol);
+        };
+        const auto clash = [&]() -> std::string {
+            const std::array<const b2Body*, 3> gripper{palm_, left_, right_};
+            for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b) {
+                const std::string name = "block " + std::string(block_color_name(static_cast<BlockColor>(b)));
+                for (std::size_t c = 0; c < b; ++c)
+                    if (deep(blocks_[b], blocks_[c]))
+                        return name + " interpenetrates block " +
+                               std::string(block_color_name(static_cast<BlockColor>(c)));
+                for (const b2Body* part : gripper)
+                    if (deep(blocks_[b], part)) return name + " interpenetrates the gripper";
+            }
+            return {};
+        }();
+        if (!clash.empty()) {
+            world_.reset();
+            throw InvalidArgument("Box2DBlockStacking::reset_to: " + clash);
+        }
         return observation();
     }
 
@@ -403,9 +450,9 @@ private:
         if (s.t < 0) bad("t must be >= 0");
         for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b)
             if (std::abs(s.block_y[b]) > wall_y - BlockStacking::block_half + 1e-9 ||
-                s.block_z[b] < BlockStacking::block_half - 1e-9)
+                s.block_z[b] < BlockStacking::block_half - 0.001)  // resting blocks sink by the slop
                 bad("block " + std::string(block_color_name(static_cast<BlockColor>(b))) +
-                    " outside the table (centre within |y| <= 0.56, z >= 0.04)");
+                    " outside the table (centre within |y| <= 0.56, z >= 0.039)");
     }
 
     // The block both fingers touch while the gripper is closed on it.
