@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/reward_model.hpp"
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/trajectory.hpp"
@@ -25,14 +26,6 @@ template <class S>
 struct PairBatch {
     Matrix<S> obs;  ///< obs_dim x n
     Matrix<S> act;  ///< act_dim x n
-};
-
-/// A batch of transitions (s, a, s'), one sample per column.
-template <class S>
-struct TransitionBatch {
-    Matrix<S> obs;       ///< obs_dim x n
-    Matrix<S> act;       ///< act_dim x n
-    Matrix<S> next_obs;  ///< obs_dim x n
 };
 
 /// The demos of one task. Every demo has at least one step and the same
@@ -154,12 +147,14 @@ public:
     TransitionBatch<S> sample_transitions(Index n, Rng& rng) const {
         require_nonempty("sample_transitions");
         check_batch(n, "sample_transitions");
-        TransitionBatch<S> b{Matrix<S>(obs_dim(), n), Matrix<S>(act_dim(), n), Matrix<S>(obs_dim(), n)};
+        TransitionBatch<S> b{Matrix<S>(obs_dim(), n), Matrix<S>(act_dim(), n), Matrix<S>(obs_dim(), n),
+                             Vector<S>(n)};
         for (Index k = 0; k < n; ++k) {
             const auto [d, t] = locate(rng.index(transitions_));
             b.obs.col(k) = d->observations().col(t);
             b.act.col(k) = d->actions().col(t);
             b.next_obs.col(k) = d->observations().col(t + 1);
+            b.env_reward(k) = d->rewards()(t);
         }
         return b;
     }
@@ -180,12 +175,13 @@ public:
     TransitionBatch<S> all_transitions() const {
         require_nonempty("all_transitions");
         TransitionBatch<S> b{Matrix<S>(obs_dim(), transitions_), Matrix<S>(act_dim(), transitions_),
-                             Matrix<S>(obs_dim(), transitions_)};
+                             Matrix<S>(obs_dim(), transitions_), Vector<S>(transitions_)};
         for (std::size_t i = 0; i < demos_.size(); ++i) {
             const Index T = demos_[i].length();
             b.obs.middleCols(offsets_[i], T) = demos_[i].observations().leftCols(T);
             b.act.middleCols(offsets_[i], T) = demos_[i].actions();
             b.next_obs.middleCols(offsets_[i], T) = demos_[i].observations().rightCols(T);
+            b.env_reward.segment(offsets_[i], T) = demos_[i].rewards();
         }
         return b;
     }
