@@ -2,10 +2,17 @@
 // Speed of Box2D Block Stacking: environment steps per second under random
 // and expert actions (episode resets included), the cost of a reset (a world
 // rebuild), how a step scales with the Box2D substeps, and rendering.
+// `--render_png=FILE` instead writes three frames of the expert benchmark's
+// episode side by side (the figure in docs/environments.md).
 #include <benchmark/benchmark.h>
 
 #include <mpirl/envs/box2d/stacking.hpp>
 #include <mpirl/envs/box2d/stacking_expert.hpp>
+
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
 
 namespace {
 
@@ -78,6 +85,52 @@ void BM_Box2DStacking_Render(benchmark::State& state) {
 }
 BENCHMARK(BM_Box2DStacking_Render);
 
+// Grasped, carried and stacked frames of the target task's expert episode
+// from seed 2 (the StepExpert scenario), side by side.
+int render_figure(const std::string& path) {
+    Box2DBlockStacking env;
+    Box2DStackingExpert expert;
+    Rng rng(2);
+    VectorD obs = env.reset(rng);
+    expert.reset(env, rng);
+    using Stage = Box2DStackingExpert::Stage;
+    const Stage wanted[3] = {Stage::Carry, Stage::CarryOver, Stage::Hover};
+    // A frame 6 steps into Carry and into CarryOver, and the first of Hover.
+    const int delay[3] = {6, 6, 1};
+    std::vector<mpirl::Image> frames;
+    int in_stage = 0;
+    for (mpirl::Index t = 0; t < env.horizon() && frames.size() < 3; ++t) {
+        obs = env.step(expert.act(obs, rng)).obs;
+        if (expert.stage() == wanted[frames.size()] && ++in_stage >= delay[frames.size()]) {
+            frames.push_back(env.render(400));
+            in_stage = 0;
+        }
+    }
+    if (frames.size() != 3) {
+        std::fprintf(stderr, "render_figure: the expert episode did not reach every stage\n");
+        return 1;
+    }
+    const int w = frames[0].width(), h = frames[0].height(), gap = 6;
+    mpirl::Image fig(3 * w + 2 * gap, h, mpirl::colors::white);
+    for (int k = 0; k < 3; ++k)
+        for (int y = 0; y < h; ++y)
+            std::memcpy(fig.data() + (static_cast<std::size_t>(y) * fig.width() + static_cast<std::size_t>(k * (w + gap))) * 3,
+                        frames[static_cast<std::size_t>(k)].data() + static_cast<std::size_t>(y) * w * 3,
+                        static_cast<std::size_t>(w) * 3);
+    mpirl::write_png(path, fig);
+    std::printf("wrote %s (%dx%d)\n", path.c_str(), fig.width(), fig.height());
+    return 0;
+}
+
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+    const std::string flag = "--render_png=";
+    for (int i = 1; i < argc; ++i)
+        if (std::strncmp(argv[i], flag.c_str(), flag.size()) == 0) return render_figure(argv[i] + flag.size());
+    benchmark::Initialize(&argc, argv);
+    if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+    benchmark::RunSpecifiedBenchmarks();
+    benchmark::Shutdown();
+    return 0;
+}
