@@ -5,6 +5,7 @@
 #pragma once
 
 #include "mpirl/core/core.hpp"
+#include "mpirl/nn/nn.hpp"
 #include "mpirl/eval/csv.hpp"
 #include "mpirl/eval/evaluate.hpp"
 #include "mpirl/eval/plot.hpp"
