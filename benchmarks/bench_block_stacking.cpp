@@ -1,5 +1,6 @@
 // Block Stacking speed: environment steps per second for one environment
-// (random actions, and the scripted expert acting), a plain array of 16
+// (random actions through step and the allocation-free step_into, and the
+// scripted expert acting), a plain array of 16
 // environments, and rl::VecEnv over 16 (one and two threads); plus heap
 // allocations per step (the returned observation should be the only one).
 // The single-environment loop also resets every 500 steps (one allocation).
@@ -79,6 +80,28 @@ void BM_BlockStacking_Step(benchmark::State& state) {
             benchmark::Counter(static_cast<double>(g_allocations.load() - alloc0) / static_cast<double>(steps));
 }
 BENCHMARK(BM_BlockStacking_Step);
+
+void BM_BlockStacking_StepInto(benchmark::State& state) {
+    BlockStacking env;
+    Rng rng(1);
+    env.reset(rng);
+    const auto actions = random_actions(4096, 2);
+    mpirl::VectorD obs(env.obs_dim());
+    std::size_t k = 0;
+    long long steps = 0;
+    const long long alloc0 = g_allocations.load();
+    for (auto _ : state) {
+        auto r = env.step_into(actions[k++ & 4095], obs);
+        benchmark::DoNotOptimize(obs.data());
+        if (r.truncated || r.terminated) env.reset(rng);
+        ++steps;
+    }
+    state.SetItemsProcessed(steps);
+    if (alloc0 >= 0)
+        state.counters["allocs_per_step"] =
+            benchmark::Counter(static_cast<double>(g_allocations.load() - alloc0) / static_cast<double>(steps));
+}
+BENCHMARK(BM_BlockStacking_StepInto);
 
 void BM_BlockStacking_ExpertStep(benchmark::State& state) {
     BlockStacking env;

@@ -503,6 +503,28 @@ TEST_CASE("BlockStacking: kinematics, velocity and the horizon", "[envs][block_s
     CHECK_THROWS_AS(env.step(act(0, 0, 1)), mpirl::StateError);
 }
 
+TEST_CASE("BlockStacking: step_into matches step and reuses the observation vector", "[envs][block_stacking]") {
+    BlockStacking a, b;
+    Rng ra(8), rb(8), acts(9);
+    a.reset(ra);
+    b.reset(rb);
+    VectorD obs(17);
+    const double* storage = obs.data();
+    for (Index t = 0; t < a.horizon(); ++t) {
+        const VectorD act_t = act(acts.uniform(-1, 1), acts.uniform(-1, 1), acts.uniform(-1, 1));
+        const auto ra_t = a.step(act_t);
+        const auto rb_t = b.step_into(act_t, obs);
+        REQUIRE(ra_t.obs == obs);
+        REQUIRE(rb_t.obs.size() == 0);
+        REQUIRE(ra_t.reward == rb_t.reward);
+        REQUIRE(ra_t.success == rb_t.success);
+        REQUIRE(ra_t.truncated == rb_t.truncated);
+    }
+    CHECK(obs.data() == storage);
+    CHECK(b.episode_over());
+    CHECK_THROWS_AS(b.step_into(act(0, 0, 0), obs), mpirl::StateError);
+}
+
 TEST_CASE("BlockStacking: bad inputs throw errors naming the problem", "[envs][block_stacking]") {
     BlockStacking env;
     CHECK_THROWS_AS(env.step(act(0, 0, 0)), mpirl::StateError);  // before reset

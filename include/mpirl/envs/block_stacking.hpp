@@ -17,6 +17,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 
 #include "mpirl/core/environment.hpp"
 #include "mpirl/core/error.hpp"
@@ -255,20 +256,31 @@ public:
     }
 
     StepResult<double> step(const Vector<double>& action) {
+        Vector<double> obs(observation_size);
+        StepResult<double> r = step_into(action, obs);
+        r.obs = std::move(obs);
+        return r;
+    }
+
+    /// As step, but writes the observation into `obs` (resized only if its
+    /// size is wrong) and leaves the returned StepResult::obs empty: no heap
+    /// allocation per step.
+    template <class Derived>
+    StepResult<double> step_into(const Eigen::MatrixBase<Derived>& action, Vector<double>& obs) {
         check_action(action, 3, "BlockStacking");
         if (!started_) throw StateError("BlockStacking::step: call reset() (or set_state) before the first step");
-        if (s_.t >= opt_.horizon || done_)
-            throw StateError("BlockStacking::step: the episode is over; call reset()");
-        const double ay = std::clamp(action(0), -1.0, 1.0);
-        const double az = std::clamp(action(1), -1.0, 1.0);
-        s_.grip_command = map_grip(std::clamp(action(2), -1.0, 1.0), s_.grip_command);
+        if (episode_over()) throw StateError("BlockStacking::step: the episode is over; call reset()");
+        const double ay = std::clamp(static_cast<double>(action(0)), -1.0, 1.0);
+        const double az = std::clamp(static_cast<double>(action(1)), -1.0, 1.0);
+        s_.grip_command = map_grip(std::clamp(static_cast<double>(action(2)), -1.0, 1.0), s_.grip_command);
         move_fingers(target_opening(s_.grip_command));
         move_gripper(ay * opt_.max_step, az * opt_.max_step);
         settle();
         ++s_.t;
 
         StepResult<double> r;
-        r.obs = observation();
+        if (obs.size() != observation_size) obs.resize(observation_size);
+        write_observation(s_, obs);
         r.success = success(s_);
         r.reward = reward(s_);
         r.terminated = opt_.terminate_on_success && r.success;
@@ -276,6 +288,10 @@ public:
         done_ = r.terminated;
         return r;
     }
+
+    /// The episode has ended (horizon reached, or success with
+    /// terminate_on_success); step throws until the next reset.
+    bool episode_over() const { return done_ || s_.t >= opt_.horizon; }
 
     const State& state() const { return s_; }
 
@@ -309,6 +325,12 @@ public:
     /// The observation of a state (layout in the class comment).
     static Vector<double> observe(const State& s) {
         Vector<double> o(observation_size);
+        write_observation(s, o);
+        return o;
+    }
+
+    /// Writes the observation of `s` into `o` (which must hold 17 entries).
+    static void write_observation(const State& s, Vector<double>& o) {
         o(0) = s.gripper_y;
         o(1) = s.gripper_z;
         o(2) = s.velocity_y;
@@ -320,7 +342,6 @@ public:
             o(7 + 2 * k) = s.block_y[static_cast<std::size_t>(k)];
             o(8 + 2 * k) = s.block_z[static_cast<std::size_t>(k)];
         }
-        return o;
     }
 
     /// The state an observation shows (t = 0; the held block is the one
