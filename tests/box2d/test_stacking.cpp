@@ -474,6 +474,9 @@ TEST_CASE("Box2D stacking: bad actions, tasks, options and states are rejected",
     s.opening = 0.05;  // fingers through the block
     CHECK_THROWS_WITH(env.reset_to(s), Catch::Contains("interpenetrates the gripper"));
     CHECK_THROWS_AS(env.step(action(0, 0, 0)), mpirl::StateError);  // a failed reset_to leaves no world
+    s = spread_layout();
+    s.t = env.horizon();
+    CHECK_THROWS_WITH(env.reset_to(s), Catch::Contains("horizon"));
 
     env.reset(rng);
     Box2DStackingExpert expert;

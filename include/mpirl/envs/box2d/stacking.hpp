@@ -228,6 +228,7 @@ public:
     /// range (the environment then needs a reset); NumericError for NaN/inf.
     Vector<double> reset_to(const State& s) {
         check_state(s);
+        check_time(s);
         build(s);
         // Interpenetrating bodies would be flung apart by the solver; allow
         // 1 mm, the scale of resting contacts and rounding in given states.
@@ -442,17 +443,23 @@ private:
         const auto bad = [](const std::string& what) { throw InvalidArgument("Box2DBlockStacking::reset_to: " + what); };
         if (s.opening < 0.0 || s.opening > BlockStacking::max_opening)
             bad("opening " + std::to_string(s.opening) + " outside [0, 0.12]");
-        if (std::abs(s.gripper_y) > palm_y_limit + 1e-9 || s.gripper_z < palm_z_min - 1e-9 ||
-            s.gripper_z > palm_z_max + 1e-9)
+        // 2 mm of slack: a simulated gripper pressed on the table or a wall
+        // sits a little past the limits its target is clamped to.
+        if (std::abs(s.gripper_y) > palm_y_limit + 0.002 || s.gripper_z < palm_z_min - 0.002 ||
+            s.gripper_z > palm_z_max + 0.002)
             bad("gripper (" + std::to_string(s.gripper_y) + ", " + std::to_string(s.gripper_z) +
                 ") outside the workspace |y| <= 0.53, 0.14 <= z <= 0.7");
         if (s.grip_command < -1 || s.grip_command > 1) bad("grip_command must be -1, 0 or 1");
-        if (s.t < 0) bad("t must be >= 0");
         for (std::size_t b = 0; b < static_cast<std::size_t>(num_blocks); ++b)
             if (std::abs(s.block_y[b]) > wall_y - BlockStacking::block_half + 1e-9 ||
                 s.block_z[b] < BlockStacking::block_half - 0.001)  // resting blocks sink by the slop
                 bad("block " + std::string(block_color_name(static_cast<BlockColor>(b))) +
                     " outside the table (centre within |y| <= 0.56, z >= 0.039)");
+    }
+
+    void check_time(const State& s) const {
+        if (s.t < 0 || s.t >= opt_.horizon)
+            throw InvalidArgument("Box2DBlockStacking::reset_to: t = " + std::to_string(s.t) + " outside [0, horizon)");
     }
 
     // The block both fingers touch while the gripper is closed on it.
