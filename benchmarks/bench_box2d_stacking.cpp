@@ -2,16 +2,21 @@
 // Speed of Box2D Block Stacking: environment steps per second under random
 // and expert actions (episode resets included), the cost of a reset (a world
 // rebuild), how a step scales with the Box2D substeps, and rendering.
-// `--render_png=FILE` instead writes three frames of the expert benchmark's
-// episode side by side (the figure in docs/environments.md).
+// Two other modes feed docs/environments.md: `--render_png=FILE` writes
+// three frames of the expert benchmark's episode side by side, and
+// `--success_rates=N` prints the expert's (clean and noisy) and no-skill
+// policies' success rates over N seeded episodes per task.
 #include <benchmark/benchmark.h>
 
 #include <mpirl/envs/box2d/stacking.hpp>
 #include <mpirl/envs/box2d/stacking_expert.hpp>
 
+#include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace {
@@ -122,12 +127,73 @@ int render_figure(const std::string& path) {
     return 0;
 }
 
+enum class Actor { Expert, NoisyExpert, Random, Still };
+
+// Fraction of `episodes` seeded episodes of `task` with a success at any
+// step (episodes run to the horizon), and the mean first-success step.
+std::pair<double, double> success_rate(mpirl::Index task, Actor actor, int episodes) {
+    Box2DStackingOptions o;
+    o.random_gripper_start = actor == Actor::NoisyExpert;
+    Box2DBlockStacking env(o, task);
+    mpirl::envs::Box2DStackingExpertOptions eo;
+    eo.noise_std = actor == Actor::NoisyExpert ? 0.1 : 0.0;
+    Box2DStackingExpert expert(eo);
+    int wins = 0;
+    double first_sum = 0.0;
+    for (int ep = 0; ep < episodes; ++ep) {
+        Rng rng(1000003ULL * static_cast<std::uint64_t>(task) + static_cast<std::uint64_t>(ep));
+        VectorD obs = env.reset(rng);
+        expert.reset(env, rng);
+        VectorD a = VectorD::Zero(3);
+        mpirl::Index first = -1;
+        for (mpirl::Index t = 0; t < env.horizon(); ++t) {
+            if (actor == Actor::Random) rng.fill_uniform(a, -1.0, 1.0);
+            else if (actor != Actor::Still) a = expert.act(obs, rng);
+            const auto r = env.step(a);
+            obs = r.obs;
+            if (r.success && first < 0) first = t + 1;
+        }
+        if (first >= 0) {
+            ++wins;
+            first_sum += static_cast<double>(first);
+        }
+    }
+    return {static_cast<double>(wins) / episodes, wins > 0 ? first_sum / wins : 0.0};
+}
+
+int print_success_rates(int episodes) {
+    if (episodes < 1) {
+        std::fprintf(stderr, "--success_rates: need a positive number of episodes\n");
+        return 1;
+    }
+    std::printf("%-18s %8s %12s %8s %8s %8s\n", "task", "expert", "first step", "noisy", "random", "still");
+    double sums[4] = {0, 0, 0, 0};
+    for (mpirl::Index t = 0; t < 20; ++t) {
+        const auto e = success_rate(t, Actor::Expert, episodes);
+        const double n = success_rate(t, Actor::NoisyExpert, episodes).first;
+        const double r = success_rate(t, Actor::Random, episodes).first;
+        const double s = success_rate(t, Actor::Still, episodes).first;
+        std::printf("%-18s %8.3f %12.1f %8.3f %8.3f %8.3f\n", BlockStacking::task_name(t).c_str(), e.first, e.second,
+                    n, r, s);
+        sums[0] += e.first;
+        sums[1] += n;
+        sums[2] += r;
+        sums[3] += s;
+    }
+    std::printf("%-18s %8.3f %12s %8.3f %8.3f %8.3f\n", "mean", sums[0] / 20, "", sums[1] / 20, sums[2] / 20,
+                sums[3] / 20);
+    return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-    const std::string flag = "--render_png=";
-    for (int i = 1; i < argc; ++i)
-        if (std::strncmp(argv[i], flag.c_str(), flag.size()) == 0) return render_figure(argv[i] + flag.size());
+    const std::string render = "--render_png=", rates = "--success_rates=";
+    for (int i = 1; i < argc; ++i) {
+        if (std::strncmp(argv[i], render.c_str(), render.size()) == 0) return render_figure(argv[i] + render.size());
+        if (std::strncmp(argv[i], rates.c_str(), rates.size()) == 0)
+            return print_success_rates(std::atoi(argv[i] + rates.size()));
+    }
     benchmark::Initialize(&argc, argv);
     if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
     benchmark::RunSpecifiedBenchmarks();
