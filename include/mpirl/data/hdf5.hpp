@@ -685,15 +685,15 @@ DemoFile<S> load_demos(const std::filesystem::path& path, const DemoLoadOptions&
 
     // Count the episode groups so a file with more or fewer than its
     // total_episodes attribute claims is rejected.
-    H5G_info_t info;
-    if (H5Gget_info(f.get(), &info) < 0) r.fail("/", "root group cannot be listed");
+    // One pass over the links (looking links up by index sorts them per call).
     std::int64_t groups = 0;
-    for (hsize_t k = 0; k < info.nlinks; ++k) {
-        char name[64] = {0};
-        if (H5Lget_name_by_idx(f.get(), ".", H5_INDEX_NAME, H5_ITER_INC, k, name, sizeof(name), H5P_DEFAULT) < 0)
-            r.fail("/", "root group cannot be listed");
-        if (detail::h5::starts_with(name, "episode_")) ++groups;
-    }
+    auto count = [](hid_t, const char* name, const H5L_info_t*, void* n) -> herr_t {
+        if (detail::h5::starts_with(name, "episode_")) ++*static_cast<std::int64_t*>(n);
+        return 0;
+    };
+    hsize_t at = 0;
+    if (H5Literate(f.get(), H5_INDEX_NAME, H5_ITER_NATIVE, &at, count, &groups) < 0)
+        r.fail("/", "root group cannot be listed");
     if (groups != total_episodes)
         r.fail("/total_episodes", "is " + std::to_string(total_episodes) + " but the file has " +
                                       std::to_string(groups) + " episode groups");
