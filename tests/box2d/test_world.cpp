@@ -128,3 +128,29 @@ TEST_CASE("World replays one call sequence bit-identically", "[box2d][world]") {
     REQUIRE(h1 == h2);
     REQUIRE(run_collision(59) != h1);  // the hash does see the state
 }
+
+TEST_CASE("World distance and filtered overlap", "[box2d][world]") {
+    World w;
+    b2Body* a = w.add_body(b2_dynamicBody, b2Vec2(0.0f, 0.0f));
+    b2Body* b = w.add_body(b2_dynamicBody, b2Vec2(1.0f, 0.0f));
+    World::add_circle(a, 0.3f);
+    World::add_box(b, 0.2f, 0.2f);
+    // circle edge at 0.3, box face at 0.8; the polygon skin is part of the
+    // collision surface, so the gap is what contacts see
+    REQUIRE(World::distance(a, b) == Approx(0.5f - b2_polygonRadius).margin(1e-4));
+    b->SetTransform(b2Vec2(0.4f, 0.0f), 0.0f);
+    REQUIRE(World::distance(a, b) == Approx(0.0f).margin(1e-4));
+    REQUIRE(World::colliding_overlap(a, b));
+    FixtureParams ghost;
+    ghost.category = 0x0002;
+    ghost.mask = 0x0004;  // does not collide with a's default category
+    b2Body* c = w.add_body(b2_dynamicBody, b2Vec2(0.1f, 0.0f));
+    World::add_circle(c, 0.2f, ghost);
+    REQUIRE(World::overlapping(a, c));
+    REQUIRE_FALSE(World::colliding_overlap(a, c));
+    FixtureParams sensor;
+    sensor.sensor = true;
+    b2Body* d = w.add_body(b2_staticBody, b2Vec2(0.0f, 0.1f));
+    World::add_circle(d, 0.2f, sensor);
+    REQUIRE_FALSE(World::colliding_overlap(a, d));
+}

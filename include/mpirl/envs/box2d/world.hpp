@@ -9,7 +9,9 @@
 #pragma once
 
 #include <box2d/box2d.h>
+#include <box2d/b2_distance.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -227,6 +229,44 @@ public:
                 if (b2TestOverlap(fa->GetShape(), 0, fb->GetShape(), 0, a->GetTransform(), b->GetTransform()))
                     return true;
         return false;
+    }
+
+    /// As overlapping, but only for fixture pairs that would collide: sensors
+    /// and pairs the collision filters exclude are ignored.
+    static bool colliding_overlap(const b2Body* a, const b2Body* b) {
+        for (const b2Fixture* fa = a->GetFixtureList(); fa != nullptr; fa = fa->GetNext())
+            for (const b2Fixture* fb = b->GetFixtureList(); fb != nullptr; fb = fb->GetNext()) {
+                if (fa->IsSensor() || fb->IsSensor()) continue;
+                const b2Filter& f1 = fa->GetFilterData();
+                const b2Filter& f2 = fb->GetFilterData();
+                if ((f1.maskBits & f2.categoryBits) == 0 || (f2.maskBits & f1.categoryBits) == 0) continue;
+                if (b2TestOverlap(fa->GetShape(), 0, fb->GetShape(), 0, a->GetTransform(), b->GetTransform()))
+                    return true;
+            }
+        return false;
+    }
+
+    /// The smallest gap between a fixture of `a` and one of `b` (Box2D
+    /// units; 0 when they overlap), over circle and polygon fixtures,
+    /// ignoring sensors.
+    static float distance(const b2Body* a, const b2Body* b) {
+        float best = b2_maxFloat;
+        for (const b2Fixture* fa = a->GetFixtureList(); fa != nullptr; fa = fa->GetNext())
+            for (const b2Fixture* fb = b->GetFixtureList(); fb != nullptr; fb = fb->GetNext()) {
+                if (fa->IsSensor() || fb->IsSensor()) continue;
+                b2DistanceInput in;
+                in.proxyA.Set(fa->GetShape(), 0);
+                in.proxyB.Set(fb->GetShape(), 0);
+                in.transformA = a->GetTransform();
+                in.transformB = b->GetTransform();
+                in.useRadii = true;
+                b2SimplexCache cache;
+                cache.count = 0;
+                b2DistanceOutput out;
+                b2Distance(&out, &cache, &in);
+                best = std::min(best, out.distance);
+            }
+        return best;
     }
 
     /// FNV-1a hash of every body's position, angle and velocities, in the

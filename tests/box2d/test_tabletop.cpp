@@ -1,0 +1,549 @@
+// The Box2D tabletop suite: success tests of every task, scripted experts
+// under all factors of variation, factor sampling, determinism, observation
+// layout, contact physics and bad input.
+#include <catch2/catch.hpp>
+
+#include <mpirl/envs/box2d/tabletop.hpp>
+#include <mpirl/envs/box2d/tabletop_expert.hpp>
+#include <mpirl/envs/box2d/tabletop_render.hpp>
+
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <limits>
+#include <set>
+#include <string>
+#include <vector>
+
+using namespace mpirl;
+namespace tt = mpirl::detail::tabletop;
+
+static_assert(Environment<TabletopEnv>);
+static_assert(MultiTaskEnvironment<TabletopEnv>);
+
+namespace {
+
+Vector<double> action(double dx, double dy, double grip) {
+    Vector<double> a(3);
+    a << dx, dy, grip;
+    return a;
+}
+
+TabletopOptions all_factors() {
+    TabletopOptions o;
+    o.factors = FactorConfig::all();
+    return o;
+}
+
+// ---- putting a scene into a chosen state (for the success tests) ----
+
+void set_slider_fraction(tt::Scene& sc, double f) {
+    b2Body* b = sc.slider->GetBodyB();
+    const b2Vec2 axis = sc.slider->GetBodyA()->GetWorldVector(sc.slider->GetLocalAxisA());
+    const b2Vec2 rest = b->GetPosition() - sc.slider->GetJointTranslation() * axis;
+    b->SetTransform(rest + static_cast<float>(f) * sc.travel * axis, b->GetAngle());
+}
+
+void set_joint_angle(b2RevoluteJoint* j, double angle) {
+    b2Body* b = j->GetBodyB();
+    const b2Vec2 c = j->GetAnchorA();
+    const float delta = static_cast<float>(angle) - j->GetJointAngle();
+    const b2Rot r(delta);
+    b->SetTransform(c + b2Mul(r, b->GetPosition() - c), b->GetAngle() + delta);
+}
+
+void move_body(b2Body* b, b2Vec2 p) {
+    b->SetTransform(p, b->GetAngle());
+    b->SetLinearVelocity(b2Vec2(0, 0));
+}
+
+/// Puts the task's scene in a state that meets its success condition
+/// (`succeed`) or just misses it, without stepping.
+void place(TabletopEnv& env, bool succeed) {
+    tt::Scene& sc = env.mutable_scene();
+    const b2Vec2 off = succeed ? tt::U(0.03, 0.0) : tt::U(0.065, 0.0);
+    switch (sc.task) {
+        case tt::TaskId::Reach: move_body(sc.effector, sc.goal + off); return;
+        case tt::TaskId::Push:
+        case tt::TaskId::PickPlace:
+        case tt::TaskId::PlateSlide:
+        case tt::TaskId::PlateSlideBack:
+        case tt::TaskId::SweepInto: move_body(sc.object, sc.goal + (succeed ? tt::U(0.02, 0.0) : off)); return;
+        case tt::TaskId::ButtonPress:
+        case tt::TaskId::ButtonPressWall:
+        case tt::TaskId::DrawerOpen:
+        case tt::TaskId::WindowOpen:
+        case tt::TaskId::HandlePress: set_slider_fraction(sc, succeed ? 0.85 : 0.7); return;
+        case tt::TaskId::DrawerClose:
+        case tt::TaskId::WindowClose: set_slider_fraction(sc, succeed ? 0.05 : 0.2); return;
+        case tt::TaskId::DoorOpen: set_joint_angle(sc.hinge, -(tt::kDoorOpenAngle + (succeed ? 0.05 : -0.1))); return;
+        case tt::TaskId::DoorLock: set_joint_angle(sc.latch, -(succeed ? 0.85 : 0.7) * tt::kPi / 2); return;
+        case tt::TaskId::DoorUnlock: set_joint_angle(sc.latch, -(succeed ? 0.05 : 0.2) * tt::kPi / 2); return;
+        case tt::TaskId::LeverPull:
+        case tt::TaskId::FaucetOpen:
+        case tt::TaskId::DialTurn: set_joint_angle(sc.hinge, (succeed ? 0.85 : 0.7) * sc.range); return;
+    }
+}
+
+struct Rollout {
+    int successes = 0;
+    std::uint64_t hash = 0xcbf29ce484222325ULL;
+};
+
+/// Runs the expert for `episodes` full episodes; hashes states and observations.
+Rollout run_expert(TabletopEnv& env, std::uint64_t seed, int episodes) {
+    Rollout r;
+    TabletopExpert expert;
+    Rng rng(seed);
+    auto mix = [&r](std::uint64_t x) { r.hash = (r.hash ^ x) * 0x100000001b3ULL; };
+    for (int ep = 0; ep < episodes; ++ep) {
+        Vector<double> obs = env.reset(rng);
+        bool done = false;
+        while (!done) {
+            const StepResult<double> s = env.step(expert.act(env));
+            done = s.terminated || s.truncated;
+            mix(env.state_hash());
+            for (Index i = 0; i < s.obs.size(); ++i) {
+                std::uint64_t bits;
+                const double v = s.obs(i);
+                std::memcpy(&bits, &v, sizeof bits);
+                mix(bits);
+            }
+        }
+        if (env.episode_success()) ++r.successes;
+    }
+    return r;
+}
+
+}  // namespace
+
+TEST_CASE("Tabletop: the suite has the paper's target and pool tasks", "[box2d][tabletop]") {
+    const std::vector<std::string> names = TabletopEnv::all_task_names();
+    REQUIRE(names.size() >= 16);
+    const std::set<std::string> have(names.begin(), names.end());
+    for (const char* t : {"plate-slide-back", "door-lock", "door-unlock", "door-open", "drawer-open", "lever-pull",
+                          "button-press-wall", "reach", "push", "pick-place", "dial-turn", "drawer-close",
+                          "button-press", "window-open", "sweep-into", "faucet-open", "plate-slide",
+                          "window-close", "handle-press"}) {
+        INFO(t);
+        REQUIRE(have.count(t) == 1);
+    }
+    TabletopEnv env;
+    REQUIRE(env.num_tasks() == static_cast<Index>(names.size()));
+    REQUIRE(env.obs_dim() == 24);
+    REQUIRE(env.act_dim() == 3);
+}
+
+TEST_CASE("Tabletop: each task's success test accepts a succeeding state and rejects a near miss",
+          "[box2d][tabletop]") {
+    for (const auto& name : TabletopEnv::all_task_names()) {
+        if (name == "sweep-into") continue;  // its success needs a step: tested below
+        INFO(name);
+        TabletopEnv env(name, all_factors());
+        Rng rng(7);
+        env.reset(rng);
+        REQUIRE_FALSE(env.success());  // no task starts solved
+        place(env, true);
+        REQUIRE(env.success());
+        REQUIRE(env.progress() == Approx(1.0));
+        place(env, false);
+        REQUIRE_FALSE(env.success());
+        REQUIRE(env.progress() < 1.0);
+    }
+}
+
+TEST_CASE("Tabletop: sweep-into counts the puck once it falls into the hole", "[box2d][tabletop]") {
+    TabletopEnv env("sweep-into");
+    Rng rng(3);
+    env.reset(rng);
+    tt::Scene& sc = env.mutable_scene();
+    move_body(sc.object, sc.goal + tt::U(0.06, 0.0));
+    REQUIRE_FALSE(env.step(action(0, 0, -1)).success);
+    move_body(sc.object, sc.goal + tt::U(0.02, 0.0));
+    REQUIRE(env.step(action(0, 0, -1)).success);
+    REQUIRE(sc.captured);
+    // once in, it stays in whatever the effector does
+    for (int k = 0; k < 20; ++k) REQUIRE(env.step(action(1, 1, -1)).success);
+}
+
+TEST_CASE("Tabletop: every scripted expert succeeds in >= 95% of 50 episodes with all factors on",
+          "[box2d][tabletop]") {
+    for (Split split : {Split::Train, Split::Eval}) {
+        for (const auto& name : TabletopEnv::all_task_names()) {
+            INFO(name << (split == Split::Train ? " (train)" : " (eval)"));
+            TabletopOptions o = all_factors();
+            o.split = split;
+            TabletopEnv env(name, o);
+            const Rollout r = run_expert(env, 1000 + static_cast<std::uint64_t>(split == Split::Eval), 50);
+            CHECK(r.successes >= 48);
+        }
+    }
+}
+
+TEST_CASE("Tabletop: experts keep the task solved after success", "[box2d][tabletop]") {
+    for (const auto& name : TabletopEnv::all_task_names()) {
+        INFO(name);
+        TabletopEnv env(name, all_factors());
+        TabletopExpert expert;
+        Rng rng(11);
+        env.reset(rng);
+        int steps = 0;
+        StepResult<double> s;
+        do {
+            s = env.step(expert.act(env));
+            ++steps;
+        } while (!s.truncated);
+        REQUIRE(steps == 500);  // no termination on success by default
+        REQUIRE(env.episode_success());
+        REQUIRE(env.success());  // still solved at the horizon
+    }
+}
+
+TEST_CASE("Tabletop: terminate_on_success ends the episode at the first success", "[box2d][tabletop]") {
+    TabletopOptions o;
+    o.terminate_on_success = true;
+    TabletopEnv env("reach", o);
+    TabletopExpert expert;
+    Rng rng(5);
+    env.reset(rng);
+    StepResult<double> s;
+    do s = env.step(expert.act(env));
+    while (!s.terminated && !s.truncated);
+    REQUIRE(s.terminated);
+    REQUIRE(s.success);
+    REQUIRE(env.elapsed_steps() < 100);
+    REQUIRE_THROWS_AS(env.step(action(0, 0, 0)), StateError);
+}
+
+TEST_CASE("Tabletop: replays of one seed are bit-identical, other seeds differ", "[box2d][tabletop]") {
+    for (const char* name : {"pick-place", "door-unlock", "plate-slide"}) {
+        INFO(name);
+        TabletopOptions o = all_factors();
+        o.horizon = 150;
+        TabletopEnv a(name, o), b(name, o);
+        const Rollout ra = run_expert(a, 99, 3);
+        const Rollout rb = run_expert(b, 99, 3);
+        REQUIRE(ra.hash == rb.hash);
+        TabletopEnv c(name, o);
+        REQUIRE(run_expert(c, 100, 3).hash != ra.hash);
+    }
+}
+
+TEST_CASE("Tabletop: the observation follows the documented layout", "[box2d][tabletop]") {
+    TabletopEnv env("reach", all_factors());
+    Rng rng(21);
+    const Vector<double> o0 = env.reset(rng);
+    REQUIRE(o0.size() == 24);
+    REQUIRE(o0.segment(11, 11) == o0.segment(0, 11));  // previous frame = reset frame
+    REQUIRE(o0(22) == 0.0);
+    REQUIRE(o0(23) == 0.0);
+    REQUIRE(o0.segment(7, 4).isZero());  // reach has no second object
+    const tt::Scene& sc = env.scene();
+    REQUIRE(o0(0) == Approx(tt::M(sc.effector->GetPosition().x)));
+    REQUIRE(o0(3) == Approx(tt::M(sc.goal.x)));
+    REQUIRE(o0(5) * o0(5) + o0(6) * o0(6) == Approx(1.0));
+    const StepResult<double> s1 = env.step(action(1, 0, 1));
+    REQUIRE(s1.obs.segment(11, 11) == o0.segment(0, 11));
+    REQUIRE(s1.obs(0) > o0(0));
+    REQUIRE(s1.obs(2) == Approx(0.5));  // the grip closes over two steps
+    const StepResult<double> s2 = env.step(action(0, 0, 1));
+    REQUIRE(s2.obs.segment(11, 11) == s1.obs.segment(0, 11));
+    REQUIRE(s2.obs(2) == Approx(1.0));
+
+    TabletopEnv push("push");
+    const Vector<double> p0 = push.reset(rng);
+    REQUIRE(p0(3) == Approx(tt::M(push.scene().object->GetPosition().x)));
+    REQUIRE(p0(7) == Approx(tt::M(push.scene().goal.x)));  // the goal marker fills slot 2
+    Vector<double> into;
+    const StepResult<double> r = push.step_into(action(0.5, 0.5, -1), into);
+    REQUIRE(r.obs.size() == 0);
+    REQUIRE(into.size() == 24);
+    REQUIRE(into == push.observation());
+}
+
+TEST_CASE("Tabletop: an action of 1 moves the effector by max_step; the table bounds it", "[box2d][tabletop]") {
+    TabletopEnv env("reach");
+    Rng rng(1);
+    const Vector<double> o = env.reset(rng);
+    const Vector<double> n = env.step(action(1, 0, -1)).obs;
+    REQUIRE(n(0) - o(0) == Approx(0.02).margin(0.002));
+    REQUIRE(n(1) == Approx(o(1)).margin(1e-4));
+    const Vector<double> big = env.step(action(5, 0, -1)).obs;  // clipped to 1
+    REQUIRE(big(0) - n(0) == Approx(0.02).margin(0.002));
+    for (int k = 0; k < 60; ++k) env.step(action(-1, -1, -1));
+    const Vector<double> corner = env.observation();
+    REQUIRE(corner(0) >= -0.5 + tt::kEffRadius - 1e-3);
+    REQUIRE(corner(1) >= -0.4 + tt::kEffRadius - 1e-3);
+}
+
+TEST_CASE("Tabletop: walls stop the effector; a held object passes over low walls", "[box2d][tabletop]") {
+    SECTION("the wall of button-press-wall blocks the way to the button") {
+        TabletopEnv env("button-press-wall", [] {
+            TabletopOptions o;
+            o.factors = FactorConfig::none();
+            return o;
+        }());
+        Rng rng(2);
+        env.reset(rng);
+        tt::Scene& sc = env.mutable_scene();
+        move_body(sc.effector, sc.fx.point(0.0, -0.2));
+        for (int k = 0; k < 40; ++k) env.step(action(0, 1, -1));
+        const double wall_front = -tt::geom::button_hy - tt::geom::wall_gap - 2 * tt::geom::wall_half_thick;
+        const double y_local = tt::M(sc.effector->GetPosition().y - sc.fx.o.y);
+        REQUIRE(y_local < wall_front - tt::kEffRadius + 0.005);
+        REQUIRE_FALSE(env.success());
+    }
+    SECTION("pick-place: pushed, the puck stops at the bin; held, it goes in") {
+        TabletopOptions o;
+        o.factors = FactorConfig::none();
+        TabletopEnv env("pick-place", o);
+        Rng rng(2);
+        env.reset(rng);
+        tt::Scene& sc = env.mutable_scene();
+        const b2Vec2 west = sc.goal - tt::U(tt::geom::bin_half + 0.08, 0.0);  // outside the bin's west wall
+        move_body(sc.object, west);
+        move_body(sc.effector, west - tt::U(tt::geom::puck_r + tt::kEffRadius + 0.005, 0.0));
+        for (int k = 0; k < 30; ++k) env.step(action(1, 0, -1));  // push it east, into the wall
+        REQUIRE(tt::M(sc.object->GetPosition().x - sc.goal.x) < -tt::geom::bin_half - tt::geom::puck_r + 0.01);
+        REQUIRE_FALSE(env.success());
+        // grasp it from its east side and carry it over the wall (a pinned
+        // object trails behind the effector)
+        move_body(sc.object, west);
+        move_body(sc.effector, west + tt::U(tt::geom::puck_r + tt::kEffRadius + 0.003, 0.0));
+        env.step(action(0, 0, 1));
+        env.step(action(0, 0, 1));
+        REQUIRE(env.holding());
+        for (int k = 0; k < 7; ++k) env.step(action(1, 0, 1));
+        REQUIRE(env.success());
+    }
+    SECTION("the grip holds only a body within grasp range") {
+        TabletopOptions o;
+        o.factors = FactorConfig::none();
+        TabletopEnv env("push", o);
+        Rng rng(2);
+        env.reset(rng);
+        tt::Scene& sc = env.mutable_scene();
+        const b2Vec2 p = sc.object->GetPosition();
+        move_body(sc.effector, p - tt::U(tt::geom::puck_r + tt::kEffRadius + 0.03, 0.0));
+        env.step(action(0, 0, 1));
+        env.step(action(0, 0, 1));
+        REQUIRE_FALSE(env.holding());
+        env.step(action(0, 0, -1));
+        env.step(action(0, 0, -1));
+        move_body(sc.effector, p - tt::U(tt::geom::puck_r + tt::kEffRadius + 0.005, 0.0));
+        env.step(action(0, 0, 1));
+        env.step(action(0, 0, 1));
+        REQUIRE(env.holding());
+        for (int k = 0; k < 5; ++k) env.step(action(-1, 0, 1));  // away from the puck: it trails behind
+        REQUIRE(tt::M(sc.object->GetPosition().x - p.x) < -0.08);
+        REQUIRE(std::abs(tt::M(sc.object->GetPosition().y - p.y)) < 0.01);
+        env.step(action(0, 0, -1));
+        REQUIRE_FALSE(env.holding());
+    }
+}
+
+TEST_CASE("Tabletop: factor values stay within each split's ranges and the splits differ", "[box2d][tabletop]") {
+    FactorConfig f = FactorConfig::all();
+    f.object_pose.train = {{{-0.05, 0.0}, {0.0, 0.04}, {-0.2, 0.0}}};
+    f.object_pose.eval = {{{0.0, 0.05}, {-0.04, 0.0}, {0.0, 0.2}}};
+    f.table_position.train = {{{-0.05, 0.05}, {0.0, 0.05}}};
+    f.table_position.eval = {{{-0.08, 0.08}, {-0.05, 0.0}}};
+    f.object_size.train = {{{0.8, 1.0}}};
+    f.object_size.eval = {{{1.0, 1.2}}};
+    f.mass.train = {{{0.5, 1.0}}};
+    f.mass.eval = {{{1.0, 2.0}}};
+    f.friction.train = {{{0.5, 1.0}}};
+    f.friction.eval = {{{1.0, 2.0}}};
+    f.distractors.train = {1, 2, 0.02, 0.03, {true, false, false}};
+    f.distractors.eval = {3, 3, 0.03, 0.04, {false, true, true}};
+    auto in = [](double v, const Interval& r) { return v >= r.lo && v <= r.hi; };
+    for (Split split : {Split::Train, Split::Eval}) {
+        TabletopOptions o;
+        o.factors = f;
+        o.split = split;
+        TabletopEnv env("push", o);
+        Rng rng(31);
+        const bool train = split == Split::Train;
+        const auto& op = train ? f.object_pose.train : f.object_pose.eval;
+        const auto& tp = train ? f.table_position.train : f.table_position.eval;
+        const auto& dr = train ? f.distractors.train : f.distractors.eval;
+        for (int k = 0; k < 60; ++k) {
+            env.reset(rng);
+            const FactorValues& v = env.factor_values();
+            REQUIRE(in(v.object_dx, op[0]));
+            REQUIRE(in(v.object_dy, op[1]));
+            REQUIRE(in(v.object_dtheta, op[2]));
+            REQUIRE(in(v.table_dx, tp[0]));
+            REQUIRE(in(v.table_dy, tp[1]));
+            REQUIRE(in(v.size_scale, (train ? f.object_size.train : f.object_size.eval)[0]));
+            REQUIRE(in(v.mass_scale, (train ? f.mass.train : f.mass.eval)[0]));
+            REQUIRE(in(v.friction_scale, (train ? f.friction.train : f.friction.eval)[0]));
+            const tt::Scene& sc = env.scene();
+            const auto n = static_cast<int>(sc.distractors.size());
+            REQUIRE(n >= dr.min_count);
+            REQUIRE(n <= dr.max_count);
+            for (std::size_t j = 0; j < sc.distractors.size(); ++j) {
+                const DistractorSpec& d = sc.distractor_specs[j];
+                REQUIRE(d.size >= dr.min_size);
+                REQUIRE(d.size <= dr.max_size);
+                const bool allowed = (d.shape == DistractorSpec::Shape::Box && dr.shapes.box) ||
+                                     (d.shape == DistractorSpec::Shape::Circle && dr.shapes.circle) ||
+                                     (d.shape == DistractorSpec::Shape::Polygon && dr.shapes.polygon);
+                REQUIRE(allowed);
+                REQUIRE(std::abs(d.x) <= 0.5 - d.size);
+                REQUIRE(std::abs(d.y) <= 0.4 - d.size);
+                // clear of every other body at reset
+                for (const b2Body* b = sc.world->GetBodyList(); b != nullptr; b = b->GetNext())
+                    if (b != sc.distractors[j]) REQUIRE_FALSE(detail::World::colliding_overlap(sc.distractors[j], b));
+            }
+            // the effector starts within its bounds, the table moved everything
+            REQUIRE(tt::M(sc.table_center.x) == Approx(v.table_dx));
+            REQUIRE(sc.lo.x <= sc.eff_start.x);
+            REQUIRE(sc.eff_start.x <= sc.hi.x);
+        }
+    }
+}
+
+TEST_CASE("Tabletop: finite value sets per split are disjoint; schedules resample as asked", "[box2d][tabletop]") {
+    FactorConfig f = FactorConfig::all();
+    f.object_pose.values = 4;
+    f.distractors.values = 3;
+    std::set<double> seen[2];
+    std::set<std::uint64_t> layouts[2];
+    for (int s = 0; s < 2; ++s) {
+        TabletopOptions o;
+        o.factors = f;
+        o.split = s == 0 ? Split::Train : Split::Eval;
+        TabletopEnv env("reach", o);
+        Rng rng(8);
+        for (int k = 0; k < 80; ++k) {
+            env.reset(rng);
+            seen[s].insert(env.factor_values().object_dx);
+            layouts[s].insert(env.factor_values().distractor_seed);
+        }
+    }
+    REQUIRE(seen[0].size() == 4);
+    REQUIRE(seen[1].size() == 4);
+    REQUIRE(layouts[0].size() == 3);
+    REQUIRE(layouts[1].size() == 3);
+    for (double v : seen[0]) REQUIRE(seen[1].count(v) == 0);
+    for (auto v : layouts[0]) REQUIRE(layouts[1].count(v) == 0);
+
+    FactorConfig g = FactorConfig::none();
+    g.arm_start.enabled = true;
+    g.arm_start.resample = Resample::every_k(3);
+    g.mass.enabled = true;
+    g.mass.resample = Resample::fixed();
+    TabletopOptions o;
+    o.factors = g;
+    TabletopEnv env("reach", o);
+    Rng rng(4);
+    std::vector<double> arm, mass;
+    for (int k = 0; k < 9; ++k) {
+        env.reset(rng);
+        arm.push_back(env.factor_values().arm_dx);
+        mass.push_back(env.factor_values().mass_scale);
+    }
+    for (int k = 0; k < 9; ++k) {
+        REQUIRE(mass[static_cast<std::size_t>(k)] == mass[0]);
+        const std::size_t block = static_cast<std::size_t>(k / 3 * 3);
+        REQUIRE(arm[static_cast<std::size_t>(k)] == arm[block]);
+    }
+    REQUIRE(arm[0] != arm[3]);
+    REQUIRE(arm[3] != arm[6]);
+    // disabled factors keep their nominal values
+    REQUIRE(env.factor_values().object_dx == 0.0);
+    REQUIRE(env.factor_values().size_scale == 1.0);
+}
+
+TEST_CASE("Tabletop: set_task switches the scene at the next reset", "[box2d][tabletop]") {
+    TabletopOptions o;
+    o.tasks = {"door-open", "reach", "drawer-close"};
+    TabletopEnv env(o);
+    REQUIRE(env.num_tasks() == 3);
+    REQUIRE(env.task_name(2) == "drawer-close");
+    Rng rng(0);
+    env.reset(rng);
+    REQUIRE(env.scene().task == tt::TaskId::DoorOpen);
+    env.set_task(1);
+    REQUIRE(env.task() == 1);
+    REQUIRE(env.scene().task == tt::TaskId::DoorOpen);
+    env.reset(rng);
+    REQUIRE(env.scene().task == tt::TaskId::Reach);
+    env.set_task("drawer-close");
+    REQUIRE(env.task() == 2);
+    REQUIRE_THROWS_AS(env.set_task("push"), InvalidArgument);
+    REQUIRE_THROWS_AS(env.set_task(3), InvalidArgument);
+}
+
+TEST_CASE("Tabletop: bad input is reported", "[box2d][tabletop]") {
+    TabletopEnv env("push");
+    REQUIRE_THROWS_AS(env.step(action(0, 0, 0)), StateError);  // before reset
+    Rng rng(0);
+    env.reset(rng);
+    REQUIRE_THROWS_AS(env.step(Vector<double>::Zero(2)), ShapeError);
+    REQUIRE_THROWS_AS(env.step(Vector<double>::Zero(4)), ShapeError);
+    REQUIRE_THROWS_WITH(env.step(Vector<double>::Zero(2)), Catch::Contains("3 entries"));
+    REQUIRE_THROWS_AS(env.step(action(std::numeric_limits<double>::quiet_NaN(), 0, 0)), NumericError);
+    REQUIRE_THROWS_AS(env.step(action(0, std::numeric_limits<double>::infinity(), 0)), NumericError);
+
+    REQUIRE_THROWS_AS(TabletopEnv("pusch"), InvalidArgument);
+    REQUIRE_THROWS_WITH(TabletopEnv("pusch"), Catch::Contains("valid names") && Catch::Contains("door-unlock"));
+
+    TabletopOptions bad;
+    bad.factors.object_pose.train[0] = {0.1, -0.1};
+    REQUIRE_THROWS_WITH(TabletopEnv("push", bad), Catch::Contains("object_pose.train[0]"));
+    bad = {};
+    bad.factors.object_size.eval[0] = {0.1, 0.2};
+    REQUIRE_THROWS_AS(TabletopEnv("push", bad), InvalidArgument);
+    bad = {};
+    bad.factors.distractors.train.min_count = 3;
+    bad.factors.distractors.train.max_count = 2;
+    REQUIRE_THROWS_AS(TabletopEnv("push", bad), InvalidArgument);
+    bad = {};
+    bad.factors.distractors.eval.shapes = {false, false, false};
+    REQUIRE_THROWS_AS(TabletopEnv("push", bad), InvalidArgument);
+    bad = {};
+    bad.factors.mass.resample = Resample::every_k(0);
+    REQUIRE_THROWS_AS(TabletopEnv("push", bad), InvalidArgument);
+    bad = {};
+    bad.horizon = 0;
+    REQUIRE_THROWS_AS(TabletopEnv("push", bad), InvalidArgument);
+    bad = {};
+    bad.max_step = -0.01;
+    REQUIRE_THROWS_AS(TabletopEnv("push", bad), InvalidArgument);
+
+    // valid ranges that cannot be placed: InvalidArgument at reset, not a hang
+    TabletopOptions crowded;
+    crowded.factors.distractors.enabled = true;
+    crowded.factors.distractors.train = {8, 8, 0.1, 0.1, {}};
+    crowded.factors.distractors.max_tries = 50;
+    TabletopEnv full("drawer-open", crowded);
+    REQUIRE_THROWS_WITH(full.reset(rng), Catch::Contains("could not place distractor"));
+}
+
+TEST_CASE("Tabletop: renders every task to PNG", "[box2d][tabletop]") {
+    const std::filesystem::path dir = std::filesystem::temp_directory_path() / "mpirl_tabletop_render_test";
+    std::filesystem::create_directories(dir);
+    for (const auto& name : TabletopEnv::all_task_names()) {
+        INFO(name);
+        TabletopOptions o = all_factors();
+        TabletopEnv env(name, o);
+        Rng rng(2);
+        env.reset(rng);
+        const Image img = render_tabletop(env, {.pixels_per_metre = 200});
+        REQUIRE(img.width() == 216);
+        REQUIRE(img.height() == 176);
+        // the effector's colour is on the picture at its position
+        const tt::Scene& sc = env.scene();
+        const double px = (tt::M(sc.effector->GetPosition().x - sc.table_center.x) + 0.54) * 200;
+        const double py = (0.44 - tt::M(sc.effector->GetPosition().y - sc.table_center.y)) * 200;
+        REQUIRE(img.pixel(static_cast<int>(px), static_cast<int>(py)) == Rgb{230, 120, 120});
+        const auto path = dir / (name + ".png");
+        write_tabletop_png(path, env, {.pixels_per_metre = 200});
+        REQUIRE(std::filesystem::file_size(path) > 100);
+    }
+    std::filesystem::remove_all(dir);
+    TabletopEnv fresh("reach");
+    REQUIRE_THROWS_AS(render_tabletop(fresh), StateError);
+}
