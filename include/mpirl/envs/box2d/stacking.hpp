@@ -413,8 +413,10 @@ private:
         need(o.substeps >= 1 && o.substeps <= 1000, "substeps must be in [1, 1000], got " + std::to_string(o.substeps));
         need(o.velocity_iterations >= 1 && o.position_iterations >= 1, "solver iterations must be >= 1");
         positive(o.finger_speed, "finger_speed");
-        need(o.length_scale >= 1.0 && o.length_scale <= 100.0,
-             "length_scale must be in [1, 100], got " + std::to_string(o.length_scale));
+        // Below 3 the 5 mm half-thickness of a finger is thinner than Box2D's
+        // 1 cm polygon skin.
+        need(o.length_scale >= 3.0 && o.length_scale <= 100.0,
+             "length_scale must be in [3, 100], got " + std::to_string(o.length_scale));
         need(std::isfinite(o.gravity) && o.gravity >= 0.0, "gravity must be finite and >= 0");
         positive(o.block_mass, "block_mass");
         positive(o.finger_mass, "finger_mass");
