@@ -1,0 +1,243 @@
+// needs: hdf5, box2d
+// Records scripted-expert demonstrations and writes them to a demo file in
+// Minari's HDF5 layout; prints the experts' success rate per task.
+//
+//   collect_demos --env maze2d --tasks all --count 200 --seed 1 --out maze2d_demos.hdf5
+//   collect_demos --env block_stacking --tasks paper --count 200 --noise 0.1 --out stacking.hdf5
+//
+// --env      maze2d (with --layout umaze|medium|large), block_stacking (the
+//            analytic env) or box2d_stacking (its Box2D version)
+// --tasks    "all", "paper" (the paper's target and multi-task tasks), or a
+//            comma-separated list of task indices or names (purple_on_blue)
+// --count    demos per task; --successful-only keeps only successful ones
+// --noise    std of the Gaussian noise the expert adds to its actions
+// --out      output file; an existing file is kept unless --overwrite
+// --float64  store arrays as float64 (default float32, as D4RL and Minari)
+#include <mpirl/data/collect.hpp>
+#include <mpirl/data/hdf5.hpp>
+#include <mpirl/envs/block_stacking.hpp>
+#include <mpirl/envs/block_stacking_expert.hpp>
+#include <mpirl/envs/box2d/stacking.hpp>
+#include <mpirl/envs/box2d/stacking_expert.hpp>
+#include <mpirl/envs/maze2d.hpp>
+#include <mpirl/envs/maze2d_expert.hpp>
+
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <cstdint>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <functional>
+#include <sstream>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace {
+
+using mpirl::Index;
+
+struct Args {
+    std::string env = "maze2d";
+    std::string layout = "large";
+    std::string tasks = "paper";
+    Index count = 10;
+    std::uint64_t seed = 1;
+    double noise = 0.0;
+    std::string out;
+    std::string dataset_id;
+    bool overwrite = false;
+    bool successful_only = false;
+    bool float64 = false;
+};
+
+// The experts keep their own episode state; these adapters give them the
+// `expert(env, obs, rng)` form collect() takes. The ones with a per-episode
+// reset expose it so collect() calls it after each env.reset.
+template <class Expert>
+struct ActOnEnv {
+    Expert expert;
+    template <class Env>
+    mpirl::VectorD operator()(const Env& env, const mpirl::VectorD&, mpirl::Rng& rng) {
+        return expert.act(env, rng);
+    }
+};
+
+template <class Expert>
+struct ResetAndActOnEnv {
+    Expert expert;
+    template <class Env>
+    void reset(const Env& env, mpirl::Rng& rng) {
+        expert.reset(env, rng);
+    }
+    template <class Env>
+    mpirl::VectorD operator()(const Env& env, const mpirl::VectorD&, mpirl::Rng& rng) {
+        return expert.act(env, rng);
+    }
+};
+
+std::vector<Index> parse_tasks(const std::string& spec, Index num_tasks, const std::vector<Index>& paper,
+                               const std::function<std::string(Index)>& name) {
+    if (spec == "all") {
+        std::vector<Index> all;
+        for (Index t = 0; t < num_tasks; ++t) all.push_back(t);
+        return all;
+    }
+    if (spec == "paper") return paper;
+    std::vector<Index> out;
+    std::stringstream ss(spec);
+    for (std::string item; std::getline(ss, item, ',');) {
+        Index task = -1;
+        for (Index t = 0; t < num_tasks; ++t)
+            if (name(t) == item) task = t;
+        if (task < 0) {
+            std::size_t used = 0;
+            long v = -1;
+            try {
+                v = std::stol(item, &used);
+            } catch (const std::exception&) {
+                used = 0;
+            }
+            if (used != item.size() || item.empty() || v < 0 || v >= num_tasks)
+                throw mpirl::InvalidArgument("unknown task '" + item + "' (give an index in [0, " +
+                                             std::to_string(num_tasks) + "), a task name, 'all' or 'paper')");
+            task = static_cast<Index>(v);
+        }
+        if (std::find(out.begin(), out.end(), task) != out.end())
+            throw mpirl::InvalidArgument("task '" + item + "' is listed twice");
+        out.push_back(task);
+    }
+    if (out.empty()) throw mpirl::InvalidArgument("no tasks given");
+    return out;
+}
+
+// Collects `count` demos per task, prints the experts' record and writes the file.
+template <class Env, class Expert>
+int run(Env& env, Expert& expert, const Args& args, const std::vector<Index>& tasks,
+        const std::function<std::string(Index)>& name) {
+    static_assert(mpirl::MultiTaskEnvironment<Env>);
+    static_assert(mpirl::ExpertFor<Expert, Env>);
+    mpirl::CollectOptions opt;
+    opt.successful_only = args.successful_only;
+
+    mpirl::Rng rng(args.seed);
+    std::vector<mpirl::Trajectory<double>> demos;
+    Index runs = 0, wins = 0;
+    std::printf("%-22s %6s %6s %9s %8s\n", "task", "demos", "runs", "success", "steps");
+    for (Index task : tasks) {
+        env.set_task(task);
+        // One stream per task, so a task's demos do not depend on the tasks before it.
+        mpirl::Rng task_rng(rng.split());
+        auto res = mpirl::collect(env, expert, args.count, task_rng, opt);
+        Index steps = 0;
+        for (const auto& d : res.demos) steps += d.length();
+        std::printf("%-22s %6zu %6ld %8.1f%% %8.1f\n", name(task).c_str(), res.demos.size(),
+                    static_cast<long>(res.episodes_run), 100.0 * res.success_rate(),
+                    res.demos.empty() ? 0.0 : static_cast<double>(steps) / static_cast<double>(res.demos.size()));
+        if (static_cast<Index>(res.demos.size()) < args.count)
+            std::printf("  warning: only %zu of %ld successful demos after %ld episodes\n", res.demos.size(),
+                        static_cast<long>(args.count), static_cast<long>(res.episodes_run));
+        runs += res.episodes_run;
+        wins += res.successes;
+        for (auto& d : res.demos) demos.push_back(std::move(d));
+    }
+    std::printf("expert success rate: %.1f%% over %ld episodes\n",
+                runs ? 100.0 * static_cast<double>(wins) / static_cast<double>(runs) : 0.0, static_cast<long>(runs));
+    if (demos.empty()) throw mpirl::StateError("no demos to write");
+
+    mpirl::DemoFileMetadata meta;
+    meta.env_name = args.env == "maze2d" ? "maze2d-" + args.layout : args.env;
+    meta.dataset_id = args.dataset_id.empty() ? meta.env_name + "-expert-v0" : args.dataset_id;
+    std::ostringstream algo;
+    algo << "scripted expert (action noise " << args.noise << ", seed " << args.seed
+         << (args.successful_only ? ", successful episodes only" : "") << ")";
+    meta.algorithm_name = algo.str();
+    for (Index t = 0; t < env.num_tasks(); ++t) meta.task_names.push_back(name(t));
+    mpirl::DemoSaveOptions save;
+    save.overwrite = args.overwrite;
+    mpirl::DemoFileMetadata written;
+    if (args.float64) {
+        written = mpirl::save_demos(args.out, demos, meta, save);
+    } else {
+        std::vector<mpirl::Trajectory<float>> f;
+        f.reserve(demos.size());
+        for (const auto& d : demos) f.push_back(d.cast<float>());
+        written = mpirl::save_demos(args.out, f, meta, save);
+    }
+    std::printf("wrote %ld demos (%ld steps, obs_dim %ld, act_dim %ld) to %s\n",
+                static_cast<long>(written.total_episodes), static_cast<long>(written.total_steps),
+                static_cast<long>(written.obs_dim), static_cast<long>(written.act_dim), args.out.c_str());
+    return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) try {
+    Args args;
+    CLI::App app{"Record scripted-expert demonstrations to a Minari-layout HDF5 file"};
+    app.add_option("--env", args.env, "maze2d, block_stacking or box2d_stacking")
+        ->check(CLI::IsMember({"maze2d", "block_stacking", "box2d_stacking"}))
+        ->capture_default_str();
+    app.add_option("--layout", args.layout, "Maze2D layout: umaze, medium or large")->capture_default_str();
+    app.add_option("--tasks", args.tasks, "all, paper, or a comma-separated list of indices or names")
+        ->capture_default_str();
+    app.add_option("--count", args.count, "demos per task")->check(CLI::PositiveNumber)->capture_default_str();
+    app.add_option("--seed", args.seed, "seed of the whole collection")->capture_default_str();
+    app.add_option("--noise", args.noise, "std of the expert's Gaussian action noise")
+        ->check(CLI::NonNegativeNumber)
+        ->capture_default_str();
+    app.add_option("--out", args.out, "output HDF5 file")->required();
+    app.add_option("--dataset-id", args.dataset_id, "Minari dataset id (default <env>-expert-v0)");
+    app.add_flag("--overwrite", args.overwrite, "replace an existing output file");
+    app.add_flag("--successful-only", args.successful_only, "keep only successful episodes (up to 10x count runs)");
+    app.add_flag("--float64", args.float64, "store arrays as float64 instead of float32");
+    CLI11_PARSE(app, argc, argv);
+
+    // Refuse before spending minutes collecting; save_demos checks again.
+    if (!args.overwrite && std::filesystem::exists(args.out)) {
+        std::fprintf(stderr, "error: '%s' exists; pass --overwrite to replace it\n", args.out.c_str());
+        return 1;
+    }
+    const std::filesystem::path dir = std::filesystem::path(args.out).parent_path();
+    if (!dir.empty() && !std::filesystem::is_directory(dir)) {
+        std::fprintf(stderr, "error: the folder '%s' does not exist\n", dir.string().c_str());
+        return 1;
+    }
+
+    using namespace mpirl::envs;
+    if (args.env == "maze2d") {
+        Maze2D env(Maze2DOptions::preset(args.layout));
+        Maze2DExpertOptions eo;
+        eo.action_noise = args.noise;
+        ActOnEnv<Maze2DExpert> expert{Maze2DExpert(eo)};
+        const auto name = [&env](Index t) {
+            const MazeCell c = env.goal_cell(t);
+            return "ball_" + std::to_string(t) + "_at_" + std::to_string(c.row) + "_" + std::to_string(c.col);
+        };
+        // The paper uses every ball: one target and three multi-task goals.
+        std::vector<Index> all;
+        for (Index t = 0; t < env.num_tasks(); ++t) all.push_back(t);
+        return run(env, expert, args, parse_tasks(args.tasks, env.num_tasks(), all, name), name);
+    }
+    const std::vector<Index> paper{BlockStacking::target_task, BlockStacking::multi_tasks[0],
+                                   BlockStacking::multi_tasks[1], BlockStacking::multi_tasks[2]};
+    const auto name = [](Index t) { return BlockStacking::task_name(t); };
+    const auto tasks = parse_tasks(args.tasks, BlockStacking::num_task_pairs, paper, name);
+    if (args.env == "block_stacking") {
+        BlockStacking env;
+        BlockStackingExpertOptions eo;
+        eo.noise_std = args.noise;
+        ResetAndActOnEnv<BlockStackingExpert> expert{BlockStackingExpert(eo)};
+        return run(env, expert, args, tasks, name);
+    }
+    Box2DBlockStacking env;
+    Box2DStackingExpertOptions eo;
+    eo.noise_std = args.noise;
+    ResetAndActOnEnv<Box2DStackingExpert> expert{Box2DStackingExpert(eo)};
+    return run(env, expert, args, tasks, name);
+} catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+}
