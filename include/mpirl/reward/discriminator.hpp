@@ -1,0 +1,178 @@
+// mpirl/reward/discriminator.hpp
+// The single-task discriminator D(s, a) of GAIL (Ho & Ermon 2016): an MLP
+// over [s, a] trained with binary cross-entropy, label 1 = expert. Its
+// reward forms (log D, -log(1 - D), the logit) come from stable log-sigmoids.
+#pragma once
+
+#include <cmath>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
+#include "mpirl/nn/adam.hpp"
+#include "mpirl/nn/clip.hpp"
+#include "mpirl/nn/loss.hpp"
+#include "mpirl/nn/mlp.hpp"
+#include "mpirl/rl/normalizer.hpp"
+
+namespace mpirl {
+
+/// How a discriminator's output becomes a reward (z the logit, D = sigmoid z).
+enum class GailRewardForm {
+    NegLogOneMinusD,  ///< -log(1 - D) = softplus(z) >= 0: the common GAIL choice (default)
+    LogD,             ///< log D = -softplus(-z) <= 0
+    Logit,            ///< log D - log(1 - D) = z (AIRL's form)
+};
+
+namespace detail {
+
+template <class S>
+S softplus(S z) {
+    return z > S(0) ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z));
+}
+
+template <class S>
+S stable_sigmoid(S z) {
+    const S e = std::exp(-std::abs(z));
+    return z >= S(0) ? S(1) / (S(1) + e) : e / (S(1) + e);
+}
+
+}  // namespace detail
+
+/// The reward of each logit under `form`.
+template <class S>
+Vector<S> gail_reward(const Vector<S>& logits, GailRewardForm form) {
+    Vector<S> r(logits.size());
+    for (Index i = 0; i < logits.size(); ++i) {
+        const S z = logits(i);
+        switch (form) {
+            case GailRewardForm::NegLogOneMinusD: r(i) = detail::softplus(z); break;
+            case GailRewardForm::LogD: r(i) = -detail::softplus(-z); break;
+            case GailRewardForm::Logit: r(i) = z; break;
+        }
+    }
+    return r;
+}
+
+struct DiscriminatorOptions {
+    std::vector<Index> hidden = {256, 256};            ///< paper C.4: 2 x 256
+    nn::Activation activation = nn::Activation::Tanh;  ///< paper C.4: tanh
+    double lr = 1e-3;                                  ///< paper C.4: reward-model lr
+    double max_grad_norm = 0.0;                        ///< global clip; 0 = none
+};
+
+/// What one discriminator update saw.
+struct DiscriminatorStats {
+    double loss = 0.0;
+    double expert_accuracy = 0.0;  ///< fraction of positives with D > 0.5
+    double other_accuracy = 0.0;   ///< fraction of negatives with D < 0.5
+};
+
+template <class Scalar = float>
+class Discriminator {
+public:
+    Discriminator(Index obs_dim, Index act_dim, DiscriminatorOptions options, Rng& rng)
+        : opt_(std::move(options)),
+          obs_dim_(obs_dim),
+          act_dim_(act_dim),
+          net_(obs_dim + act_dim, opt_.hidden, 1, opt_.activation, nn::Activation::Identity, rng),
+          adam_(nn::AdamOptions{opt_.lr}),
+          scaler_(obs_dim + act_dim) {
+        if (obs_dim <= 0 || act_dim <= 0) throw InvalidArgument("Discriminator: dims must be positive");
+        if (opt_.max_grad_norm < 0.0) throw InvalidArgument("DiscriminatorOptions: max_grad_norm must be >= 0");
+        scaler_.freeze();
+    }
+
+    Index obs_dim() const { return obs_dim_; }
+    Index act_dim() const { return act_dim_; }
+    nn::Mlp<Scalar>& network() { return net_; }
+
+    /// Fixes the input standardisation of [s, a] from representative data.
+    void fit_input_scaler(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
+        scaler_ = rl::ObservationNormalizer<Scalar>(obs_dim_ + act_dim_);
+        scaler_.force_update(stack(obs, act, "Discriminator::fit_input_scaler"));
+        scaler_.freeze();
+    }
+
+    /// Logits z (D = sigmoid z) of a batch.
+    Vector<Scalar> logits(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
+        return net_.forward(scaler_.normalize(stack(obs, act, "Discriminator::logits"))).row(0).transpose();
+    }
+
+    /// D(s, a) in (0, 1).
+    Vector<Scalar> probability(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
+        Vector<Scalar> z = logits(obs, act);
+        for (Index i = 0; i < z.size(); ++i) z(i) = detail::stable_sigmoid(z(i));
+        return z;
+    }
+
+    Vector<Scalar> reward(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
+                          GailRewardForm form) {
+        return gail_reward<Scalar>(logits(obs, act), form);
+    }
+
+    /// One Adam step of BCE with expert pairs labelled 1 and the others 0;
+    /// each side weighs half of the loss whatever the batch sizes.
+    DiscriminatorStats update(const Eigen::Ref<const Matrix<Scalar>>& expert_obs,
+                              const Eigen::Ref<const Matrix<Scalar>>& expert_act,
+                              const Eigen::Ref<const Matrix<Scalar>>& other_obs,
+                              const Eigen::Ref<const Matrix<Scalar>>& other_act) {
+        const Index np = expert_obs.cols(), nn_ = other_obs.cols();
+        if (np == 0 || nn_ == 0) throw InvalidArgument("Discriminator::update: need expert and non-expert samples");
+        Matrix<Scalar> x(obs_dim_ + act_dim_, np + nn_);
+        x.leftCols(np) = stack(expert_obs, expert_act, "Discriminator::update expert");
+        x.rightCols(nn_) = stack(other_obs, other_act, "Discriminator::update non-expert");
+        Matrix<Scalar> y(1, np + nn_), w(1, np + nn_);
+        y.leftCols(np).setOnes();
+        y.rightCols(nn_).setZero();
+        // Mean reduction divides by np + nn: weights restore a 50/50 split.
+        w.leftCols(np).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(np)));
+        w.rightCols(nn_).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(nn_)));
+        const Matrix<Scalar>& z = net_.forward(scaler_.normalize(x));
+        DiscriminatorStats st;
+        st.loss = static_cast<double>(nn::bce_with_logits(z, y, w, grad_));
+        st.expert_accuracy = static_cast<double>((z.leftCols(np).array() > Scalar(0)).template cast<double>().mean());
+        st.other_accuracy = static_cast<double>((z.rightCols(nn_).array() < Scalar(0)).template cast<double>().mean());
+        net_.zero_grad();
+        net_.accumulate_gradients(grad_);
+        if (opt_.max_grad_norm > 0.0) nn::clip_grad_norm(net_.gradients(), static_cast<Scalar>(opt_.max_grad_norm));
+        adam_.step(net_.parameters(), net_.gradients());
+        return st;
+    }
+
+    void save(ArchiveWriter& w, std::string_view prefix) const {
+        const std::string p(prefix);
+        net_.save(w, p + ".net");
+        adam_.save(w, p + ".adam");
+        scaler_.save(w, p + ".scaler");
+    }
+    void load(ArchiveReader& r, std::string_view prefix) {
+        const std::string p(prefix);
+        net_.load(r, p + ".net");
+        adam_.load(r, p + ".adam");
+        scaler_.load(r, p + ".scaler");
+    }
+
+private:
+    Matrix<Scalar> stack(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
+                         const char* what) const {
+        check_shape(obs, obs_dim_, -1, std::string(what) + " observations");
+        check_shape(act, act_dim_, obs.cols(), std::string(what) + " actions");
+        Matrix<Scalar> x(obs_dim_ + act_dim_, obs.cols());
+        x.topRows(obs_dim_) = obs;
+        x.bottomRows(act_dim_) = act;
+        return x;
+    }
+
+    DiscriminatorOptions opt_;
+    Index obs_dim_, act_dim_;
+    nn::Mlp<Scalar> net_;
+    nn::Adam<Scalar> adam_;
+    rl::ObservationNormalizer<Scalar> scaler_;
+    Matrix<Scalar> grad_;
+};
+
+}  // namespace mpirl

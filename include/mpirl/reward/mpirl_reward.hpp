@@ -1,0 +1,76 @@
+// mpirl/reward/mpirl_reward.hpp
+// MPIRL's combined reward (paper Eq. 4): R(s, a) = D(s, a) + lambda * P(s),
+// or with potential-based shaping R = D(s, a) + lambda * (P(s') - P(s)), and
+// the paper's ablations (discriminator only, proximity only).
+#pragma once
+
+#include <string>
+
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/reward_model.hpp"
+#include "mpirl/core/rng.hpp"
+#include "mpirl/reward/multitask_discriminator.hpp"
+#include "mpirl/reward/proximity_model.hpp"
+
+namespace mpirl {
+
+enum class ProximityShaping {
+    Additive,             ///< lambda * P(s) (the paper, Eq. 4)
+    PotentialDifference,  ///< lambda * (P(s') - P(s)) (potential-based shaping)
+};
+
+struct MpirlRewardOptions {
+    double lambda_prox = 1.0;  ///< weight of the proximity term (paper's lambda_prox)
+    ProximityShaping shaping = ProximityShaping::Additive;
+    bool use_discriminator = true;  ///< false: the "proximity only" ablation
+    bool use_proximity = true;      ///< false: the "discriminator only" ablation (lambda = 0)
+};
+
+/// A RewardModel over references to the target-task discriminator reward and
+/// the proximity model; both must outlive it.
+template <class Scalar = float>
+class MpirlReward {
+public:
+    MpirlReward(TargetDiscriminatorReward<Scalar>& disc, ProximityModel<Scalar>& prox, MpirlRewardOptions options = {})
+        : disc_(&disc), prox_(&prox), opt_(options) {
+        if (!std::isfinite(opt_.lambda_prox) || opt_.lambda_prox < 0.0)
+            throw InvalidArgument("MpirlRewardOptions: lambda_prox must be finite and >= 0");
+        if (!opt_.use_discriminator && !opt_.use_proximity)
+            throw InvalidArgument("MpirlRewardOptions: at least one of the two reward terms must be used");
+    }
+
+    const MpirlRewardOptions& options() const { return opt_; }
+
+    /// The two terms separately (for logging and heat maps): D(s, a) and the
+    /// proximity term as it enters the reward (before lambda).
+    struct Terms {
+        Vector<Scalar> discriminator, proximity;
+    };
+
+    Terms terms(const TransitionBatch<Scalar>& b, Rng& rng) {
+        Terms t;
+        const Index n = b.size();
+        t.discriminator = opt_.use_discriminator ? disc_->probability(b.obs, b.act, rng) : Vector<Scalar>::Zero(n);
+        if (!opt_.use_proximity) {
+            t.proximity = Vector<Scalar>::Zero(n);
+        } else if (opt_.shaping == ProximityShaping::Additive) {
+            t.proximity = prox_->predict(b.obs);
+        } else {
+            check_shape(b.next_obs, b.obs.rows(), n, "MpirlReward: next observations");
+            t.proximity = prox_->predict(b.next_obs) - prox_->predict(b.obs);
+        }
+        return t;
+    }
+
+    Vector<Scalar> label(const TransitionBatch<Scalar>& b, Rng& rng) {
+        const Terms t = terms(b, rng);
+        return t.discriminator + static_cast<Scalar>(opt_.use_proximity ? opt_.lambda_prox : 0.0) * t.proximity;
+    }
+
+private:
+    TargetDiscriminatorReward<Scalar>* disc_;
+    ProximityModel<Scalar>* prox_;
+    MpirlRewardOptions opt_;
+};
+
+}  // namespace mpirl

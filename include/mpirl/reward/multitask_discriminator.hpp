@@ -1,0 +1,370 @@
+// mpirl/reward/multitask_discriminator.hpp
+// MPIRL's multi-task discriminator D(tau, s, a) (paper section 4.1, Eq. 1;
+// appendix C.4), also the offline reward of DVD (Chen et al. 2021): a 2-layer
+// LSTM encodes the demo tau = [s_t, a_t]_t, an MLP head scores [e(tau), s, a].
+// Label 1 = expert behaviour for the task demonstrated by tau.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <span>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/reward_model.hpp"
+#include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
+#include "mpirl/data/dataset.hpp"
+#include "mpirl/nn/adam.hpp"
+#include "mpirl/nn/clip.hpp"
+#include "mpirl/nn/loss.hpp"
+#include "mpirl/nn/lstm.hpp"
+#include "mpirl/nn/mlp.hpp"
+#include "mpirl/reward/discriminator.hpp"
+#include "mpirl/rl/normalizer.hpp"
+
+namespace mpirl {
+
+struct MultiTaskDiscriminatorOptions {
+    Index lstm_hidden = 128;                           ///< paper C.4
+    Index lstm_layers = 2;                             ///< paper C.4
+    std::vector<Index> head_hidden = {256, 256};       ///< paper C.4: as P's network
+    nn::Activation activation = nn::Activation::Tanh;  ///< paper C.4
+    double lr = 1e-3;                                  ///< paper C.4: reward-model lr
+    double max_grad_norm = 1.0;                        ///< global clip over LSTM + head; 0 = none
+    /// Demo subsampling: every `demo_stride`-th step is encoded; if that is
+    /// still more than `demo_max_length` steps, the stride grows so that the
+    /// whole demo fits in demo_max_length steps (a 1500-step Maze2D demo
+    /// becomes 150 steps at the defaults).
+    Index demo_stride = 10;
+    Index demo_max_length = 200;
+    /// Positives drawn per task per update (and as many negatives).
+    Index positives_per_task = 64;
+    /// Share of the negatives that come from the policy buffer when one is
+    /// given (the rest are other tasks' demo pairs). Paper: both kinds.
+    double policy_negative_fraction = 0.5;
+};
+
+/// One group of a training batch: pairs scored against one encoded demo.
+template <class S>
+struct DiscriminatorGroup {
+    Index sequence = 0;      ///< which of the encoded sequences conditions this group
+    Matrix<S> obs, act;      ///< obs_dim x n, act_dim x n (raw, unscaled)
+    Vector<S> labels;        ///< n, 1 = expert of that demo's task, 0 = not
+};
+
+struct MultiTaskDiscriminatorStats {
+    double loss = 0.0;
+    double expert_accuracy = 0.0;  ///< positives with D > 0.5
+    double other_accuracy = 0.0;   ///< negatives with D < 0.5
+    Index samples = 0;
+};
+
+template <class Scalar = float>
+class MultiTaskDiscriminator {
+public:
+    MultiTaskDiscriminator(Index obs_dim, Index act_dim, MultiTaskDiscriminatorOptions options, Rng& rng)
+        : opt_(std::move(options)),
+          obs_dim_(obs_dim),
+          act_dim_(act_dim),
+          encoder_(checked_dim(obs_dim, act_dim), opt_.lstm_hidden, opt_.lstm_layers, rng),
+          head_(opt_.lstm_hidden + obs_dim + act_dim, opt_.head_hidden, 1, opt_.activation, nn::Activation::Identity,
+                rng),
+          enc_adam_(nn::AdamOptions{opt_.lr}),
+          head_adam_(nn::AdamOptions{opt_.lr}),
+          scaler_(obs_dim + act_dim) {
+        if (opt_.demo_stride <= 0 || opt_.demo_max_length <= 0)
+            throw InvalidArgument("MultiTaskDiscriminatorOptions: demo_stride and demo_max_length must be positive");
+        if (opt_.positives_per_task <= 0)
+            throw InvalidArgument("MultiTaskDiscriminatorOptions: positives_per_task must be positive");
+        if (!(opt_.policy_negative_fraction >= 0.0 && opt_.policy_negative_fraction <= 1.0))
+            throw InvalidArgument("MultiTaskDiscriminatorOptions: policy_negative_fraction must lie in [0, 1]");
+        if (opt_.max_grad_norm < 0.0) throw InvalidArgument("MultiTaskDiscriminatorOptions: max_grad_norm must be >= 0");
+        scaler_.freeze();
+    }
+
+    Index obs_dim() const { return obs_dim_; }
+    Index act_dim() const { return act_dim_; }
+    const MultiTaskDiscriminatorOptions& options() const { return opt_; }
+
+    /// Fixes the standardisation of [s, a] (used for the demo sequences and
+    /// the scored pairs alike) from representative data; clears cached sequences.
+    void fit_input_scaler(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
+        scaler_ = rl::ObservationNormalizer<Scalar>(obs_dim_ + act_dim_);
+        scaler_.force_update(stack(obs, act, "MultiTaskDiscriminator::fit_input_scaler"));
+        scaler_.freeze();
+        cache_.clear();
+    }
+
+    /// The encoder input of a demo: scaled [s_t; a_t] at the strided steps.
+    Matrix<Scalar> make_sequence(const Eigen::Ref<const Matrix<Scalar>>& obs,
+                                 const Eigen::Ref<const Matrix<Scalar>>& act) const {
+        const Index T = act.cols();
+        if (T == 0) throw InvalidArgument("MultiTaskDiscriminator::make_sequence: empty demo");
+        if (obs.cols() < T)
+            throw ShapeError("MultiTaskDiscriminator::make_sequence: " + std::to_string(obs.cols()) +
+                             " observations for " + std::to_string(T) + " actions");
+        Index stride = opt_.demo_stride;
+        if ((T + stride - 1) / stride > opt_.demo_max_length) stride = (T + opt_.demo_max_length - 1) / opt_.demo_max_length;
+        const Index L = (T + stride - 1) / stride;
+        Matrix<Scalar> x(obs_dim_ + act_dim_, L);
+        for (Index k = 0; k < L; ++k) {
+            x.col(k).head(obs_dim_) = obs.col(k * stride);
+            x.col(k).tail(act_dim_) = act.col(k * stride);
+        }
+        return scaler_.normalize(x);
+    }
+
+    /// The cached encoder input of demo `index` of task `task` in `data`
+    /// (datasets are immutable while training, so the cache is keyed by position).
+    const Matrix<Scalar>& sequence(const MultiTaskDataset<Scalar>& data, Index task, Index index) {
+        const auto key = std::make_pair(task, index);
+        auto it = cache_.find(key);
+        if (it == cache_.end()) {
+            const auto& d = data.task(task).demo(index);
+            it = cache_.emplace(key, make_sequence(d.observations(), d.actions())).first;
+        }
+        return it->second;
+    }
+
+    /// Embeddings (lstm_hidden x k) of encoder inputs.
+    Matrix<Scalar> embed(std::span<const Matrix<Scalar>> seqs) { return encoder_.forward(seqs); }
+
+    /// Logits of pairs conditioned on one demo's embedding `e` (lstm_hidden).
+    Vector<Scalar> logits_given(const Eigen::Ref<const Vector<Scalar>>& e, const Eigen::Ref<const Matrix<Scalar>>& obs,
+                                const Eigen::Ref<const Matrix<Scalar>>& act) {
+        check_shape(e, opt_.lstm_hidden, 1, "MultiTaskDiscriminator::logits_given embedding");
+        const Matrix<Scalar> sa = scaler_.normalize(stack(obs, act, "MultiTaskDiscriminator::logits_given"));
+        head_in_.resize(head_.in_dim(), sa.cols());
+        head_in_.topRows(opt_.lstm_hidden) = e.replicate(1, sa.cols());
+        head_in_.bottomRows(obs_dim_ + act_dim_) = sa;
+        return head_.forward(head_in_).row(0).transpose();
+    }
+
+    /// D(tau, s, a) for one encoder input tau and a batch of pairs.
+    Vector<Scalar> probability(const Matrix<Scalar>& seq, const Eigen::Ref<const Matrix<Scalar>>& obs,
+                               const Eigen::Ref<const Matrix<Scalar>>& act) {
+        const Matrix<Scalar> e = embed(std::span<const Matrix<Scalar>>(&seq, 1));
+        Vector<Scalar> z = logits_given(e.col(0), obs, act);
+        for (Index i = 0; i < z.size(); ++i) z(i) = detail::stable_sigmoid(z(i));
+        return z;
+    }
+
+    /// One Adam step of BCE over groups of pairs, each scored against one of
+    /// `seqs`; each distinct sequence is encoded once, all together. Positives
+    /// and negatives weigh half of the loss each.
+    MultiTaskDiscriminatorStats update(std::span<const Matrix<Scalar>> seqs,
+                                       const std::vector<DiscriminatorGroup<Scalar>>& groups) {
+        if (seqs.empty() || groups.empty()) throw InvalidArgument("MultiTaskDiscriminator::update: empty batch");
+        Index n = 0, npos = 0;
+        for (const auto& g : groups) {
+            if (g.sequence < 0 || g.sequence >= static_cast<Index>(seqs.size()))
+                throw InvalidArgument("MultiTaskDiscriminator::update: group refers to sequence " +
+                                      std::to_string(g.sequence) + " of " + std::to_string(seqs.size()));
+            check_shape(g.labels, g.obs.cols(), 1, "MultiTaskDiscriminator::update labels");
+            n += g.obs.cols();
+            npos += static_cast<Index>((g.labels.array() > Scalar(0.5)).count());
+        }
+        const Index nneg = n - npos;
+        if (npos == 0 || nneg == 0)
+            throw InvalidArgument("MultiTaskDiscriminator::update: need both expert and non-expert pairs");
+        const Matrix<Scalar>& E = encoder_.forward(seqs);
+        head_in_.resize(head_.in_dim(), n);
+        Matrix<Scalar> y(1, n), w(1, n);
+        const auto wp = static_cast<Scalar>(0.5 * double(n) / double(npos));
+        const auto wn = static_cast<Scalar>(0.5 * double(n) / double(nneg));
+        Index c = 0;
+        for (const auto& g : groups) {
+            const Index m = g.obs.cols();
+            head_in_.block(0, c, opt_.lstm_hidden, m) = E.col(g.sequence).replicate(1, m);
+            head_in_.block(opt_.lstm_hidden, c, obs_dim_ + act_dim_, m) =
+                scaler_.normalize(stack(g.obs, g.act, "MultiTaskDiscriminator::update"));
+            for (Index j = 0; j < m; ++j) {
+                y(0, c + j) = g.labels(j);
+                w(0, c + j) = g.labels(j) > Scalar(0.5) ? wp : wn;
+            }
+            c += m;
+        }
+        const Matrix<Scalar>& z = head_.forward(head_in_);
+        MultiTaskDiscriminatorStats st;
+        st.samples = n;
+        st.loss = static_cast<double>(nn::bce_with_logits(z, y, w, grad_));
+        Index right_pos = 0, right_neg = 0;
+        for (Index j = 0; j < n; ++j) {
+            if (y(0, j) > Scalar(0.5)) right_pos += z(0, j) > Scalar(0);
+            else right_neg += z(0, j) < Scalar(0);
+        }
+        st.expert_accuracy = double(right_pos) / double(npos);
+        st.other_accuracy = double(right_neg) / double(nneg);
+        head_.zero_grad();
+        encoder_.zero_grad();
+        const Matrix<Scalar>& dx = head_.backward(grad_);
+        Matrix<Scalar> dE = Matrix<Scalar>::Zero(opt_.lstm_hidden, static_cast<Index>(seqs.size()));
+        c = 0;
+        for (const auto& g : groups) {
+            const Index m = g.obs.cols();
+            dE.col(g.sequence) += dx.block(0, c, opt_.lstm_hidden, m).rowwise().sum();
+            c += m;
+        }
+        encoder_.backward(dE);
+        if (opt_.max_grad_norm > 0.0) clip_all(static_cast<Scalar>(opt_.max_grad_norm));
+        enc_adam_.step(encoder_.parameters(), encoder_.gradients());
+        head_adam_.step(head_.parameters(), head_.gradients());
+        return st;
+    }
+
+    /// One update drawn from demo data as ALGORITHM.md prescribes: for each
+    /// task i of `demos`, a demo tau ~ D_i, positives (s, a) ~ D_i and as many
+    /// negatives: from the policy pairs (a `policy_negative_fraction` share,
+    /// when given; policy samples are negatives for every task) and from the
+    /// other tasks' demos. Without policy pairs this is DVD's offline update.
+    MultiTaskDiscriminatorStats update_from(const MultiTaskDataset<Scalar>& demos, const Matrix<Scalar>* policy_obs,
+                                            const Matrix<Scalar>* policy_act, Rng& rng) {
+        const std::vector<Index> tasks = demos.task_ids();
+        if (tasks.empty()) throw StateError("MultiTaskDiscriminator::update_from: no demonstrations");
+        const bool have_policy = policy_obs != nullptr && policy_act != nullptr && policy_obs->cols() > 0;
+        if (have_policy) check_shape(*policy_act, act_dim_, policy_obs->cols(), "MultiTaskDiscriminator policy actions");
+        if (!have_policy && tasks.size() < 2)
+            throw StateError("MultiTaskDiscriminator::update_from: one task and no policy data leaves no negatives");
+        const Index P = opt_.positives_per_task;
+        std::vector<Matrix<Scalar>> seqs;
+        std::vector<DiscriminatorGroup<Scalar>> groups;
+        for (std::size_t ti = 0; ti < tasks.size(); ++ti) {
+            const Index task = tasks[ti];
+            const auto& td = demos.task(task);
+            seqs.push_back(sequence(demos, task, td.sample_demo_index(rng)));
+            DiscriminatorGroup<Scalar> g;
+            g.sequence = static_cast<Index>(ti);
+            Index n_policy = have_policy ? static_cast<Index>(std::lround(opt_.policy_negative_fraction * double(P))) : 0;
+            if (tasks.size() < 2) n_policy = P;
+            const Index n_other = P - n_policy;
+            g.obs.resize(obs_dim_, 2 * P);
+            g.act.resize(act_dim_, 2 * P);
+            g.labels.resize(2 * P);
+            const auto pos = td.sample_pairs(P, rng);
+            g.obs.leftCols(P) = pos.obs;
+            g.act.leftCols(P) = pos.act;
+            g.labels.head(P).setOnes();
+            g.labels.tail(P).setZero();
+            for (Index k = 0; k < n_policy; ++k) {
+                const Index j = rng.index(policy_obs->cols());
+                g.obs.col(P + k) = policy_obs->col(j);
+                g.act.col(P + k) = policy_act->col(j);
+            }
+            for (Index k = 0; k < n_other; ++k) {
+                // uniform over the other tasks
+                Index u = rng.index(static_cast<Index>(tasks.size()) - 1);
+                if (u >= static_cast<Index>(ti)) ++u;
+                const Index other = tasks[static_cast<std::size_t>(u)];
+                const auto neg = demos.task(other).sample_pairs(1, rng);
+                g.obs.col(P + n_policy + k) = neg.obs.col(0);
+                g.act.col(P + n_policy + k) = neg.act.col(0);
+            }
+            groups.push_back(std::move(g));
+        }
+        return update(std::span<const Matrix<Scalar>>(seqs), groups);
+    }
+
+    void save(ArchiveWriter& w, std::string_view prefix) const {
+        const std::string p(prefix);
+        encoder_.save(w, p + ".encoder");
+        head_.save(w, p + ".head");
+        enc_adam_.save(w, p + ".encoder_adam");
+        head_adam_.save(w, p + ".head_adam");
+        scaler_.save(w, p + ".scaler");
+    }
+    void load(ArchiveReader& r, std::string_view prefix) {
+        const std::string p(prefix);
+        encoder_.load(r, p + ".encoder");
+        head_.load(r, p + ".head");
+        enc_adam_.load(r, p + ".encoder_adam");
+        head_adam_.load(r, p + ".head_adam");
+        scaler_.load(r, p + ".scaler");
+        cache_.clear();
+    }
+
+private:
+    static Index checked_dim(Index obs_dim, Index act_dim) {
+        if (obs_dim <= 0 || act_dim <= 0) throw InvalidArgument("MultiTaskDiscriminator: dims must be positive");
+        return obs_dim + act_dim;
+    }
+
+    Matrix<Scalar> stack(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
+                         const char* what) const {
+        check_shape(obs, obs_dim_, -1, std::string(what) + " observations");
+        check_shape(act, act_dim_, obs.cols(), std::string(what) + " actions");
+        Matrix<Scalar> x(obs_dim_ + act_dim_, obs.cols());
+        x.topRows(obs_dim_) = obs;
+        x.bottomRows(act_dim_) = act;
+        return x;
+    }
+
+    void clip_all(Scalar max_norm) {
+        const auto ge = encoder_.gradients();
+        const auto gh = head_.gradients();
+        double sq = 0.0;
+        for (Scalar v : ge) sq += double(v) * double(v);
+        for (Scalar v : gh) sq += double(v) * double(v);
+        const double norm = std::sqrt(sq);
+        if (!std::isfinite(norm)) throw NumericError("MultiTaskDiscriminator: non-finite gradient norm");
+        if (norm > double(max_norm)) {
+            const auto f = static_cast<Scalar>(double(max_norm) / (norm + 1e-6));
+            for (Scalar& v : ge) v *= f;
+            for (Scalar& v : gh) v *= f;
+        }
+    }
+
+    MultiTaskDiscriminatorOptions opt_;
+    Index obs_dim_, act_dim_;
+    nn::Lstm<Scalar> encoder_;
+    nn::Mlp<Scalar> head_;
+    nn::Adam<Scalar> enc_adam_, head_adam_;
+    rl::ObservationNormalizer<Scalar> scaler_;
+    std::map<std::pair<Index, Index>, Matrix<Scalar>> cache_;
+    Matrix<Scalar> head_in_, grad_;
+};
+
+/// How the target-task reward D(s, a) is conditioned on the target demos.
+enum class DemoConditioning {
+    SampleOne,  ///< one target demo drawn uniformly per labelled batch (ALGORITHM.md default)
+    MeanOfAll,  ///< the mean of D over all target demos
+};
+
+/// The multi-task discriminator as a RewardModel for the target task:
+/// D(s, a) := D(tau_T, s, a) with tau_T a target demo. Holds references:
+/// the discriminator and the target demos must outlive it.
+template <class Scalar = float>
+class TargetDiscriminatorReward {
+public:
+    TargetDiscriminatorReward(MultiTaskDiscriminator<Scalar>& disc, const MultiTaskDataset<Scalar>& demos,
+                              Index target_task, DemoConditioning conditioning = DemoConditioning::SampleOne)
+        : disc_(&disc), demos_(&demos), target_(target_task), conditioning_(conditioning) {
+        if (demos.task(target_task).size() == 0)
+            throw StateError("TargetDiscriminatorReward: the target task has no demonstrations");
+    }
+
+    /// D(s, a) in (0, 1) for a batch of pairs.
+    Vector<Scalar> probability(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
+                               Rng& rng) {
+        const auto& td = demos_->task(target_);
+        if (conditioning_ == DemoConditioning::SampleOne)
+            return disc_->probability(disc_->sequence(*demos_, target_, td.sample_demo_index(rng)), obs, act);
+        Vector<Scalar> sum = Vector<Scalar>::Zero(obs.cols());
+        for (Index i = 0; i < td.size(); ++i) sum += disc_->probability(disc_->sequence(*demos_, target_, i), obs, act);
+        return sum / static_cast<Scalar>(td.size());
+    }
+
+    Vector<Scalar> label(const TransitionBatch<Scalar>& batch, Rng& rng) { return probability(batch.obs, batch.act, rng); }
+
+private:
+    MultiTaskDiscriminator<Scalar>* disc_;
+    const MultiTaskDataset<Scalar>* demos_;
+    Index target_;
+    DemoConditioning conditioning_;
+};
+
+}  // namespace mpirl

@@ -1,0 +1,272 @@
+// Reward models: GAIL reward forms, the single-task discriminator, the
+// multi-task discriminator separating same-task from other-task pairs, the
+// proximity model ordering corridor states by distance, the combined reward.
+#include <catch2/catch.hpp>
+
+#include <mpirl/reward/discriminator.hpp>
+#include <mpirl/reward/mpirl_reward.hpp>
+#include <mpirl/reward/multitask_discriminator.hpp>
+#include <mpirl/reward/proximity_model.hpp>
+
+#include <filesystem>
+
+using namespace mpirl;
+
+namespace {
+
+// A synthetic task family on a 2-D plane: task k moves from a random start
+// in direction (cos th_k, sin th_k) with action = that direction.
+Trajectory<float> synthetic_demo(Index task, Index T, Rng& rng, Index num_tasks) {
+    const double th = 2.0 * 3.14159265358979 * static_cast<double>(task) / static_cast<double>(num_tasks);
+    MatrixF obs(2, T + 1), act(2, T);
+    obs(0, 0) = static_cast<float>(rng.uniform(-1, 1));
+    obs(1, 0) = static_cast<float>(rng.uniform(-1, 1));
+    for (Index t = 0; t < T; ++t) {
+        act(0, t) = static_cast<float>(std::cos(th) + 0.05 * rng.normal());
+        act(1, t) = static_cast<float>(std::sin(th) + 0.05 * rng.normal());
+        obs.col(t + 1) = obs.col(t) + 0.05f * act.col(t);
+    }
+    return Trajectory<float>(obs, act, VectorF::Zero(T), std::vector<bool>(T, false), std::vector<bool>(T, false), true,
+                             task, 0);
+}
+
+MultiTaskDataset<float> synthetic_dataset(Index num_tasks, Index demos, Index T, Rng& rng) {
+    MultiTaskDataset<float> d;
+    for (Index k = 0; k < num_tasks; ++k)
+        for (Index i = 0; i < demos; ++i) d.add(synthetic_demo(k, T, rng, num_tasks));
+    return d;
+}
+
+}  // namespace
+
+TEST_CASE("GAIL reward forms match their closed forms", "[reward][gail]") {
+    VectorD z(3);
+    z << -2.0, 0.0, 3.0;
+    const VectorD a = gail_reward<double>(z, GailRewardForm::NegLogOneMinusD);
+    const VectorD b = gail_reward<double>(z, GailRewardForm::LogD);
+    const VectorD c = gail_reward<double>(z, GailRewardForm::Logit);
+    for (Index i = 0; i < 3; ++i) {
+        const double d = 1.0 / (1.0 + std::exp(-z(i)));
+        REQUIRE(a(i) == Approx(-std::log(1.0 - d)));
+        REQUIRE(b(i) == Approx(std::log(d)));
+        REQUIRE(c(i) == Approx(std::log(d) - std::log(1.0 - d)));
+    }
+    // stable far in the tails
+    VectorD big(2);
+    big << -80.0, 80.0;
+    REQUIRE(gail_reward<double>(big, GailRewardForm::NegLogOneMinusD).allFinite());
+    REQUIRE(gail_reward<double>(big, GailRewardForm::LogD)(0) == Approx(-80.0));
+}
+
+TEST_CASE("Discriminator separates expert from other pairs", "[reward][discriminator]") {
+    Rng rng(11);
+    DiscriminatorOptions o;
+    o.hidden = {64, 64};
+    Discriminator<float> d(2, 1, o, rng);
+    auto draw = [&](double cx, Index n, MatrixF& obs, MatrixF& act) {
+        obs.resize(2, n);
+        act.resize(1, n);
+        for (Index j = 0; j < n; ++j) {
+            obs(0, j) = static_cast<float>(cx + 0.3 * rng.normal());
+            obs(1, j) = static_cast<float>(rng.normal());
+            act(0, j) = static_cast<float>(cx > 0 ? 0.5 : -0.5);
+        }
+    };
+    MatrixF eo, ea, oo, oa;
+    draw(1.0, 512, eo, ea);
+    draw(-1.0, 512, oo, oa);
+    d.fit_input_scaler(eo, ea);
+    DiscriminatorStats st;
+    for (int i = 0; i < 150; ++i) {
+        draw(1.0, 64, eo, ea);
+        draw(-1.0, 64, oo, oa);
+        st = d.update(eo, ea, oo, oa);
+    }
+    REQUIRE(st.expert_accuracy > 0.95);
+    REQUIRE(st.other_accuracy > 0.95);
+    draw(1.0, 100, eo, ea);
+    draw(-1.0, 100, oo, oa);
+    REQUIRE(d.probability(eo, ea).mean() > 0.9f);
+    REQUIRE(d.probability(oo, oa).mean() < 0.1f);
+    REQUIRE_THROWS_AS(d.update(eo, ea, MatrixF(2, 0), MatrixF(1, 0)), InvalidArgument);
+    REQUIRE_THROWS_AS(d.logits(MatrixF::Zero(3, 4), MatrixF::Zero(1, 4)), ShapeError);
+}
+
+TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", "[reward][multitask]") {
+    Rng rng(5);
+    const Index K = 3;
+    const auto data = synthetic_dataset(K, 6, 40, rng);
+    MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 16;
+    o.head_hidden = {64, 64};
+    o.demo_stride = 4;
+    o.positives_per_task = 32;
+    MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    const auto all = data.task(0).all_pairs();
+    d.fit_input_scaler(all.obs, all.act);
+    MultiTaskDiscriminatorStats st;
+    for (int i = 0; i < 250; ++i) st = d.update_from(data, nullptr, nullptr, rng);
+    CHECK(st.expert_accuracy > 0.9);
+    CHECK(st.other_accuracy > 0.9);
+    // held-out demos: D(tau_i, pairs of task i) high, D(tau_i, pairs of task j) low
+    Rng fresh(77);
+    double same = 0, other = 0;
+    for (Index i = 0; i < K; ++i) {
+        const auto tau = synthetic_demo(i, 40, fresh, K);
+        const MatrixF seq = d.make_sequence(tau.observations(), tau.actions());
+        for (Index j = 0; j < K; ++j) {
+            const auto pairs = synthetic_demo(j, 40, fresh, K);
+            const float p = d.probability(seq, pairs.observations().leftCols(40), pairs.actions()).mean();
+            (i == j ? same : other) += p;
+        }
+    }
+    same /= K;
+    other /= K * (K - 1);
+    REQUIRE(same > 0.8);
+    REQUIRE(other < 0.2);
+
+    // policy pairs are negatives for every task
+    MatrixF pol_obs = MatrixF::Random(2, 200), pol_act = MatrixF::Random(2, 200) * 3.0f;
+    for (int i = 0; i < 50; ++i) st = d.update_from(data, &pol_obs, &pol_act, rng);
+    REQUIRE(st.other_accuracy > 0.8);
+
+    // the reward model conditions on the target demos
+    TargetDiscriminatorReward<float> reward(d, data, 1);
+    TransitionBatch<float> b;
+    const auto target_pairs = data.task(1).sample_pairs(50, rng);
+    b.obs = target_pairs.obs;
+    b.act = target_pairs.act;
+    b.next_obs = target_pairs.obs;
+    const VectorF r = reward.label(b, rng);
+    REQUIRE(r.size() == 50);
+    REQUIRE(r.mean() > 0.7f);
+    TargetDiscriminatorReward<float> mean_reward(d, data, 1, DemoConditioning::MeanOfAll);
+    REQUIRE(mean_reward.label(b, rng).mean() > 0.7f);
+}
+
+TEST_CASE("Multi-task discriminator: strided sequences, errors, checkpoints", "[reward][multitask]") {
+    Rng rng(2);
+    MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 8;
+    o.head_hidden = {16};
+    o.demo_stride = 10;
+    o.demo_max_length = 20;
+    MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    REQUIRE(d.make_sequence(MatrixF::Zero(2, 101), MatrixF::Zero(2, 100)).cols() == 10);
+    REQUIRE(d.make_sequence(MatrixF::Zero(2, 1001), MatrixF::Zero(2, 1000)).cols() == 20);  // stride grows to 50
+    REQUIRE_THROWS_AS(d.make_sequence(MatrixF::Zero(2, 1), MatrixF::Zero(2, 0)), InvalidArgument);
+    MultiTaskDataset<float> one;
+    one.add(synthetic_demo(0, 10, rng, 2));
+    REQUIRE_THROWS_WITH(d.update_from(one, nullptr, nullptr, rng), Catch::Contains("no negatives"));
+    MultiTaskDataset<float> empty;
+    REQUIRE_THROWS_AS(d.update_from(empty, nullptr, nullptr, rng), StateError);
+    MultiTaskDiscriminatorOptions bad = o;
+    bad.policy_negative_fraction = 1.5;
+    REQUIRE_THROWS_AS(MultiTaskDiscriminator<float>(2, 2, bad, rng), InvalidArgument);
+
+    const auto data = synthetic_dataset(2, 2, 20, rng);
+    d.update_from(data, nullptr, nullptr, rng);
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_test_mtd.bin";
+    ArchiveWriter w;
+    d.save(w, "d");
+    w.save(path, "MPIRLTST", 1);
+    Rng other(99);
+    MultiTaskDiscriminator<float> e(2, 2, o, other);
+    ArchiveReader r(path, "MPIRLTST", 1, 1);
+    e.load(r, "d");
+    const auto tau = data.task(0).demo(0);
+    const MatrixF s1 = d.make_sequence(tau.observations(), tau.actions());
+    const MatrixF s2 = e.make_sequence(tau.observations(), tau.actions());
+    REQUIRE(s1 == s2);
+    REQUIRE(d.probability(s1, tau.observations().leftCols(20), tau.actions()) ==
+            e.probability(s2, tau.observations().leftCols(20), tau.actions()));
+    // continuing training from the checkpoint matches the original bit for bit
+    Rng ra(3), rb(3);
+    d.update_from(data, nullptr, nullptr, ra);
+    e.update_from(data, nullptr, nullptr, rb);
+    REQUIRE(d.probability(s1, tau.observations().leftCols(20), tau.actions()) ==
+            e.probability(s2, tau.observations().leftCols(20), tau.actions()));
+}
+
+TEST_CASE("Proximity pretraining with relabelling orders corridor states by distance", "[reward][proximity]") {
+    // 1-D corridor [0, 1]; expert (target) states at the far end, multi-task
+    // demos walk from random starts to the end in 50 steps or fewer.
+    Rng rng(8);
+    const Index T = 50;
+    ProximityOptions po;
+    po.gamma = 1.0 / T;
+    po.relabel_batch = 64;
+    po.target_fraction = 0.2;
+    ProximityDataset<float> data(1, 1, po);
+    for (int i = 0; i < 2; ++i) {
+        MatrixF s(1, 10);
+        for (Index t = 0; t < 10; ++t) s(0, t) = static_cast<float>(0.9 + 0.01 * t + 0.002 * rng.uniform());
+        data.add_target(s, MatrixF::Zero(1, 10));
+    }
+    for (int i = 0; i < 40; ++i) {
+        const double start = rng.uniform(0.0, 0.8);
+        MatrixF s(1, T);
+        for (Index t = 0; t < T; ++t) s(0, t) = static_cast<float>(start + (1.0 - start) * double(t) / double(T - 1));
+        data.add_multitask(s, MatrixF::Zero(1, T));
+    }
+    ProximityModelOptions mo;
+    mo.hidden = {32, 32};
+    mo.batch_size = 128;
+    ProximityModel<float> p(1, mo, rng);
+    MatrixF all(1, 101);
+    for (Index i = 0; i <= 100; ++i) all(0, i) = static_cast<float>(i) / 100.0f;
+    p.fit_input_scaler(all);
+    for (int epoch = 0; epoch < 30; ++epoch) {
+        p.train(data, 50, rng);
+        data.relabel([&](const MatrixF& s) { return p.predict(s); }, rng);
+    }
+    const VectorF v = p.predict(all);
+    REQUIRE((v.array() <= 0.0f).all());
+    REQUIRE((v.array() >= -1.0f).all());
+    // monotone on a coarse grid, near 0 at the goal, clearly lower far away
+    // (multi-task states in the goal region are not flagged expert during
+    // pretraining, so P there sits a little below 0)
+    for (Index i = 0; i + 10 <= 90; i += 10) REQUIRE(v(i) < v(i + 10));
+    REQUIRE(v(95) > -0.25f);
+    REQUIRE(v(0) < v(50));
+    REQUIRE(v(50) < v(90));
+    REQUIRE(v(0) < -0.4f);
+}
+
+TEST_CASE("MPIRL reward combines D and P, with shaping and ablations", "[reward][mpirl]") {
+    Rng rng(4);
+    const auto data = synthetic_dataset(2, 2, 20, rng);
+    MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 8;
+    o.head_hidden = {16};
+    MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    ProximityModelOptions mo;
+    mo.hidden = {16};
+    ProximityModel<float> p(2, mo, rng);
+    TargetDiscriminatorReward<float> dr(d, data, 0);
+    TransitionBatch<float> b;
+    b.obs = MatrixF::Random(2, 8);
+    b.act = MatrixF::Random(2, 8);
+    b.next_obs = MatrixF::Random(2, 8);
+    MpirlRewardOptions ro;
+    ro.lambda_prox = 0.5;
+    MpirlReward<float> r(dr, p, ro);
+    Rng a(1), c(1);
+    const VectorF full = r.label(b, a);
+    const auto t = r.terms(b, c);
+    REQUIRE(full.isApprox(t.discriminator + 0.5f * t.proximity));
+    REQUIRE(t.proximity.isApprox(p.predict(b.obs)));
+    ro.shaping = ProximityShaping::PotentialDifference;
+    MpirlReward<float> shaped(dr, p, ro);
+    Rng e(1);
+    REQUIRE(shaped.terms(b, e).proximity.isApprox(p.predict(b.next_obs) - p.predict(b.obs)));
+    ro.use_discriminator = false;
+    ro.shaping = ProximityShaping::Additive;
+    MpirlReward<float> prox_only(dr, p, ro);
+    REQUIRE(prox_only.label(b, e).isApprox(0.5f * p.predict(b.obs)));
+    ro.use_proximity = false;
+    REQUIRE_THROWS_AS(MpirlReward<float>(dr, p, ro), InvalidArgument);
+    ro.use_discriminator = true;
+    ro.lambda_prox = -1;
+    REQUIRE_THROWS_AS(MpirlReward<float>(dr, p, ro), InvalidArgument);
+}
