@@ -16,7 +16,8 @@
 #include <vector>
 
 using namespace mpirl;
-namespace tt = mpirl::detail::tabletop;
+using namespace mpirl::envs;
+namespace tt = mpirl::envs::detail::tabletop;
 
 static_assert(Environment<TabletopEnv>);
 static_assert(MultiTaskEnvironment<TabletopEnv>);
@@ -394,7 +395,7 @@ TEST_CASE("Tabletop: factor values stay within each split's ranges and the split
                 REQUIRE(std::abs(d.y) <= 0.4 - d.size);
                 // clear of every other body at reset
                 for (const b2Body* b = sc.world->GetBodyList(); b != nullptr; b = b->GetNext())
-                    if (b != sc.distractors[j]) REQUIRE_FALSE(detail::World::colliding_overlap(sc.distractors[j], b));
+                    if (b != sc.distractors[j]) REQUIRE_FALSE(tt::World::colliding_overlap(sc.distractors[j], b));
             }
             // the effector starts within its bounds, the table moved everything
             REQUIRE(tt::M(sc.table_center.x) == Approx(v.table_dx));

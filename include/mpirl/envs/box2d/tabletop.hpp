@@ -34,7 +34,7 @@
 #include "mpirl/envs/box2d/tabletop_scene.hpp"
 #include "mpirl/envs/box2d/world.hpp"
 
-namespace mpirl {
+namespace mpirl::envs {
 
 /// Options of the tabletop suite. Lengths in metres, times in seconds.
 struct TabletopOptions {
@@ -129,6 +129,16 @@ public:
         std::vector<std::string> names;
         for (Index k = 0; k < num_tasks(); ++k) names.push_back(task_name(k));
         return names;
+    }
+    /// The paper's FactorWorld target tasks (MPIRL appendix B.3), all in this suite.
+    static std::vector<std::string> paper_target_tasks() {
+        return {"plate-slide-back", "door-lock", "door-unlock", "door-open", "drawer-open", "lever-pull",
+                "button-press-wall"};
+    }
+    /// Ten tasks of the paper's multi-task pool that this suite has.
+    static std::vector<std::string> paper_pool_tasks() {
+        return {"reach", "push", "pick-place", "dial-turn", "drawer-close", "button-press", "window-open",
+                "sweep-into", "faucet-open", "plate-slide"};
     }
     /// Every task of the suite, in suite order.
     static std::vector<std::string> all_task_names() {
@@ -260,7 +270,7 @@ private:
         float best_gap = detail::tabletop::U(opt_.grasp_range);
         for (b2Body* b : sc.graspable) {  // the nearest graspable body in range
             if (b == nullptr || !b->IsEnabled()) continue;
-            const float gap = detail::World::distance(sc.effector, b);
+            const float gap = detail::tabletop::World::distance(sc.effector, b);
             if (gap <= best_gap) {
                 best = b;
                 best_gap = gap;
@@ -374,4 +384,4 @@ private:
 
 static_assert(MultiTaskEnvironment<TabletopEnv>);
 
-}  // namespace mpirl
+}  // namespace mpirl::envs

@@ -8,21 +8,43 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/rng.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/envs/box2d/tabletop.hpp"
 #include "mpirl/envs/box2d/tabletop_scene.hpp"
 #include "mpirl/envs/box2d/world.hpp"
 
-namespace mpirl {
+namespace mpirl::envs {
+
+/// Options of the tabletop experts.
+struct TabletopExpertOptions {
+    /// Std of the Gaussian noise act(env, rng) adds to dx and dy (before
+    /// clipping to [-1, 1]); the grip command is never noised. 0: clean.
+    double action_noise = 0.0;
+};
 
 /// The scripted expert of the environment's current task. Stateful within an
 /// episode (its phase); it starts over by itself when the environment is at
-/// step 0, so one expert serves consecutive episodes and task switches.
-/// Deterministic: the action depends only on the environment's state.
+/// step 0, so one expert serves consecutive episodes and task switches
+/// (reset() forces a restart). Usage:
+///   `env.reset(rng); while (!env.episode_over()) env.step(expert.act(env, rng));`
+/// Without noise the action depends only on the environment's state.
 class TabletopExpert {
 public:
-    /// The action for the environment's current state (3 entries in [-1, 1]).
+    using Env = TabletopEnv;
+
+    explicit TabletopExpert(TabletopExpertOptions options = {}) : opt_(options) {
+        if (!(std::isfinite(opt_.action_noise) && opt_.action_noise >= 0.0))
+            throw InvalidArgument("TabletopExpertOptions: action_noise must be finite and >= 0, got " +
+                                  std::to_string(opt_.action_noise));
+    }
+
+    const TabletopExpertOptions& options() const { return opt_; }
+
+    /// The clean action for the environment's current state (3 entries in [-1, 1]).
     Vector<double> act(const TabletopEnv& env) {
         if (env.elapsed_steps() < 0) throw StateError("TabletopExpert::act: the environment has not been reset");
         if (env.elapsed_steps() == 0 || env.elapsed_steps() < last_step_) reset();
@@ -34,6 +56,17 @@ public:
         return to_action(c, env.options().max_step);
     }
 
+    /// The action with options().action_noise added (draws from rng only when
+    /// the noise is on).
+    Vector<double> act(const TabletopEnv& env, Rng& rng) {
+        Vector<double> a = act(env);
+        if (opt_.action_noise > 0.0)
+            for (Index i = 0; i < 2; ++i) a(i) = std::clamp(a(i) + rng.normal(0.0, opt_.action_noise), -1.0, 1.0);
+        return a;
+    }
+
+    /// Starts an episode (act() also does this by itself at step 0).
+    void reset(const TabletopEnv&, Rng&) { reset(); }
     void reset() {
         phase_ = 0;
         timer_ = 0;
@@ -103,7 +136,7 @@ private:
         // stop just short of the surface (pushing would send a light object
         // away), then close within the grasp range
         const b2Vec2 near = contact_point + (r + U(0.002)) * n;
-        const float gap = detail::World::distance(ctx_.sc->effector, body);
+        const float gap = detail::tabletop::World::distance(ctx_.sc->effector, body);
         if (p == 1) {
             if (gap < U(0.005)) next(first + 2);
             else if (timer_ > 30) next(first);
@@ -357,6 +390,7 @@ private:
         return {ctx_.e, false};
     }
 
+    TabletopExpertOptions opt_{};
     Ctx ctx_{};
     int phase_ = 0;
     int timer_ = 0;
@@ -365,4 +399,4 @@ private:
     Index last_step_ = -1;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::envs

@@ -21,7 +21,7 @@
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/rng.hpp"
 
-namespace mpirl {
+namespace mpirl::envs {
 
 /// Which value sets the environment draws factor values from.
 enum class Split { Train, Eval };
@@ -337,4 +337,4 @@ private:
 };
 
 }  // namespace detail::tabletop
-}  // namespace mpirl
+}  // namespace mpirl::envs

@@ -15,7 +15,7 @@
 #include "mpirl/envs/box2d/tabletop.hpp"
 #include "mpirl/envs/box2d/tabletop_scene.hpp"
 
-namespace mpirl {
+namespace mpirl::envs {
 
 /// How a tabletop render looks. Sizes in pixels.
 struct TabletopRenderOptions {
@@ -139,4 +139,4 @@ inline void write_tabletop_png(const std::filesystem::path& path, const Tabletop
     write_png(path, render_tabletop(env, opt));
 }
 
-}  // namespace mpirl
+}  // namespace mpirl::envs

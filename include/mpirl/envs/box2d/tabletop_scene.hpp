@@ -26,7 +26,11 @@
 #include "mpirl/envs/box2d/tabletop_factors.hpp"
 #include "mpirl/envs/box2d/world.hpp"
 
-namespace mpirl::detail::tabletop {
+namespace mpirl::envs::detail::tabletop {
+
+using World = mpirl::detail::World;
+using FixtureParams = mpirl::detail::FixtureParams;
+using BodyParams = mpirl::detail::BodyParams;
 
 inline constexpr double kScale = 10.0;          // Box2D units per metre
 inline constexpr double kGravity = 9.81;        // m/s^2, for table friction (mu m g)
@@ -788,4 +792,4 @@ inline Scene build_scene(TaskId task, const FactorValues& fv, const DistractorFa
     return sc;
 }
 
-}  // namespace mpirl::detail::tabletop
+}  // namespace mpirl::envs::detail::tabletop
