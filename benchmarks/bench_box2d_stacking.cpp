@@ -129,16 +129,21 @@ int render_figure(const std::string& path) {
 
 enum class Actor { Expert, NoisyExpert, Random, Still };
 
-// Fraction of `episodes` seeded episodes of `task` with a success at any
-// step (episodes run to the horizon), and the mean first-success step.
-std::pair<double, double> success_rate(mpirl::Index task, Actor actor, int episodes) {
+struct Rates {
+    double success = 0;     ///< fraction of episodes with a success at any step
+    double at_horizon = 0;  ///< fraction still successful at the last step
+    double first_step = 0;  ///< mean first-success step of the successful episodes
+};
+
+// Success over `episodes` seeded episodes of `task`, run to the horizon.
+Rates success_rate(mpirl::Index task, Actor actor, int episodes) {
     Box2DStackingOptions o;
     o.random_gripper_start = actor == Actor::NoisyExpert;
     Box2DBlockStacking env(o, task);
     mpirl::envs::Box2DStackingExpertOptions eo;
     eo.noise_std = actor == Actor::NoisyExpert ? 0.1 : 0.0;
     Box2DStackingExpert expert(eo);
-    int wins = 0;
+    int wins = 0, held = 0;
     double first_sum = 0.0;
     for (int ep = 0; ep < episodes; ++ep) {
         Rng rng(1000003ULL * static_cast<std::uint64_t>(task) + static_cast<std::uint64_t>(ep));
@@ -146,19 +151,23 @@ std::pair<double, double> success_rate(mpirl::Index task, Actor actor, int episo
         expert.reset(env, rng);
         VectorD a = VectorD::Zero(3);
         mpirl::Index first = -1;
+        bool last = false;
         for (mpirl::Index t = 0; t < env.horizon(); ++t) {
             if (actor == Actor::Random) rng.fill_uniform(a, -1.0, 1.0);
             else if (actor != Actor::Still) a = expert.act(obs, rng);
             const auto r = env.step(a);
             obs = r.obs;
             if (r.success && first < 0) first = t + 1;
+            last = r.success;
         }
         if (first >= 0) {
             ++wins;
             first_sum += static_cast<double>(first);
         }
+        held += last;
     }
-    return {static_cast<double>(wins) / episodes, wins > 0 ? first_sum / wins : 0.0};
+    return {static_cast<double>(wins) / episodes, static_cast<double>(held) / episodes,
+            wins > 0 ? first_sum / wins : 0.0};
 }
 
 int print_success_rates(int episodes) {
@@ -166,22 +175,25 @@ int print_success_rates(int episodes) {
         std::fprintf(stderr, "--success_rates: need a positive number of episodes\n");
         return 1;
     }
-    std::printf("%-18s %8s %12s %8s %8s %8s\n", "task", "expert", "first step", "noisy", "random", "still");
-    double sums[4] = {0, 0, 0, 0};
+    std::printf("%-18s %8s %8s %8s %8s %8s %8s\n", "task", "expert", "at end", "1st step", "noisy", "random",
+                "still");
+    double sums[5] = {0, 0, 0, 0, 0};
     for (mpirl::Index t = 0; t < 20; ++t) {
-        const auto e = success_rate(t, Actor::Expert, episodes);
-        const double n = success_rate(t, Actor::NoisyExpert, episodes).first;
-        const double r = success_rate(t, Actor::Random, episodes).first;
-        const double s = success_rate(t, Actor::Still, episodes).first;
-        std::printf("%-18s %8.3f %12.1f %8.3f %8.3f %8.3f\n", BlockStacking::task_name(t).c_str(), e.first, e.second,
-                    n, r, s);
-        sums[0] += e.first;
-        sums[1] += n;
-        sums[2] += r;
-        sums[3] += s;
+        const Rates e = success_rate(t, Actor::Expert, episodes);
+        const double n = success_rate(t, Actor::NoisyExpert, episodes).success;
+        const double r = success_rate(t, Actor::Random, episodes).success;
+        const double s = success_rate(t, Actor::Still, episodes).success;
+        std::printf("%-18s %8.3f %8.3f %8.1f %8.3f %8.3f %8.3f\n", BlockStacking::task_name(t).c_str(), e.success,
+                    e.at_horizon, e.first_step, n, r, s);
+        std::fflush(stdout);
+        sums[0] += e.success;
+        sums[1] += e.at_horizon;
+        sums[2] += n;
+        sums[3] += r;
+        sums[4] += s;
     }
-    std::printf("%-18s %8.3f %12s %8.3f %8.3f %8.3f\n", "mean", sums[0] / 20, "", sums[1] / 20, sums[2] / 20,
-                sums[3] / 20);
+    std::printf("%-18s %8.3f %8.3f %8s %8.3f %8.3f %8.3f\n", "mean", sums[0] / 20, sums[1] / 20, "", sums[2] / 20,
+                sums[3] / 20, sums[4] / 20);
     return 0;
 }
 
