@@ -423,6 +423,58 @@ TEST_CASE("HDF5: malformed episodes name the file, episode and field", "[data][h
     }
 }
 
+TEST_CASE("HDF5: no corrupted block crashes the reader or loads changed data", "[data][hdf5]") {
+    const fs::path p = temp_file("sweep.hdf5");
+    const auto eps = sample_episodes();
+    save_demos(p, eps, sample_meta());
+    const auto bytes = read_bytes(p);
+    const fs::path bad = temp_file("sweep_bad.hdf5");
+    int rejected = 0, unchanged = 0;
+    for (std::size_t off = 0; off < bytes.size(); off += 32) {
+        auto c = bytes;
+        for (std::size_t i = off; i < std::min(off + 32, c.size()); ++i) c[i] ^= 0x5a;
+        write_bytes(bad, c);
+        try {
+            const auto f = load_demos<float>(bad);
+            INFO("block at byte " << off << " loaded");
+            REQUIRE(f.episodes.size() == eps.size());
+            for (std::size_t e = 0; e < eps.size(); ++e) REQUIRE(f.episodes[e] == eps[e]);
+            REQUIRE(f.metadata.task_names == sample_meta().task_names);
+            ++unchanged;
+        } catch (const FormatError&) {
+            ++rejected;
+        }
+    }
+    // Most blocks are metadata or arrays, all checksummed; the rest is padding.
+    REQUIRE(rejected > 4 * unchanged);
+    // After a metadata checksum failure HDF5 1.10 cannot shut down cleanly and
+    // would print "infinite loop closing library" at exit (see docs/data.md).
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+}
+
+TEST_CASE("HDF5: the same demos give the same bytes (no timestamps)", "[data][hdf5]") {
+    const fs::path p = write_sample("times.hdf5");
+    edit_file(p, [](hid_t f) {
+        for (const char* obj : {"/", "episode_0", "episode_0/observations"}) {
+            const hid_t o = H5Oopen(f, obj, H5P_DEFAULT);
+            REQUIRE(o >= 0);
+#if H5_VERSION_GE(1, 12, 0)
+            H5O_info2_t info;
+            REQUIRE(H5Oget_info3(o, &info, H5O_INFO_TIME) >= 0);
+#else
+            H5O_info_t info;
+            REQUIRE(H5Oget_info2(o, &info, H5O_INFO_TIME) >= 0);
+#endif
+            INFO(obj);
+            REQUIRE(info.mtime == 0);
+            REQUIRE(info.ctime == 0);
+            H5Oclose(o);
+        }
+    });
+    const fs::path q = write_sample("times2.hdf5");
+    REQUIRE(read_bytes(q) == read_bytes(write_sample("times.hdf5")));
+}
+
 TEST_CASE("HDF5: integer flags and a signed seed, as other writers store them, load", "[data][hdf5]") {
     const fs::path p = write_sample("compat.hdf5");
     std::vector<std::int64_t> flags{0, 0, 0, 0, 0, 1};

@@ -248,7 +248,8 @@ public:
         // corrupted array fails to read instead of loading wrong numbers
         // (h5py and every HDF5 reader apply the filter transparently).
         Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
-        if (!dcpl || H5Pset_chunk(dcpl.get(), rank, dims) < 0 || H5Pset_fletcher32(dcpl.get()) < 0)
+        if (!dcpl || H5Pset_chunk(dcpl.get(), rank, dims) < 0 || H5Pset_fletcher32(dcpl.get()) < 0 ||
+            H5Pset_obj_track_times(dcpl.get(), false) < 0)
             fail("creation properties of '" + where + name + "'");
         Id d(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), H5Dclose);
         if (!d || H5Dwrite(d.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
@@ -263,7 +264,9 @@ template <class S>
 void write_episode(const Writer& w, hid_t file, std::size_t index, const Trajectory<S>& tr) {
     const std::string gname = "episode_" + std::to_string(index);
     const std::string where = gname + "/";
-    Id g(H5Gcreate2(file, gname.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    Id gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
+    if (!gcpl || H5Pset_obj_track_times(gcpl.get(), false) < 0) w.fail("creation properties of '" + gname + "'");
+    Id g(H5Gcreate2(file, gname.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose);
     if (!g) w.fail("group '" + gname + "'");
     const auto T = static_cast<hsize_t>(tr.length());
     w.attr_i64(g.get(), "id", static_cast<std::int64_t>(index), where);
@@ -584,7 +587,11 @@ DemoFileMetadata save_demos(const std::filesystem::path& path, const std::vector
         if (!fapl || H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) < 0 ||
             H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110) < 0)
             w.fail("file access properties");
-        Id f(H5Fcreate(tmp.string().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()), H5Fclose);
+        // No modification times in object headers: the same demos give the
+        // same bytes, so files can be compared and hashed.
+        Id fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+        if (!fcpl || H5Pset_obj_track_times(fcpl.get(), false) < 0) w.fail("file creation properties");
+        Id f(H5Fcreate(tmp.string().c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
         if (!f) w.fail("the file (cannot create it)");
         w.attr_string(f.get(), "dataset_id", meta.dataset_id);
         w.attr_i64(f.get(), "total_episodes", meta.total_episodes);
