@@ -5,6 +5,9 @@
 #pragma once
 
 #include "mpirl/core/core.hpp"
+#include "mpirl/data/collect.hpp"
+#include "mpirl/data/dataset.hpp"
+#include "mpirl/data/trajectory.hpp"
 #include "mpirl/nn/nn.hpp"
 #include "mpirl/eval/csv.hpp"
 #include "mpirl/eval/evaluate.hpp"
