@@ -103,7 +103,7 @@ TEST_CASE("Maze2DExpert: >= 99% success on 100 seeded episodes of every LARGE_MA
 TEST_CASE("Maze2DExpert: also on the medium and U mazes, and with action noise", "[envs][maze2d]") {
     for (const char* name : {"medium", "umaze"}) {
         Maze2DOptions o = Maze2DOptions::preset(name);
-        o.horizon = 800;  // D4RL's medium-maze episode length
+        o.horizon = 800;  // the expert needs under 200 steps on average here
         for (Index task = 0; task < 4; ++task) {
             const Rates r = expert_rates(o, task, 100, 7 + static_cast<std::uint64_t>(task));
             INFO(name << " task " << task << ": " << r.success);
