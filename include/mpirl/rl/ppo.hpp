@@ -1,0 +1,735 @@
+// mpirl/rl/ppo.hpp
+// Proximal Policy Optimization with a clipped surrogate (Schulman et al. 2017),
+// following "The 37 Implementation Details of PPO" (Huang et al. 2022) and SB3.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <cmath>
+#include <concepts>
+#include <cstdint>
+#include <filesystem>
+#include <numeric>
+#include <span>
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "mpirl/core/environment.hpp"
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/network.hpp"
+#include "mpirl/core/reward_model.hpp"
+#include "mpirl/core/rl_algorithm.hpp"
+#include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
+#include "mpirl/core/types.hpp"
+#include "mpirl/nn/activation.hpp"
+#include "mpirl/nn/adam.hpp"
+#include "mpirl/nn/clip.hpp"
+#include "mpirl/nn/gaussian.hpp"
+#include "mpirl/nn/mlp.hpp"
+#include "mpirl/rl/checkpoint.hpp"
+#include "mpirl/rl/common.hpp"
+#include "mpirl/rl/gae.hpp"
+#include "mpirl/rl/normalizer.hpp"
+#include "mpirl/rl/parallel.hpp"
+#include "mpirl/rl/ppo_loss.hpp"
+#include "mpirl/rl/rollout.hpp"
+#include "mpirl/rl/vec_env.hpp"
+
+namespace mpirl::rl {
+
+/// How a Gaussian sample u becomes an action in [-1, 1].
+enum class ActionMode {
+    Clip,    ///< a = clip(u, -1, 1) (SB3's default for PPO); the log-prob is of u
+    Squash,  ///< a = tanh(u); the log-prob is of u (the tanh Jacobian cancels in PPO's ratio)
+};
+
+/// PPO hyperparameters. Defaults follow SB3 / CleanRL for continuous control,
+/// except the minibatch (128, the paper's) and the bounded mean (see docs/rl.md).
+struct PpoConfig {
+    // networks (used when the agent builds its own Mlp networks)
+    std::vector<Index> hidden = {256, 256};           ///< hidden widths of the policy and value MLPs
+    nn::Activation activation = nn::Activation::Relu;  ///< hidden activation of both MLPs
+    double policy_head_gain = 0.01;  ///< orthogonal-init gain of the policy's output layer (hidden layers: sqrt 2)
+    double value_head_gain = 1.0;    ///< orthogonal-init gain of the value's output layer
+
+    // collection
+    Index rollout_steps = 2048;  ///< environment steps per rollout in learn(), over all envs (rounded up to a multiple of N)
+
+    // optimisation
+    double learning_rate = 3e-4;  ///< Adam step size for policy, log-std and value
+    double adam_eps = 1e-5;       ///< Adam epsilon (PyTorch's 1e-8 is too small for PPO)
+    Index lr_anneal_steps = 0;    ///< > 0: lr decays linearly to 0 over this many env steps; 0: constant
+    Index epochs = 10;            ///< passes over each rollout
+    Index minibatch_size = 128;   ///< samples per gradient step; the last minibatch of an epoch may be smaller
+    double max_grad_norm = 0.5;   ///< global L2 clip over policy, log-std and value gradients; <= 0: off
+    double target_kl = 0.0;       ///< > 0: stop the epochs once a minibatch's approx_kl exceeds 1.5 * target_kl
+
+    // objective
+    double gamma = 0.99;             ///< discount per step
+    double gae_lambda = 0.95;        ///< GAE lambda
+    double clip_range = 0.2;         ///< surrogate clip epsilon
+    double clip_range_value = 0.0;   ///< > 0: clip value predictions to V_old +- this (value units); 0: off
+    double ent_coef = 0.0;           ///< entropy bonus coefficient
+    double vf_coef = 0.5;            ///< value-loss coefficient
+    bool normalize_advantage = true; ///< standardise advantages per minibatch
+    bool normalize_reward = false;   ///< divide rewards by the running std of the discounted return (SB3's VecNormalize)
+    double reward_clip = 10.0;       ///< scaled rewards are clipped to +- this when normalize_reward is on
+
+    // policy
+    ActionMode action_mode = ActionMode::Clip;
+    bool bounded_mean = true;   ///< Clip mode: mean = tanh(net output), so the mean stays inside [-1, 1]
+    double init_log_std = 0.0;  ///< initial log standard deviation (natural log; 0: sigma = 1)
+
+    NormalizerOptions normalizer;  ///< observation normaliser (clip 10, on by default)
+    int threads = 1;  ///< 1 or 2: with 2, policy and value nets are updated on two threads (same result)
+};
+
+/// Diagnostics of one update(), averaged over the minibatches processed.
+struct PpoStats {
+    double policy_loss = 0;         ///< clipped surrogate
+    double value_loss = 0;          ///< mean squared value error (clipped form if enabled)
+    double entropy = 0;             ///< entropy of the Gaussian over u
+    double approx_kl = 0;           ///< mean((r - 1) - log r)
+    double clip_fraction = 0;       ///< share of samples with |r - 1| > clip_range
+    double explained_variance = 0;  ///< of the rollout's values against its returns, before the update
+    double grad_norm = 0;           ///< global gradient norm before clipping
+    double learning_rate = 0;       ///< the step size used
+    double log_std_mean = 0;        ///< mean log-std after the update
+    Index epochs = 0;               ///< epochs run (fewer than configured after a KL early stop)
+    Index minibatches = 0;          ///< gradient steps taken
+    bool early_stopped = false;
+};
+
+/// Behaviour-cloning options for Ppo::bc_pretrain.
+struct BcOptions {
+    Index epochs = 100;             ///< passes over the demonstrations
+    Index minibatch_size = 64;
+    double learning_rate = 1e-3;    ///< a fresh Adam for the policy mean network (PPO's own is untouched)
+    bool update_normalizer = true;  ///< add the demo observations to the normaliser first (unless frozen)
+};
+
+
+/// PPO agent: a Gaussian policy (mean from PolicyNet, state-independent
+/// log-std), a value network, their Adam optimisers and the observation
+/// normaliser. Owns all of them by value; environments and reward models
+/// are passed in per call.
+///
+/// The training loop may be driven piecewise (what IRL methods do):
+///   auto rollout = ppo.collect(vec_env, 2048, rng);   // acts, stores raw and normalised obs
+///   label_rollout(rollout, reward_model, rng);        // any RewardModel
+///   PpoStats st = ppo.update(rollout, rng);
+/// or in one call: ppo.learn(vec_env, steps, reward_model, rng, callback).
+///
+/// @tparam S         float or double
+/// @tparam PolicyNet obs_dim -> act_dim network (the pre-bounding mean); models Network
+/// @tparam ValueNet  obs_dim -> 1 network; models Network
+template <class S = float, class PolicyNet = nn::Mlp<S>, class ValueNet = nn::Mlp<S>>
+    requires Network<PolicyNet> && Network<ValueNet> && std::same_as<typename PolicyNet::Scalar, S> &&
+             std::same_as<typename ValueNet::Scalar, S>
+class Ppo {
+public:
+    using Scalar = S;
+    using policy_net_type = PolicyNet;
+    using value_net_type = ValueNet;
+
+    static constexpr std::string_view kFileMagic = "MPIRLPPO";
+    static constexpr std::uint32_t kFileVersion = 1;
+
+    /// Builds the default networks: MLPs with cfg.hidden widths, orthogonal
+    /// init (gain sqrt 2 hidden, cfg.policy_head_gain / cfg.value_head_gain
+    /// at the outputs), zero biases.
+    Ppo(Index obs_dim, Index act_dim, PpoConfig cfg, Rng& rng)
+        requires std::same_as<PolicyNet, nn::Mlp<S>> && std::same_as<ValueNet, nn::Mlp<S>>
+        : Ppo(obs_dim, act_dim,
+              // a braced list fixes the order the two networks draw from rng
+              DefaultNets{make_mlp(obs_dim, act_dim, cfg, cfg.policy_head_gain, rng),
+                          make_mlp(obs_dim, 1, cfg, cfg.value_head_gain, rng)},
+              cfg) {}
+
+    /// Uses the given networks as they are (initialise them yourself).
+    Ppo(Index obs_dim, Index act_dim, PolicyNet policy, ValueNet value, PpoConfig cfg)
+        : cfg_(std::move(cfg)),
+          obs_dim_(obs_dim),
+          act_dim_(act_dim),
+          policy_(std::move(policy)),
+          value_(std::move(value)),
+          head_(act_dim, cfg_.init_log_std),
+          policy_opt_(adam_options()),
+          head_opt_(adam_options()),
+          value_opt_(adam_options()),
+          normalizer_(obs_dim, cfg_.normalizer),
+          lanes_(cfg_.threads) {
+        validate();
+        if (policy_.in_dim() != obs_dim || policy_.out_dim() != act_dim)
+            throw ShapeError("Ppo: policy network must map obs_dim -> act_dim (" + std::to_string(obs_dim) + " -> " +
+                             std::to_string(act_dim) + "), got " + std::to_string(policy_.in_dim()) + " -> " +
+                             std::to_string(policy_.out_dim()));
+        if (value_.in_dim() != obs_dim || value_.out_dim() != 1)
+            throw ShapeError("Ppo: value network must map obs_dim -> 1, got " + std::to_string(value_.in_dim()) +
+                             " -> " + std::to_string(value_.out_dim()));
+    }
+
+    // ---- access ----
+    Index obs_dim() const { return obs_dim_; }
+    Index act_dim() const { return act_dim_; }
+    const PpoConfig& config() const { return cfg_; }
+    /// Environment steps collected so far.
+    Index total_steps() const { return total_steps_; }
+    /// update() calls so far.
+    Index updates() const { return updates_; }
+    PolicyNet& policy_net() { return policy_; }
+    const PolicyNet& policy_net() const { return policy_; }
+    ValueNet& value_net() { return value_; }
+    const ValueNet& value_net() const { return value_; }
+    nn::DiagGaussian<S>& head() { return head_; }
+    const nn::DiagGaussian<S>& head() const { return head_; }
+    /// The observation normaliser: freeze() it for evaluation, force_update()
+    /// it from demonstrations.
+    ObservationNormalizer<S>& normalizer() { return normalizer_; }
+    const ObservationNormalizer<S>& normalizer() const { return normalizer_; }
+    void set_threads(int threads) {
+        lanes_.set_threads(threads);
+        cfg_.threads = threads;
+    }
+
+    // ---- acting (the normaliser is read, never updated) ----
+
+    /// Stochastic actions in [-1, 1] for raw observations (obs_dim x n).
+    Matrix<S> act(const Matrix<S>& obs, Rng& rng) {
+        const Matrix<S> mean = policy_mean(normalizer_.normalize(checked_obs(obs, "Ppo::act")));
+        Matrix<S> u;
+        head_.sample(mean, rng, u);
+        return to_env(u);
+    }
+
+    /// The deterministic action: the mean, bounded as the acting path bounds it.
+    Matrix<S> act_deterministic(const Matrix<S>& obs) {
+        return to_env(policy_mean(normalizer_.normalize(checked_obs(obs, "Ppo::act_deterministic"))));
+    }
+
+    /// V(s) for raw observations (obs_dim x n), as a row (1 x n).
+    Matrix<S> value(const Matrix<S>& obs) {
+        return value_.forward(normalizer_.normalize(checked_obs(obs, "Ppo::value")));
+    }
+
+    // ---- training ----
+
+    /// Runs the policy for ceil(n_steps / N) steps in each of the N
+    /// environments (resetting them first if they were never reset),
+    /// updating the normaliser with every observation acted on (unless
+    /// frozen), and stores everything update() needs. Rewards are left for
+    /// label(). Whole episodes that finished are moved into the rollout.
+    template <class Env>
+    void collect(VecEnv<Env>& vec, Index n_steps, Rng& rng, Rollout<S>& out) {
+        static_assert(std::same_as<typename Env::Scalar, S>, "Ppo::collect: the environment's Scalar must be the agent's");
+        if (vec.obs_dim() != obs_dim_ || vec.act_dim() != act_dim_)
+            throw ShapeError("Ppo::collect: environment has obs_dim " + std::to_string(vec.obs_dim()) + ", act_dim " +
+                             std::to_string(vec.act_dim()) + "; the agent expects " + std::to_string(obs_dim_) +
+                             ", " + std::to_string(act_dim_));
+        if (n_steps < 1) throw InvalidArgument("Ppo::collect: n_steps must be >= 1");
+        if (!vec.started()) vec.reset(rng);
+        const Index n = vec.num_envs();
+        const Index steps = (n_steps + n - 1) / n;
+        out.allocate(obs_dim_, act_dim_, n, steps);
+        std::vector<Matrix<S>> trunc_obs;
+        Matrix<S> u, env_act;
+        RowVector<S> logp;
+        for (Index t = 0; t < steps; ++t) {
+            const Index c0 = t * n;
+            const Matrix<S>& raw = vec.observations();
+            normalizer_.update(raw);
+            out.obs.middleCols(c0, n) = raw;
+            out.policy_obs.middleCols(c0, n) = normalizer_.normalize(raw);
+            const Matrix<S> mean = policy_mean(out.policy_obs.middleCols(c0, n));
+            out.values.segment(c0, n) = value_.forward(out.policy_obs.middleCols(c0, n)).row(0).transpose();
+            head_.sample(mean, rng, u);
+            head_.log_prob(mean, u, logp);
+            env_act = to_env(u);
+            out.actions.middleCols(c0, n) = u;
+            out.env_actions.middleCols(c0, n) = env_act;
+            out.log_probs.segment(c0, n) = logp.transpose();
+            const VecStep<S>& s = vec.step(env_act);
+            out.next_obs.middleCols(c0, n) = s.final_obs;
+            out.env_rewards.segment(c0, n) = s.reward;
+            for (Index e = 0; e < n; ++e) {
+                const auto k = static_cast<std::size_t>(c0 + e), ke = static_cast<std::size_t>(e);
+                out.terminated[k] = s.terminated[ke];
+                out.truncated[k] = s.truncated[ke];
+                out.success[k] = s.success[ke];
+                if (s.truncated[ke] && !s.terminated[ke]) {
+                    out.truncated_index.push_back(c0 + e);
+                    trunc_obs.push_back(normalizer_.normalize(s.final_obs.col(e)));
+                }
+            }
+        }
+        out.truncated_policy_obs.resize(obs_dim_, static_cast<Index>(trunc_obs.size()));
+        for (std::size_t k = 0; k < trunc_obs.size(); ++k) out.truncated_policy_obs.col(static_cast<Index>(k)) = trunc_obs[k];
+        out.last_policy_obs = normalizer_.normalize(vec.observations());
+        refresh_bootstrap(out);
+        out.episodes = vec.take_episodes();
+        out.episode_stats = vec.take_episode_stats();
+        total_steps_ += n * steps;
+    }
+
+    template <class Env>
+    Rollout<S> collect(VecEnv<Env>& vec, Index n_steps, Rng& rng) {
+        Rollout<S> r;
+        collect(vec, n_steps, rng, r);
+        return r;
+    }
+
+    /// Labels the rollout with a reward model (see label_rollout).
+    template <class Model>
+        requires RewardModel<Model, S>
+    void label(Rollout<S>& rollout, Model& model, Rng& rng) const {
+        label_rollout(rollout, model, rng);
+    }
+
+    /// One PPO update on a labelled rollout: GAE, then cfg.epochs passes of
+    /// shuffled minibatches (the Rng shuffles).
+    PpoStats update(const Rollout<S>& rollout, Rng& rng) {
+        check_rollout(rollout, "Ppo::update");
+        const GaeResult<S> gae = advantages(rollout, true);
+        PpoStats st;
+        st.explained_variance = explained_variance(rollout.values, gae.returns);
+        st.learning_rate = current_lr(rollout.size());
+        policy_opt_.set_lr(st.learning_rate);
+        head_opt_.set_lr(st.learning_rate);
+        value_opt_.set_lr(st.learning_rate);
+
+        const Index n = rollout.size();
+        std::vector<Index> idx(static_cast<std::size_t>(n));
+        std::iota(idx.begin(), idx.end(), Index{0});
+        double pl = 0, vl = 0, kl = 0, cf = 0, gn = 0;
+        for (Index epoch = 0; epoch < cfg_.epochs && !st.early_stopped; ++epoch) {
+            rng.shuffle(std::span<Index>(idx));
+            for (Index start = 0; start < n; start += cfg_.minibatch_size) {
+                const Index b = std::min(cfg_.minibatch_size, n - start);
+                gather(rollout, gae, std::span<const Index>(idx).subspan(static_cast<std::size_t>(start),
+                                                                        static_cast<std::size_t>(b)));
+                if (cfg_.normalize_advantage) normalize_advantages(mb_adv_);
+                policy_.zero_grad();
+                head_.zero_grad();
+                value_.zero_grad();
+                lanes_.run_pair([&] { policy_step(); }, [&] { value_step(); });
+                if (cfg_.target_kl > 0 && surrogate_.approx_kl > 1.5 * cfg_.target_kl) {
+                    st.early_stopped = true;  // SB3: this minibatch's step is not taken
+                    break;
+                }
+                const double norm = clip_gradients();
+                lanes_.run_pair(
+                    [&] {
+                        policy_opt_.step(policy_.parameters(), policy_.gradients());
+                        head_opt_.step(head_.parameters(), head_.gradients());
+                    },
+                    [&] { value_opt_.step(value_.parameters(), value_.gradients()); });
+                pl += surrogate_.loss;
+                vl += value_loss_.loss;
+                kl += surrogate_.approx_kl;
+                cf += surrogate_.clip_fraction;
+                gn += norm;
+                ++st.minibatches;
+            }
+            ++st.epochs;
+        }
+        const double m = st.minibatches > 0 ? static_cast<double>(st.minibatches) : 1.0;
+        st.policy_loss = pl / m;
+        st.value_loss = vl / m;
+        st.approx_kl = kl / m;
+        st.clip_fraction = cf / m;
+        st.grad_norm = gn / m;
+        st.entropy = static_cast<double>(head_.entropy());
+        st.log_std_mean = static_cast<double>(head_.log_std().mean());
+        ++updates_;
+        return st;
+    }
+
+    /// The total loss of one minibatch (surrogate - ent_coef * entropy +
+    /// vf_coef * value loss) at the current parameters, with its gradients
+    /// left in the networks' and head's gradient buffers (zeroed first, not
+    /// applied, not clipped). Advantages are used as given. For tests
+    /// and diagnostics; update() runs the same code.
+    double minibatch_loss(const Matrix<S>& policy_obs, const Matrix<S>& u, const Vector<S>& old_log_prob,
+                          const Vector<S>& advantages, const Vector<S>& returns, const Vector<S>& old_values) {
+        const Index b = policy_obs.cols();
+        check_shape(policy_obs, obs_dim_, b, "Ppo::minibatch_loss: observations");
+        check_shape(u, act_dim_, b, "Ppo::minibatch_loss: actions");
+        mb_obs_ = policy_obs;
+        mb_u_ = u;
+        mb_logp_ = old_log_prob;
+        mb_adv_ = advantages;
+        mb_ret_ = returns;
+        mb_v_ = old_values;
+        policy_.zero_grad();
+        head_.zero_grad();
+        value_.zero_grad();
+        lanes_.run_pair([&] { policy_step(); }, [&] { value_step(); });
+        return surrogate_.loss - cfg_.ent_coef * static_cast<double>(head_.entropy()) +
+               cfg_.vf_coef * value_loss_.loss;
+    }
+
+    /// collect -> label -> update until `steps` more environment steps have
+    /// been taken. After each update, callback(ppo, rollout, stats) runs; a
+    /// callback returning true stops training.
+    template <class Env, class Model, class Callback = detail::NoCallback>
+        requires RewardModel<Model, S>
+    void learn(VecEnv<Env>& vec, Index steps, Model& model, Rng& rng, Callback&& callback = {}) {
+        Index done = 0;
+        Rollout<S> rollout;
+        while (done < steps) {
+            collect(vec, cfg_.rollout_steps, rng, rollout);
+            label_rollout(rollout, model, rng);
+            const PpoStats st = update(rollout, rng);
+            done += rollout.size();
+            if (detail::invoke_callback(callback, *this, rollout, st)) break;
+        }
+    }
+
+    /// Behaviour cloning of the deterministic action (the bounded mean) on
+    /// demonstrations: MSE between act_deterministic(s) and the demo action
+    /// (clipped to [-1, 1]), with a fresh Adam. The log-std and the value
+    /// net are left alone, so exploration does not collapse before PPO
+    /// fine-tuning. Returns the last epoch's mean loss.
+    double bc_pretrain(const Matrix<S>& obs, const Matrix<S>& act, const BcOptions& opt, Rng& rng) {
+        check_shape(obs, obs_dim_, -1, "Ppo::bc_pretrain: observations");
+        check_shape(act, act_dim_, obs.cols(), "Ppo::bc_pretrain: actions (one per observation)");
+        check_finite(obs, "Ppo::bc_pretrain: observations");
+        check_finite(act, "Ppo::bc_pretrain: actions");
+        if (obs.cols() == 0) throw InvalidArgument("Ppo::bc_pretrain: no demonstrations");
+        if (opt.epochs < 1 || opt.minibatch_size < 1) throw InvalidArgument("BcOptions: epochs and minibatch_size must be >= 1");
+        if (opt.update_normalizer) normalizer_.update(obs);
+        const Matrix<S> x = normalizer_.normalize(obs);
+        const Matrix<S> target = act.cwiseMax(S(-1)).cwiseMin(S(1));
+        nn::AdamOptions ao;
+        ao.lr = opt.learning_rate;
+        nn::Adam<S> adam(ao);
+        const Index n = obs.cols();
+        std::vector<Index> idx(static_cast<std::size_t>(n));
+        std::iota(idx.begin(), idx.end(), Index{0});
+        Matrix<S> xb, tb, d;
+        double epoch_loss = 0;
+        for (Index epoch = 0; epoch < opt.epochs; ++epoch) {
+            rng.shuffle(std::span<Index>(idx));
+            epoch_loss = 0;
+            Index batches = 0;
+            for (Index start = 0; start < n; start += opt.minibatch_size) {
+                const Index b = std::min(opt.minibatch_size, n - start);
+                xb.resize(obs_dim_, b);
+                tb.resize(act_dim_, b);
+                for (Index j = 0; j < b; ++j) {
+                    const Index c = idx[static_cast<std::size_t>(start + j)];
+                    xb.col(j) = x.col(c);
+                    tb.col(j) = target.col(c);
+                }
+                policy_.zero_grad();
+                const Matrix<S>& z = policy_.forward(xb);
+                const bool squashed = cfg_.action_mode == ActionMode::Squash || cfg_.bounded_mean;
+                const Matrix<S> pred = squashed ? Matrix<S>(z.array().tanh().matrix()) : Matrix<S>(z);
+                const Matrix<S> diff = pred - tb;
+                epoch_loss += static_cast<double>(diff.squaredNorm()) / static_cast<double>(diff.size());
+                d = diff * (S(2) / static_cast<S>(diff.size()));
+                if (squashed) d.array() *= S(1) - pred.array().square();
+                detail::network_backward(policy_, d);
+                adam.step(policy_.parameters(), policy_.gradients());
+                ++batches;
+            }
+            epoch_loss /= static_cast<double>(batches);
+        }
+        return epoch_loss;
+    }
+
+    /// Fits the value network alone to the rollout's lambda-returns (from
+    /// its stored values) for `epochs` passes, then recomputes the rollout's
+    /// stored values with the fitted network, so the first policy update
+    /// does not start from an untrained critic. Returns the last epoch's loss.
+    double warmup_value(Rollout<S>& rollout, Index epochs, Rng& rng) {
+        check_rollout(rollout, "Ppo::warmup_value");
+        if (epochs < 1) throw InvalidArgument("Ppo::warmup_value: epochs must be >= 1");
+        const GaeResult<S> gae = advantages(rollout, false);
+        const Index n = rollout.size();
+        std::vector<Index> idx(static_cast<std::size_t>(n));
+        std::iota(idx.begin(), idx.end(), Index{0});
+        double epoch_loss = 0;
+        for (Index epoch = 0; epoch < epochs; ++epoch) {
+            rng.shuffle(std::span<Index>(idx));
+            epoch_loss = 0;
+            Index batches = 0;
+            for (Index start = 0; start < n; start += cfg_.minibatch_size) {
+                const Index b = std::min(cfg_.minibatch_size, n - start);
+                gather(rollout, gae, std::span<const Index>(idx).subspan(static_cast<std::size_t>(start),
+                                                                        static_cast<std::size_t>(b)));
+                value_.zero_grad();
+                value_step();
+                auto g = value_.gradients();
+                if (cfg_.max_grad_norm > 0) nn::clip_grad_norm(g, static_cast<S>(cfg_.max_grad_norm));
+                value_opt_.step(value_.parameters(), value_.gradients());
+                epoch_loss += value_loss_.loss;
+                ++batches;
+            }
+            epoch_loss /= static_cast<double>(batches);
+        }
+        refresh_values(rollout);
+        return epoch_loss;
+    }
+
+    /// Recomputes a rollout's values, bootstrap values and last values with
+    /// the current value network (from its stored normalised observations).
+    void refresh_values(Rollout<S>& rollout) {
+        check_rollout_shape(rollout, "Ppo::refresh_values");
+        rollout.values = value_.forward(rollout.policy_obs).row(0).transpose();
+        refresh_bootstrap(rollout);
+    }
+
+    // ---- checkpoints ----
+
+    /// Networks, log-std, optimisers, normaliser and counters under `prefix`.
+    /// The configuration is not stored: load into an agent built with the same one.
+    void save(ArchiveWriter& w, std::string_view prefix) const {
+        const std::string b(prefix);
+        w.write_string(b + ".kind", "ppo");
+        w.write_i64(b + ".obs_dim", obs_dim_);
+        w.write_i64(b + ".act_dim", act_dim_);
+        w.write_i64(b + ".total_steps", total_steps_);
+        w.write_i64(b + ".updates", updates_);
+        detail::save_any_network(w, policy_, b + ".policy");
+        detail::save_any_network(w, value_, b + ".value");
+        head_.save(w, b + ".head");
+        policy_opt_.save(w, b + ".policy_opt");
+        head_opt_.save(w, b + ".head_opt");
+        value_opt_.save(w, b + ".value_opt");
+        normalizer_.save(w, b + ".normalizer");
+        reward_stats_.save(w, b + ".reward_stats");
+        w.write_array(b + ".return_state", return_state_);
+    }
+
+    void load(ArchiveReader& r, std::string_view prefix) {
+        const std::string b(prefix);
+        if (r.read_string(b + ".kind") != "ppo") r.fail(b + ".kind", "is not a PPO agent");
+        if (r.read_i64(b + ".obs_dim") != obs_dim_) r.fail(b + ".obs_dim", "differs from this agent's");
+        if (r.read_i64(b + ".act_dim") != act_dim_) r.fail(b + ".act_dim", "differs from this agent's");
+        const auto total = r.read_i64(b + ".total_steps");
+        const auto updates = r.read_i64(b + ".updates");
+        if (total < 0 || updates < 0) r.fail(b + ".total_steps", "is negative");
+        detail::load_any_network(r, policy_, b + ".policy");
+        detail::load_any_network(r, value_, b + ".value");
+        head_.load(r, b + ".head");
+        policy_opt_.load(r, b + ".policy_opt");
+        head_opt_.load(r, b + ".head_opt");
+        value_opt_.load(r, b + ".value_opt");
+        normalizer_.load(r, b + ".normalizer");
+        RunningMeanStd reward_stats(1);
+        reward_stats.load(r, b + ".reward_stats");
+        Eigen::VectorXd return_state = r.read_array<double>(b + ".return_state", -1, 1);
+        reward_stats_ = reward_stats;
+        return_state_ = std::move(return_state);
+        total_steps_ = static_cast<Index>(total);
+        updates_ = static_cast<Index>(updates);
+    }
+
+    /// The agent alone in its own file (magic "MPIRLPPO").
+    void save(const std::filesystem::path& path) const {
+        ArchiveWriter w;
+        save(w, "ppo");
+        w.save(path, kFileMagic, kFileVersion);
+    }
+    void load(const std::filesystem::path& path) {
+        ArchiveReader r(path, kFileMagic, 1, kFileVersion);
+        load(r, "ppo");
+        r.expect_end();
+    }
+
+private:
+    struct DefaultNets {
+        PolicyNet policy;
+        ValueNet value;
+    };
+    Ppo(Index obs_dim, Index act_dim, DefaultNets&& nets, const PpoConfig& cfg)
+        : Ppo(obs_dim, act_dim, std::move(nets.policy), std::move(nets.value), cfg) {}
+
+    static nn::Mlp<S> make_mlp(Index in, Index out, const PpoConfig& cfg, double head_gain, Rng& rng) {
+        nn::Mlp<S> net(in, cfg.hidden, out, cfg.activation, nn::Activation::Identity, rng);
+        net.init_orthogonal(std::sqrt(2.0), head_gain, rng);
+        return net;
+    }
+
+    nn::AdamOptions adam_options() const {
+        nn::AdamOptions o;
+        o.lr = cfg_.learning_rate;
+        o.eps = cfg_.adam_eps;
+        return o;
+    }
+
+    void validate() const {
+        auto bad = [](const std::string& what) { throw InvalidArgument("PpoConfig: " + what); };
+        if (obs_dim_ < 1 || act_dim_ < 1) bad("obs_dim and act_dim must be >= 1");
+        if (cfg_.rollout_steps < 1) bad("rollout_steps must be >= 1");
+        if (cfg_.epochs < 1) bad("epochs must be >= 1");
+        if (cfg_.minibatch_size < 1) bad("minibatch_size must be >= 1");
+        if (!(cfg_.clip_range > 0)) bad("clip_range must be > 0");
+        if (!(cfg_.clip_range_value >= 0)) bad("clip_range_value must be >= 0");
+        if (!(cfg_.gamma >= 0 && cfg_.gamma <= 1)) bad("gamma must lie in [0, 1]");
+        if (!(cfg_.gae_lambda >= 0 && cfg_.gae_lambda <= 1)) bad("gae_lambda must lie in [0, 1]");
+        if (!(cfg_.ent_coef >= 0) || !(cfg_.vf_coef >= 0)) bad("ent_coef and vf_coef must be >= 0");
+        if (cfg_.lr_anneal_steps < 0) bad("lr_anneal_steps must be >= 0");
+        if (!std::isfinite(cfg_.init_log_std)) bad("init_log_std must be finite");
+        if (!(cfg_.reward_clip > 0)) bad("reward_clip must be > 0");
+    }
+
+    template <class D>
+    const D& checked_obs(const D& obs, const char* who) const {
+        check_shape(obs, obs_dim_, -1, std::string(who) + ": observations");
+        check_finite(obs, std::string(who) + ": observations");
+        return obs;
+    }
+
+    void check_rollout_shape(const Rollout<S>& r, const char* who) const {
+        if (r.size() == 0) throw InvalidArgument(std::string(who) + ": empty rollout");
+        check_shape(r.policy_obs, obs_dim_, r.size(), std::string(who) + ": rollout observations");
+        check_shape(r.actions, act_dim_, r.size(), std::string(who) + ": rollout actions");
+    }
+    void check_rollout(const Rollout<S>& r, const char* who) const {
+        check_rollout_shape(r, who);
+        if (!r.labelled) throw StateError(std::string(who) + ": label the rollout with a reward model first");
+    }
+
+    // The mean the Gaussian is centred on, from normalised observations.
+    template <class D>
+    Matrix<S> policy_mean(const D& x) {
+        const Matrix<S>& z = policy_.forward(x);
+        if (bounded()) return z.array().tanh().matrix();
+        return z;
+    }
+    bool bounded() const { return cfg_.action_mode == ActionMode::Clip && cfg_.bounded_mean; }
+
+    Matrix<S> to_env(const Matrix<S>& u) const {
+        if (cfg_.action_mode == ActionMode::Squash) return u.array().tanh().matrix();
+        return u.cwiseMax(S(-1)).cwiseMin(S(1));
+    }
+
+    double current_lr(Index rollout_size) const {
+        if (cfg_.lr_anneal_steps <= 0) return cfg_.learning_rate;
+        // progress counts the steps before this rollout, so the first update
+        // uses the full rate and the schedule never reaches exactly 0
+        const double done = static_cast<double>(std::max<Index>(0, total_steps_ - rollout_size));
+        const double frac = std::max(0.0, 1.0 - done / static_cast<double>(cfg_.lr_anneal_steps));
+        return std::max(cfg_.learning_rate * frac, 1e-12);
+    }
+
+    // GAE on the rollout's rewards, scaled by the running return std when
+    // normalize_reward is on (the statistics advance only when `advance`).
+    GaeResult<S> advantages(const Rollout<S>& r, bool advance) {
+        if (!cfg_.normalize_reward) return compute_gae(r, cfg_.gamma, cfg_.gae_lambda);
+        const Index n = r.num_envs;
+        if (advance) {
+            if (return_state_.size() != n) return_state_ = Eigen::VectorXd::Zero(n);
+            for (Index t = 0; t < r.steps_per_env; ++t) {
+                for (Index e = 0; e < n; ++e)
+                    return_state_(e) = return_state_(e) * cfg_.gamma + static_cast<double>(r.rewards(t * n + e));
+                reward_stats_.update(return_state_.transpose());
+                for (Index e = 0; e < n; ++e) {
+                    const auto k = static_cast<std::size_t>(t * n + e);
+                    if (r.terminated[k] || r.truncated[k]) return_state_(e) = 0.0;
+                }
+            }
+        }
+        const double scale = 1.0 / std::sqrt(reward_stats_.var()(0) + 1e-8);
+        const Vector<S> scaled = (r.rewards.template cast<double>() * scale)
+                                     .cwiseMax(-cfg_.reward_clip)
+                                     .cwiseMin(cfg_.reward_clip)
+                                     .template cast<S>();
+        return compute_gae<S>(scaled, r.values, r.bootstrap_values, r.last_values, r.terminated, r.truncated,
+                              r.num_envs, cfg_.gamma, cfg_.gae_lambda);
+    }
+
+    void refresh_bootstrap(Rollout<S>& r) {
+        r.bootstrap_values.setZero(r.size());
+        if (!r.truncated_index.empty()) {
+            const Matrix<S>& v = value_.forward(r.truncated_policy_obs);
+            for (std::size_t k = 0; k < r.truncated_index.size(); ++k)
+                r.bootstrap_values(r.truncated_index[k]) = v(0, static_cast<Index>(k));
+        }
+        r.last_values = value_.forward(r.last_policy_obs).row(0).transpose();
+    }
+
+    void gather(const Rollout<S>& r, const GaeResult<S>& gae, std::span<const Index> cols) {
+        const Index b = static_cast<Index>(cols.size());
+        mb_obs_.resize(obs_dim_, b);
+        mb_u_.resize(act_dim_, b);
+        mb_logp_.resize(b);
+        mb_adv_.resize(b);
+        mb_ret_.resize(b);
+        mb_v_.resize(b);
+        for (Index j = 0; j < b; ++j) {
+            const Index c = cols[static_cast<std::size_t>(j)];
+            mb_obs_.col(j) = r.policy_obs.col(c);
+            mb_u_.col(j) = r.actions.col(c);
+            mb_logp_(j) = r.log_probs(c);
+            mb_adv_(j) = gae.advantages(c);
+            mb_ret_(j) = gae.returns(c);
+            mb_v_(j) = r.values(c);
+        }
+    }
+
+    // Policy half of a minibatch step: surrogate and entropy gradients into
+    // the policy net and the log-std head.
+    void policy_step() {
+        const Matrix<S>& z = policy_.forward(mb_obs_);
+        if (bounded())
+            mb_mean_ = z.array().tanh().matrix();
+        else
+            mb_mean_ = z;
+        head_.log_prob(mb_mean_, mb_u_, mb_new_logp_);
+        surrogate_ = ppo_surrogate<S>(mb_new_logp_, mb_logp_, mb_adv_, cfg_.clip_range);
+        head_.log_prob_backward(mb_mean_, mb_u_, surrogate_.coeff, mb_dmean_);
+        if (cfg_.ent_coef != 0) head_.entropy_backward(static_cast<S>(-cfg_.ent_coef));
+        if (bounded()) mb_dmean_.array() *= S(1) - mb_mean_.array().square();
+        detail::network_backward(policy_, mb_dmean_);
+    }
+
+    // Value half: (clipped) squared error into the value net.
+    void value_step() {
+        const Matrix<S>& v = value_.forward(mb_obs_);
+        value_loss_ = ppo_value_loss<S>(v, mb_v_, mb_ret_, cfg_.clip_range_value, cfg_.vf_coef);
+        detail::network_backward(value_, value_loss_.d_value);
+    }
+
+    double clip_gradients() {
+        auto gp = policy_.gradients();
+        auto gh = head_.gradients();
+        auto gv = value_.gradients();
+        if (cfg_.max_grad_norm > 0)
+            return static_cast<double>(nn::clip_grad_norm({gp, gh, gv}, static_cast<S>(cfg_.max_grad_norm)));
+        const S norm = nn::global_grad_norm({gp, gh, gv});
+        if (!std::isfinite(norm)) throw NumericError("Ppo::update: non-finite gradient");
+        return static_cast<double>(norm);
+    }
+
+    PpoConfig cfg_;
+    Index obs_dim_, act_dim_;
+    PolicyNet policy_;
+    ValueNet value_;
+    nn::DiagGaussian<S> head_;
+    nn::Adam<S> policy_opt_, head_opt_, value_opt_;
+    ObservationNormalizer<S> normalizer_;
+    Lanes lanes_;
+    Index total_steps_ = 0;
+    Index updates_ = 0;
+    RunningMeanStd reward_stats_{1};
+    Eigen::VectorXd return_state_;  // running discounted return per environment (normalize_reward)
+
+    // minibatch scratch, kept to avoid reallocating every step
+    Matrix<S> mb_obs_, mb_u_, mb_mean_, mb_dmean_;
+    Vector<S> mb_logp_, mb_adv_, mb_ret_, mb_v_;
+    RowVector<S> mb_new_logp_;
+    SurrogateLoss<S> surrogate_;
+    ValueLoss<S> value_loss_;
+};
+
+static_assert(RLAlgorithm<Ppo<float>>, "Ppo must model mpirl::RLAlgorithm");
+
+}  // namespace mpirl::rl
