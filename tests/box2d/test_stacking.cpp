@@ -384,6 +384,27 @@ TEST_CASE("Box2D stacking: one seed replays bit-identically", "[box2d][stacking]
     CHECK(a != episode_hash(43, t));
 }
 
+TEST_CASE("Box2D stacking: step_into writes what step returns", "[box2d][stacking]") {
+    Env a({}, 3), b({}, 3);
+    Rng ra(5), rb(5), actions(6);
+    a.reset(ra);
+    b.reset(rb);
+    VectorD obs;  // sized by the first step_into
+    for (int t = 0; t < 100; ++t) {
+        VectorD act(3);
+        actions.fill_uniform(act, -1.0, 1.0);
+        const auto r = a.step(act);
+        const auto q = b.step_into(act, obs);
+        REQUIRE(q.obs.size() == 0);
+        REQUIRE(obs == r.obs);
+        REQUIRE(q.success == r.success);
+        REQUIRE(q.reward == r.reward);
+    }
+    CHECK(a.state_hash() == b.state_hash());
+    VectorD wrong(3);
+    CHECK_THROWS_AS(Env::write_observation(a.state(), wrong), mpirl::ShapeError);
+}
+
 TEST_CASE("Box2D stacking: episodes run to the horizon unless told to stop at success", "[box2d][stacking]") {
     Box2DStackingOptions o;
     o.horizon = 30;
@@ -396,9 +417,11 @@ TEST_CASE("Box2D stacking: episodes run to the horizon unless told to stop at su
         REQUIRE_FALSE(r.terminated);
         REQUIRE_FALSE(r.truncated);
     }
+    CHECK_FALSE(env.episode_over());
     const auto last = env.step(action(0, 0, open));
     CHECK(last.truncated);
     CHECK_FALSE(last.terminated);
+    CHECK(env.episode_over());
     CHECK_THROWS_AS(env.step(action(0, 0, open)), mpirl::StateError);
 
     o.terminate_on_success = true;

@@ -26,6 +26,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <utility>
 
 #include "mpirl/core/environment.hpp"
 #include "mpirl/core/error.hpp"
@@ -257,14 +258,25 @@ public:
     }
 
     StepResult<double> step(const Vector<double>& action) {
+        Vector<double> obs(observation_size);
+        StepResult<double> r = step_into(action, obs);
+        r.obs = std::move(obs);
+        return r;
+    }
+
+    /// As step, but writes the observation into `obs` (resized only if its
+    /// size is wrong) and leaves the returned StepResult::obs empty: no heap
+    /// allocation per step.
+    template <class Derived>
+    StepResult<double> step_into(const Eigen::MatrixBase<Derived>& action, Vector<double>& obs) {
         check_action(action, action_size, "Box2DBlockStacking");
         if (!world_) throw StateError("Box2DBlockStacking::step: call reset() (or reset_to) before the first step");
-        if (done_ || t_ >= opt_.horizon) throw StateError("Box2DBlockStacking::step: the episode is over; call reset()");
+        if (episode_over()) throw StateError("Box2DBlockStacking::step: the episode is over; call reset()");
 
         const double k = opt_.length_scale;
-        const double ay = std::clamp(action(0), -1.0, 1.0);
-        const double az = std::clamp(action(1), -1.0, 1.0);
-        grip_command_ = BlockStacking::map_grip(std::clamp(action(2), -1.0, 1.0), grip_command_);
+        const double ay = std::clamp(static_cast<double>(action(0)), -1.0, 1.0);
+        const double az = std::clamp(static_cast<double>(action(1)), -1.0, 1.0);
+        grip_command_ = BlockStacking::map_grip(std::clamp(static_cast<double>(action(2)), -1.0, 1.0), grip_command_);
         const double half_target = 0.5 * BlockStacking::target_opening(grip_command_) * k;
 
         const b2Vec2 start = palm_->GetPosition();
@@ -288,8 +300,9 @@ public:
 
         StepResult<double> r;
         const State s = state();
-        r.obs = observation_of(s);
-        if (!r.obs.allFinite())
+        if (obs.size() != observation_size) obs.resize(observation_size);
+        write_observation(s, obs);
+        if (!obs.allFinite())
             throw NumericError("Box2DBlockStacking::step: the simulation produced a non-finite state at step " +
                                std::to_string(t_));
         r.success = success_test(s, task_);
@@ -299,6 +312,10 @@ public:
         done_ = r.terminated;
         return r;
     }
+
+    /// The episode has ended (horizon reached, or success with
+    /// terminate_on_success); step throws until the next reset.
+    bool episode_over() const { return done_ || t_ >= opt_.horizon; }
 
     /// The current scene.
     State state() const {
@@ -325,21 +342,27 @@ public:
 
     /// The observation of a scene (layout in the class comment).
     static Vector<double> observation_of(const State& s) {
-        BlockStackingState a;
-        a.gripper_y = s.gripper_y;
-        a.gripper_z = s.gripper_z;
-        a.velocity_y = s.velocity_y;
-        a.velocity_z = s.velocity_z;
-        a.opening = s.opening;
-        a.grip_command = s.grip_command;
-        a.held = s.held;
-        a.block_y = s.block_y;
-        a.block_z = s.block_z;
         Vector<double> o(observation_size);
-        o.head(BlockStacking::observation_size) = BlockStacking::observe(a);
-        for (int b = 0; b < num_blocks; ++b)
-            o(BlockStacking::observation_size + b) = s.block_angle[static_cast<std::size_t>(b)];
+        write_observation(s, o);
         return o;
+    }
+
+    /// Writes the observation of `s` into `o` (which must hold 22 entries).
+    static void write_observation(const State& s, Vector<double>& o) {
+        check_shape(o, observation_size, 1, "Box2DBlockStacking::write_observation");
+        o(0) = s.gripper_y;
+        o(1) = s.gripper_z;
+        o(2) = s.velocity_y;
+        o(3) = s.velocity_z;
+        o(4) = s.opening;
+        o(5) = s.grip_command;
+        o(6) = s.held >= 0 ? 1.0 : 0.0;
+        for (int b = 0; b < num_blocks; ++b) {
+            const auto i = static_cast<std::size_t>(b);
+            o(7 + 2 * b) = s.block_y[i];
+            o(8 + 2 * b) = s.block_z[i];
+            o(BlockStacking::observation_size + b) = s.block_angle[i];
+        }
     }
 
     /// BlockStacking's success test of `task` on scene `s`.
