@@ -327,6 +327,24 @@ TEST_CASE("Box2D stacking: the noisy expert still succeeds on the target task", 
     CHECK(run_expert(BlockStacking::target_task, 50, 0.1, 5000, true).successes >= 45);
 }
 
+TEST_CASE("Box2D stacking: the expert acts the same on the scene and on its observation", "[box2d][stacking][expert]") {
+    Env env({}, BlockStacking::target_task);
+    Box2DStackingExpertOptions eo;
+    eo.noise_std = 0.1;
+    Box2DStackingExpert on_scene(eo), on_obs(eo);
+    Rng rng(8), r1(9), r2(9);
+    VectorD obs = env.reset(rng);
+    on_scene.reset(env, r1);
+    on_obs.reset(env, r2);
+    for (Index t = 0; t < 150; ++t) {
+        const VectorD a = on_scene.act(env, r1);
+        REQUIRE(on_obs.act(obs, r2) == a);
+        REQUIRE(on_obs.stage() == on_scene.stage());
+        obs = env.step(a).obs;
+    }
+    CHECK(on_scene.stage() == Box2DStackingExpert::Stage::Hover);
+}
+
 TEST_CASE("Box2D stacking: the expert recovers when its block is taken away mid-carry", "[box2d][stacking][expert]") {
     const Index t = BlockStacking::multi_tasks[2];  // green on white
     const auto pick = static_cast<std::size_t>(BlockStacking::task_pick(t));
