@@ -481,6 +481,11 @@ TEST_CASE("Box2D stacking: bad actions, tasks, options and states are rejected",
     CHECK_THROWS_AS(Env({}, 20), mpirl::InvalidArgument);
     CHECK_THROWS_AS(Env::success_test(spread_layout(), 20), mpirl::InvalidArgument);
 
+    Env moved = std::move(env);  // the simulation moves with it
+    CHECK(moved.observation().allFinite());
+    CHECK_THROWS_AS(env.state(), mpirl::StateError);  // NOLINT(bugprone-use-after-move): what is left is empty
+    env = std::move(moved);
+
     Box2DStackingOptions o;
     o.substeps = 0;
     CHECK_THROWS_AS(Env(o), mpirl::InvalidArgument);

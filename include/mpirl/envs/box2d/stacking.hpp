@@ -270,7 +270,7 @@ public:
     template <class Derived>
     StepResult<double> step_into(const Eigen::MatrixBase<Derived>& action, Vector<double>& obs) {
         check_action(action, action_size, "Box2DBlockStacking");
-        if (!world_) throw StateError("Box2DBlockStacking::step: call reset() (or reset_to) before the first step");
+        if (!built()) throw StateError("Box2DBlockStacking::step: call reset() (or reset_to) before the first step");
         if (episode_over()) throw StateError("Box2DBlockStacking::step: the episode is over; call reset()");
 
         const double k = opt_.length_scale;
@@ -319,7 +319,7 @@ public:
 
     /// The current scene.
     State state() const {
-        if (!world_) throw StateError("Box2DBlockStacking::state: call reset() first");
+        if (!built()) throw StateError("Box2DBlockStacking::state: call reset() first");
         const double k = opt_.length_scale;
         State s;
         s.gripper_y = palm_->GetPosition().x / k;
@@ -382,7 +382,7 @@ public:
     /// A hash of the full Box2D state (positions, angles and velocities of
     /// every body): equal for two runs exactly when they are bit-identical.
     std::uint64_t state_hash() const {
-        if (!world_) throw StateError("Box2DBlockStacking::state_hash: call reset() first");
+        if (!built()) throw StateError("Box2DBlockStacking::state_hash: call reset() first");
         return world_->state_hash();
     }
 
@@ -423,6 +423,10 @@ public:
     void save_png(const std::filesystem::path& path, int width = 520) const { write_png(path, render(width)); }
 
 private:
+    // False before the first reset, after a rejected reset_to, and in a
+    // moved-from environment (whose World is then empty).
+    bool built() const { return world_ && world_->valid(); }
+
     static void validate(const Options& o) {
         const auto need = [](bool ok, const std::string& msg) {
             if (!ok) throw InvalidArgument("Box2DStackingOptions: " + msg);
