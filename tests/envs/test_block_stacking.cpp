@@ -6,12 +6,14 @@
 #include <mpirl/envs/block_stacking.hpp>
 #include <mpirl/envs/block_stacking_expert.hpp>
 
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <limits>
 #include <set>
+#include <string>
 #include <utility>
 
 using mpirl::Index;
@@ -595,7 +597,10 @@ TEST_CASE("BlockStacking: save and load restore the episode exactly", "[envs][bl
     env.reset(rng);
     expert.reset(env, rng);
     for (int t = 0; t < 20; ++t) env.step(expert.act(env, rng));
-    const auto path = std::filesystem::temp_directory_path() / "mpirl_block_stacking_state.bin";
+    // A name no concurrent run of this test shares.
+    const auto path = std::filesystem::temp_directory_path() /
+                      ("mpirl_block_stacking_" +
+                       std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()) + ".bin");
     mpirl::ArchiveWriter w;
     env.save(w, "env");
     w.save(path, "MPIRLENV", 1);
@@ -607,6 +612,17 @@ TEST_CASE("BlockStacking: save and load restore the episode exactly", "[envs][bl
     CHECK(copy.task() == env.task());
     const VectorD a = act(0.3, 0.7, -1);
     CHECK(copy.step(a).obs == env.step(a).obs);
+
+    // A checkpoint taken when the episode is over restores an ended episode.
+    while (!env.episode_over()) env.step(a);
+    mpirl::ArchiveWriter w2;
+    env.save(w2, "env");
+    w2.save(path, "MPIRLENV", 1);
+    mpirl::ArchiveReader r2(path, "MPIRLENV", 1, 1);
+    copy.load(r2, "env");
+    std::filesystem::remove(path);
+    CHECK(copy.episode_over());
+    CHECK(copy.state() == env.state());
 }
 
 TEST_CASE("BlockStacking: render draws the table, blocks in their colours and the gripper", "[envs][block_stacking]") {

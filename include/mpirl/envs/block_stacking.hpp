@@ -475,7 +475,7 @@ public:
         const bool started = r.read_bool(b + ".started");
         const bool done = r.read_bool(b + ".done");
         try {
-            validate(s);
+            validate(s, true);
         } catch (const InvalidArgument& e) {
             r.fail(b, std::string("is not a valid Block Stacking state: ") + e.what());
         }
@@ -506,7 +506,8 @@ private:
         }
     }
 
-    void validate(const State& s) const {
+    // `finished`: also accept t == horizon (a checkpoint taken at the episode's end).
+    void validate(const State& s, bool finished = false) const {
         const auto bad = [](const std::string& what) {
             throw InvalidArgument("BlockStacking::set_state: " + what);
         };
@@ -522,7 +523,8 @@ private:
             finite(s.block_y[static_cast<std::size_t>(k)], "block_y");
             finite(s.block_z[static_cast<std::size_t>(k)], "block_z");
         }
-        if (s.t < 0 || s.t >= opt_.horizon) bad("t = " + std::to_string(s.t) + " outside [0, horizon)");
+        if (s.t < 0 || s.t > opt_.horizon || (s.t == opt_.horizon && !finished))
+            bad("t = " + std::to_string(s.t) + " outside [0, horizon)");
         if (s.grip_command < -1 || s.grip_command > 1) bad("grip_command must be -1, 0 or 1");
         if (s.held < -1 || s.held >= num_blocks) bad("held must be -1 or a colour index in [0, 5)");
         if (s.opening < -detail::stacking::eps || s.opening > max_opening + detail::stacking::eps)
