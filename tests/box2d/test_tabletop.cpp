@@ -69,14 +69,19 @@ void place(TabletopEnv& env, bool succeed) {
         case tt::TaskId::PickPlace:
         case tt::TaskId::PlateSlide:
         case tt::TaskId::PlateSlideBack:
+        case tt::TaskId::PlateSlideSide:
         case tt::TaskId::SweepInto: move_body(sc.object, sc.goal + (succeed ? tt::U(0.02, 0.0) : off)); return;
         case tt::TaskId::ButtonPress:
         case tt::TaskId::ButtonPressWall:
         case tt::TaskId::DrawerOpen:
         case tt::TaskId::WindowOpen:
-        case tt::TaskId::HandlePress: set_slider_fraction(sc, succeed ? 0.85 : 0.7); return;
+        case tt::TaskId::HandlePress:
+        case tt::TaskId::HandlePressSide: set_slider_fraction(sc, succeed ? 0.85 : 0.7); return;
         case tt::TaskId::DrawerClose:
-        case tt::TaskId::WindowClose: set_slider_fraction(sc, succeed ? 0.05 : 0.2); return;
+        case tt::TaskId::WindowClose:
+        case tt::TaskId::HandlePull: set_slider_fraction(sc, succeed ? 0.05 : 0.2); return;
+        case tt::TaskId::DoorClose: set_joint_angle(sc.hinge, -(succeed ? 0.05 : 0.2) * sc.range); return;
+        case tt::TaskId::FaucetClose: set_joint_angle(sc.hinge, (succeed ? 0.05 : 0.2) * sc.range); return;
         case tt::TaskId::DoorOpen: set_joint_angle(sc.hinge, -(tt::kDoorOpenAngle + (succeed ? 0.05 : -0.1))); return;
         case tt::TaskId::DoorLock: set_joint_angle(sc.latch, -(succeed ? 0.85 : 0.7) * tt::kPi / 2); return;
         case tt::TaskId::DoorUnlock: set_joint_angle(sc.latch, -(succeed ? 0.05 : 0.2) * tt::kPi / 2); return;
@@ -125,7 +130,8 @@ TEST_CASE("Tabletop: the suite has the paper's target and pool tasks", "[box2d][
     for (const char* t : {"plate-slide-back", "door-lock", "door-unlock", "door-open", "drawer-open", "lever-pull",
                           "button-press-wall", "reach", "push", "pick-place", "dial-turn", "drawer-close",
                           "button-press", "window-open", "sweep-into", "faucet-open", "plate-slide",
-                          "window-close", "handle-press"}) {
+                          "window-close", "handle-press", "door-close", "faucet-close", "handle-press-side",
+                          "handle-pull", "plate-slide-side"}) {
         INFO(t);
         REQUIRE(have.count(t) == 1);
     }
@@ -547,4 +553,36 @@ TEST_CASE("Tabletop: renders every task to PNG", "[box2d][tabletop]") {
     std::filesystem::remove_all(dir);
     TabletopEnv fresh("reach");
     REQUIRE_THROWS_AS(render_tabletop(fresh), StateError);
+}
+
+TEST_CASE("Tabletop: the paper's task lists name tasks of the suite; the expert's noise option",
+          "[box2d][tabletop]") {
+    const auto names = TabletopEnv::all_task_names();
+    const std::set<std::string> have(names.begin(), names.end());
+    REQUIRE(TabletopEnv::paper_target_tasks().size() == 7);
+    REQUIRE(TabletopEnv::paper_pool_tasks().size() == 10);
+    std::set<std::string> both;
+    for (const auto& t : TabletopEnv::paper_target_tasks()) both.insert(t);
+    for (const auto& t : TabletopEnv::paper_pool_tasks()) {
+        REQUIRE(both.count(t) == 0);  // the pool excludes the targets
+        both.insert(t);
+    }
+    for (const auto& t : both) REQUIRE(have.count(t) == 1);
+    TabletopOptions o;
+    o.tasks = TabletopEnv::paper_target_tasks();
+    REQUIRE(TabletopEnv(o).num_tasks() == 7);
+
+    REQUIRE_THROWS_AS(TabletopExpert({.action_noise = -0.1}), InvalidArgument);
+    TabletopEnv env("push");
+    Rng rng(3), noise(4);
+    env.reset(rng);
+    TabletopExpert clean, noisy({.action_noise = 0.2});
+    const Vector<double> a = clean.act(env, noise);
+    const Vector<double> b = noisy.act(env, noise);
+    REQUIRE(a == clean.act(env));  // no noise: the rng is not used
+    REQUIRE(b(2) == a(2));         // the grip command is never noised
+    REQUIRE((b.head(2) - a.head(2)).norm() > 1e-6);
+    REQUIRE(b.cwiseAbs().maxCoeff() <= 1.0);
+    TabletopEnv fresh("push");
+    REQUIRE_THROWS_AS(clean.act(fresh), StateError);
 }

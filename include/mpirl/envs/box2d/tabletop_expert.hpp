@@ -171,9 +171,42 @@ private:
             return {o + (orbit * std::cos(a)) * d + (orbit * std::sin(a)) * n, false};
         }
         pushing_ = true;
+        // slow down near the goal: a pushed disc slides on after contact
         const float dist = (g - o).Length();
-        const float depth = std::min(U(max_step_m), dist + U(0.002));
+        const float depth = std::min(U(max_step_m), 0.5f * dist + U(0.003));
         return {o - (R - depth) * d, false};
+    }
+
+    /// Turns a bar about `p` by pushing it: from the side behind it (seen
+    /// along the turning direction `sign`, +1 counter-clockwise) at radius
+    /// `rho`; `arm` is the bar's world angle, `half_w` its half width (m).
+    /// Approaches through a point `out` further out, then pushes along the
+    /// arc until `done`, and holds.
+    Cmd rotary_push(b2Vec2 p, float rho, float arm, double half_w, float sign, bool done, float out = 0.05f) {
+        const float re = U(detail::tabletop::kEffRadius);
+        const float phi = std::asin(std::min(0.95f, (re + U(half_w + 0.003)) / rho));
+        if (phase_ == 0) return waypoint(polar(p, rho + U(out), arm - sign * (phi + 0.4f)), 1);
+        if (phase_ == 1) return waypoint(polar(p, rho, arm - sign * (phi + 0.1f)), 2);
+        if (done) return {ctx_.e, false};
+        return {polar(p, rho, angle_of(ctx_.e - p) + sign * 0.3f), false};
+    }
+
+    /// Pushes a disc into the slot of a cabinet (frame `cab`: the slot opens
+    /// towards its local -y): pure pursuit of the slot's axis, 20 cm ahead of
+    /// the disc, so that it enters the slot straight; then backs out.
+    Cmd slide_into(b2Vec2 o, double obj_r, const detail::tabletop::Frame& cab, double max_step) {
+        const b2Vec2 in = cab.dir(0, 1);
+        if (phase_ == 0) {
+            // done well inside the success distance; chasing the last
+            // centimetres inside the slot would send the effector round the
+            // disc and push it out again
+            if ((o - cab.o).Length() < U(0.025)) next(1);
+            const float along = b2Dot(o - cab.o, in);
+            const float look = U(0.2);
+            const b2Vec2 aim = along + look < 0.0f ? cab.o + (along + look) * in : cab.o;
+            return push_disc(o, obj_r, aim, max_step);
+        }
+        return {cab.o - U(0.2) * in, false};
     }
 
     Cmd command(const detail::tabletop::Scene& sc) {
@@ -317,19 +350,8 @@ private:
                 return {polar(p, rho, angle_of(ctx_.e - p) + 0.3f), false};
             }
 
-            case tt::TaskId::PlateSlide: {
-                // pure pursuit of the slot's axis (the cabinet faces -y): aim
-                // 12 cm ahead of the plate on the axis, so that it enters the
-                // slot straight
-                const b2Vec2 o = sc.object->GetPosition();
-                if (phase_ == 0) {
-                    if ((o - sc.goal).Length() < U(0.012)) next(1);
-                    const float look = U(0.2);
-                    const b2Vec2 aim = o.y + look < sc.goal.y ? b2Vec2(sc.goal.x, o.y + look) : sc.goal;
-                    return push_disc(o, g::plate_r * s, aim, max_step);
-                }
-                return {sc.goal + tt::U(0.0, -0.2), false};
-            }
+            case tt::TaskId::PlateSlide:
+            case tt::TaskId::PlateSlideSide: return slide_into(sc.object->GetPosition(), g::plate_r * s, sc.gx, max_step);
 
             case tt::TaskId::SweepInto: {
                 const b2Vec2 o = sc.object->GetPosition();
@@ -378,7 +400,33 @@ private:
                 return {side + U(0.03) * a, false};
             }
 
-            case tt::TaskId::HandlePress: {
+            case tt::TaskId::HandlePull: {
+                const b2Vec2 k = sc.object->GetPosition();
+                const b2Vec2 n = sc.fx.dir(0, -1);
+                if (phase_ <= 3) return grasp(sc.object, k + U(g::handle_knob_hy * s) * n, n, 0, 4);
+                if (!ctx_.holding) {
+                    next(3);
+                    return {ctx_.e, false};
+                }
+                return {ctx_.e + (sc.slider->GetJointTranslation() + U(0.01)) * n, true};
+            }
+
+            case tt::TaskId::DoorClose: {
+                const b2Vec2 p = sc.hinge->GetAnchorA();
+                const float arm = sc.fx.angle + sc.hinge->GetJointAngle();
+                const bool done = tt::hinge_progress(sc) <= 0.03 * sc.range;
+                return rotary_push(p, U(1.5 * g::door_half_len * s), arm, g::door_half_thick * s, 1.0f, done);
+            }
+
+            case tt::TaskId::FaucetClose: {
+                const b2Vec2 p = sc.hinge->GetAnchorA();
+                const float arm = sc.fx.angle + sc.hinge->GetJointAngle();
+                const bool done = tt::hinge_progress(sc) <= 0.03 * sc.range;
+                return rotary_push(p, U(0.75 * g::faucet_len * s), arm, g::faucet_half_w * s, -1.0f, done);
+            }
+
+            case tt::TaskId::HandlePress:
+            case tt::TaskId::HandlePressSide: {
                 const b2Vec2 n = sc.fx.dir(0, -1);
                 const double khy = g::handle_knob_hy * s, travel = g::handle_travel * s;
                 const b2Vec2 rest = sc.fx.point(0, -g::handle_bar_hy * s);

@@ -84,6 +84,11 @@ enum class TaskId : int {
     DialTurn,
     SweepInto,
     HandlePress,
+    DoorClose,
+    FaucetClose,
+    HandlePressSide,
+    HandlePull,
+    PlateSlideSide,
 };
 
 /// One task of the suite: its name and nominal layout (table frame, metres).
@@ -92,9 +97,10 @@ struct TaskSpec {
     TaskId id;
     double ax, ay;   // nominal pose of the object assembly
     double gx, gy;   // nominal goal (tasks with a free goal)
+    double angle = 0.0;  // nominal angle of the object assembly (goal, for plate-slide-side)
 };
 
-inline constexpr std::array<TaskSpec, 19> kTasks{{
+inline constexpr std::array<TaskSpec, 24> kTasks{{
     {"reach", TaskId::Reach, 0.1, 0.1, 0.0, 0.0},
     {"push", TaskId::Push, -0.08, -0.05, 0.1, 0.15},
     {"pick-place", TaskId::PickPlace, -0.12, -0.05, 0.15, 0.15},
@@ -114,6 +120,11 @@ inline constexpr std::array<TaskSpec, 19> kTasks{{
     {"dial-turn", TaskId::DialTurn, 0.15, 0.12, 0.0, 0.0},
     {"sweep-into", TaskId::SweepInto, -0.1, -0.05, 0.15, 0.15},
     {"handle-press", TaskId::HandlePress, 0.12, 0.25, 0.0, 0.0},
+    {"door-close", TaskId::DoorClose, 0.0, 0.22, 0.0, 0.0},
+    {"faucet-close", TaskId::FaucetClose, -0.15, 0.15, 0.0, 0.0},
+    {"handle-press-side", TaskId::HandlePressSide, 0.28, 0.05, 0.0, 0.0, -kPi / 2},
+    {"handle-pull", TaskId::HandlePull, 0.12, 0.25, 0.0, 0.0},
+    {"plate-slide-side", TaskId::PlateSlideSide, -0.05, 0.0, 0.33, 0.0, -kPi / 2},
 }};
 
 inline const TaskSpec& task_spec(TaskId id) {
@@ -186,6 +197,7 @@ struct Scene {
     World world;
     TaskId task = TaskId::Reach;
     Frame fx;                   // the object assembly's frame
+    Frame gx;                   // the goal's frame (its angle: the cabinet of plate-slide-side)
     double size = 1.0;          // object size scale
     double mass = 1.0;          // density multiplier
     double friction = 1.0;      // friction multiplier
@@ -405,7 +417,7 @@ inline void build_drawer(Scene& sc, bool start_open) {
 
 /// The door (hinged at its left end, opening clockwise towards the arm) and,
 /// for door-lock / door-unlock, the latch that blocks it when locked.
-inline void build_door(Scene& sc, bool with_latch, bool locked) {
+inline void build_door(Scene& sc, bool with_latch, bool locked, double open_angle = 0.0) {
     const double s = sc.size;
     const double half = geom::door_half_len * s, th = geom::door_half_thick * s;
     const double kx = geom::door_handle_x * s, khx = geom::door_handle_hx * s, khy = geom::door_handle_hy * s;
@@ -422,6 +434,12 @@ inline void build_door(Scene& sc, bool with_latch, bool locked) {
     b2Body* ground = sc.world.ground();
     FixtureParams post = static_fixture();
     World::add_circle(ground, U(0.012), post, sc.fx.point(-half - 0.012, 0.0));
+    if (open_angle > 0.0) {  // door-close: swung open towards the arm
+        const b2Vec2 c = sc.fx.point(-half, 0);
+        const b2Rot r(static_cast<float>(-open_angle));
+        door->SetTransform(c + b2Mul(r, door->GetPosition() - c), door->GetAngle() - static_cast<float>(open_angle));
+        keep(sc, sc.eff_start, sc.fx.point(-half - 0.06, -0.19), 0.07);
+    }
     sc.object = door;
     sc.add_graspable(door);
     sc.slot = {door, nullptr};
@@ -466,7 +484,7 @@ inline void build_lever(Scene& sc) {
     keep(sc, sc.eff_start, sc.fx.point(-len - 0.07, 0), 0.07);
 }
 
-inline void build_faucet(Scene& sc) {
+inline void build_faucet(Scene& sc, bool start_open = false) {
     const double s = sc.size;
     const double len = geom::faucet_len * s, w = geom::faucet_half_w * s;
     const b2Vec2 pivot = sc.fx.point(0, 0);
@@ -476,6 +494,10 @@ inline void build_faucet(Scene& sc) {
     sc.range = static_cast<float>(kPi / 2);
     set_hinge_friction(sc, sc.hinge, 0.4, len);
     World::add_circle(sc.world.ground(), U(geom::faucet_base_r * s), static_fixture(), pivot);
+    if (start_open) {
+        h->SetTransform(sc.fx.point(0, len), sc.fx.angle + static_cast<float>(kPi / 2));
+        keep(sc, sc.eff_start, sc.fx.point(-0.1, 0.08), 0.07);
+    }
     sc.object = h;
     sc.add_graspable(h);
     sc.slot = {h, nullptr};
@@ -514,7 +536,7 @@ inline b2Body* add_cabinet(Scene& sc, b2Vec2 at, float angle) {
 inline void build_plate_slide(Scene& sc, b2Vec2 goal) {
     sc.object = add_puck(sc, sc.fx.point(0, 0), geom::plate_r * sc.size);
     sc.add_graspable(sc.object);
-    b2Body* cab = add_cabinet(sc, goal, 0.0f);
+    b2Body* cab = add_cabinet(sc, goal, sc.gx.angle);
     sc.goal = goal;
     sc.slot = {sc.object, cab};
     keep(sc, sc.eff_start, sc.object->GetPosition(), 0.08);
@@ -556,7 +578,9 @@ inline void build_window(Scene& sc, bool start_open) {
     keep(sc, sc.eff_start, sc.fx.point(start_open ? -0.05 : 0.2, -0.1), 0.07);
 }
 
-inline void build_handle(Scene& sc) {
+/// The handle of handle-press (spring-loaded, pressed along local +y) or of
+/// handle-pull (pressed in at the start, no spring: pulled out along -y).
+inline void build_handle(Scene& sc, bool pull = false) {
     const double s = sc.size;
     const double travel = geom::handle_travel * s;
     const double khx = geom::handle_knob_hx * s, khy = geom::handle_knob_hy * s;
@@ -566,9 +590,15 @@ inline void build_handle(Scene& sc) {
     World::add_box(h, U(bhx), U(bhy), object_fixture(sc, 0.5), b2Vec2(0, U(bhy)));
     sc.slider = sc.world.add_prismatic(sc.world.ground(), h, h->GetPosition(), sc.fx.dir(0, 1), 0.0f, U(travel));
     sc.travel = U(travel);
-    sc.spring_rate = 6.0f;
-    sc.slider->SetMaxMotorForce(static_cast<float>(25.0 * sc.friction));
-    sc.slider->EnableMotor(true);
+    if (pull) {
+        set_slider_friction(sc, sc.slider, 0.3);
+        h->SetTransform(h->GetPosition() + U(travel) * sc.fx.dir(0, 1), h->GetAngle());
+        sc.add_graspable(h);
+    } else {
+        sc.spring_rate = 6.0f;
+        sc.slider->SetMaxMotorForce(static_cast<float>(25.0 * sc.friction));
+        sc.slider->EnableMotor(true);
+    }
     // the base the handle slides into
     add_static_box(sc, sc.fx.point(0, 0.095 * s + 0.01), 0.045 * s, 0.06 * s, sc.fx.angle);
     sc.object = h;
@@ -597,15 +627,20 @@ inline bool success(const Scene& sc) {
         case TaskId::Push:
         case TaskId::PickPlace:
         case TaskId::PlateSlide:
+        case TaskId::PlateSlideSide:
         case TaskId::PlateSlideBack: return distance_m(sc.object->GetPosition(), sc.goal) < kPlaceTol;
         case TaskId::SweepInto: return sc.captured;
         case TaskId::ButtonPress:
         case TaskId::ButtonPressWall:
         case TaskId::DrawerOpen:
         case TaskId::WindowOpen:
-        case TaskId::HandlePress: return slider_fraction(sc) >= kOpenFraction;
+        case TaskId::HandlePress:
+        case TaskId::HandlePressSide: return slider_fraction(sc) >= kOpenFraction;
         case TaskId::DrawerClose:
-        case TaskId::WindowClose: return slider_fraction(sc) <= kCloseFraction;
+        case TaskId::WindowClose:
+        case TaskId::HandlePull: return slider_fraction(sc) <= kCloseFraction;
+        case TaskId::DoorClose:
+        case TaskId::FaucetClose: return hinge_progress(sc) <= kCloseFraction * sc.range;
         case TaskId::DoorOpen: return hinge_progress(sc) >= kDoorOpenAngle;
         case TaskId::DoorLock: return latch_fraction(sc) >= kOpenFraction;
         case TaskId::DoorUnlock: return latch_fraction(sc) <= kCloseFraction;
@@ -626,6 +661,7 @@ inline double progress(const Scene& sc, double start_distance) {
         case TaskId::Push:
         case TaskId::PickPlace:
         case TaskId::PlateSlide:
+        case TaskId::PlateSlideSide:
         case TaskId::PlateSlideBack:
         case TaskId::SweepInto:
             return clamp01(1.0 - distance_m(sc.object->GetPosition(), sc.goal) / std::max(start_distance, 1e-6));
@@ -633,9 +669,14 @@ inline double progress(const Scene& sc, double start_distance) {
         case TaskId::ButtonPressWall:
         case TaskId::DrawerOpen:
         case TaskId::WindowOpen:
-        case TaskId::HandlePress: return clamp01(slider_fraction(sc) / kOpenFraction);
+        case TaskId::HandlePress:
+        case TaskId::HandlePressSide: return clamp01(slider_fraction(sc) / kOpenFraction);
         case TaskId::DrawerClose:
-        case TaskId::WindowClose: return clamp01((1.0 - slider_fraction(sc)) / (1.0 - kCloseFraction));
+        case TaskId::WindowClose:
+        case TaskId::HandlePull: return clamp01((1.0 - slider_fraction(sc)) / (1.0 - kCloseFraction));
+        case TaskId::DoorClose:
+        case TaskId::FaucetClose:
+            return clamp01((1.0 - hinge_progress(sc) / sc.range) / (1.0 - kCloseFraction));
         case TaskId::DoorOpen: return clamp01(hinge_progress(sc) / kDoorOpenAngle);
         case TaskId::DoorLock: return clamp01(latch_fraction(sc) / kOpenFraction);
         case TaskId::DoorUnlock: return clamp01((1.0 - latch_fraction(sc)) / (1.0 - kCloseFraction));
@@ -736,9 +777,11 @@ inline Scene build_scene(TaskId task, const FactorValues& fv, const DistractorFa
     const float margin = U(kEffRadius + 0.005);
     sc.lo = sc.table_center + b2Vec2(-U(kTableHalfX) + margin, -U(kTableHalfY) + margin);
     sc.hi = sc.table_center + b2Vec2(U(kTableHalfX) - margin, U(kTableHalfY) - margin);
+    const bool goal_angle = spec.id == TaskId::PlateSlideSide;  // the angle belongs to the goal's cabinet
     sc.fx = Frame(sc.table_center + U(spec.ax + fv.object_dx, spec.ay + fv.object_dy),
-                  static_cast<float>(fv.object_dtheta));
+                  static_cast<float>(fv.object_dtheta + (goal_angle ? 0.0 : spec.angle)));
     const b2Vec2 goal = sc.table_center + U(spec.gx + fv.goal_dx, spec.gy + fv.goal_dy);
+    sc.gx = Frame(goal, static_cast<float>(goal_angle ? spec.angle : 0.0));
 
     // table rim: everything stays on the table
     const double rim = 0.02;
@@ -770,7 +813,12 @@ inline Scene build_scene(TaskId task, const FactorValues& fv, const DistractorFa
         case TaskId::FaucetOpen: build_faucet(sc); break;
         case TaskId::DialTurn: build_dial(sc); break;
         case TaskId::SweepInto: build_free_object(sc, false, goal, kHoleRadius); break;
-        case TaskId::HandlePress: build_handle(sc); break;
+        case TaskId::HandlePress:
+        case TaskId::HandlePressSide: build_handle(sc); break;
+        case TaskId::DoorClose: build_door(sc, false, false, 1.2); break;
+        case TaskId::FaucetClose: build_faucet(sc, true); break;
+        case TaskId::HandlePull: build_handle(sc, true); break;
+        case TaskId::PlateSlideSide: build_plate_slide(sc, goal); break;
     }
 
     // the effector last, after the task bodies, in the body list order the
