@@ -4,8 +4,9 @@
 # with the loss on the top layer's last hidden state, on one thread.
 #
 # Prints Google Benchmark style JSON ({"benchmarks": [{"name", "real_time",
-# "time_unit"}]}) with the same benchmark names as the C++ program, so a run
-# script can pair the two outputs by name; real_time is the median.
+# "cpu_time", "time_unit"}]}) with the same benchmark names as the C++ program, so a run
+# script can pair the two outputs by name; real_time (wall) and cpu_time are
+# medians in milliseconds.
 # Run with the Debian interpreter that has torch: /usr/bin/python3.
 import argparse
 import json
@@ -19,15 +20,17 @@ INPUT, HIDDEN, LAYERS, STEPS = 34, 128, 2, 500
 
 
 def median_ms(fn, min_time, min_reps):
+    """Median wall and CPU time of fn() in milliseconds, and the repetitions."""
     fn()  # warm-up: first calls allocate and pick kernels
     fn()
-    times = []
+    wall, cpu = [], []
     start = time.perf_counter()
-    while len(times) < min_reps or time.perf_counter() - start < min_time:
-        t0 = time.perf_counter()
+    while len(wall) < min_reps or time.perf_counter() - start < min_time:
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times), len(times)
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
+    return statistics.median(wall), statistics.median(cpu), len(wall)
 
 
 def main():
@@ -57,10 +60,11 @@ def main():
             loss.backward()
 
         for name, fn in (("BM_LstmForward", forward), ("BM_LstmForwardBackward", forward_backward)):
-            ms, reps = median_ms(fn, args.min_time, args.min_reps)
-            results.append({"name": f"{name}/batch:{batch}", "real_time": ms, "time_unit": "ms",
-                            "iterations": reps, "aggregate_name": "median"})
-            print(f"{name}/batch:{batch}: {ms:.3f} ms (median of {reps})", file=sys.stderr)
+            ms, cpu_ms, reps = median_ms(fn, args.min_time, args.min_reps)
+            results.append({"name": f"{name}/batch:{batch}", "real_time": ms, "cpu_time": cpu_ms,
+                            "time_unit": "ms", "iterations": reps, "aggregate_name": "median"})
+            print(f"{name}/batch:{batch}: {ms:.3f} ms wall, {cpu_ms:.3f} ms CPU (median of {reps})",
+                  file=sys.stderr)
 
     context = {"library": "torch " + torch.__version__, "threads": torch.get_num_threads(),
                "input": INPUT, "hidden": HIDDEN, "layers": LAYERS, "steps": STEPS}

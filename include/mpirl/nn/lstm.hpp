@@ -22,6 +22,7 @@
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
+#include "mpirl/nn/detail/gemm.hpp"
 #include "mpirl/nn/init.hpp"
 
 namespace mpirl::nn {
@@ -47,10 +48,6 @@ struct LstmOptions {
 };
 
 namespace detail {
-
-/// Columns per GEMM: Eigen 3.4 products over thousands of columns ran at half
-/// speed on our machines, while 256-column pieces kept the kernels at full rate.
-inline constexpr Index lstm_gemm_chunk = 256;
 
 /// Grows `m` to at least rows x cols (never shrinks, content undefined) so
 /// that repeated calls with similar batches do not allocate.
@@ -285,11 +282,7 @@ public:
     std::vector<Matrix<Scalar>> input_gradients() const {
         if (!has_backward_) throw StateError("Lstm::input_gradients: call backward after forward first");
         Matrix<Scalar> dX(input_dim_, total_);
-        const ConstMatrixMap W = w_ih(0);
-        for (Index k = 0; k < total_; k += detail::lstm_gemm_chunk) {
-            const Index n = std::min(detail::lstm_gemm_chunk, total_ - k);
-            dX.middleCols(k, n).noalias() = W.transpose() * dG_.middleCols(k, n);
-        }
+        detail::matmul_tn<Scalar>(w_ih(0), dG_.leftCols(total_), dX, false);
         std::vector<Matrix<Scalar>> out;
         for (Index j = 0; j < batch_size(); ++j) {
             Matrix<Scalar> g(input_dim_, len(j));
@@ -411,15 +404,12 @@ private:
             const Eigen::Map<const Array> b(params_.data() + off_bias(l), 4 * H);
             // Input projections of every step and sequence at once: the
             // recurrence below is then left with one (4H x H)(H x b_t) product.
-            for (Index k = 0; k < total_; k += detail::lstm_gemm_chunk) {
-                const Index n = std::min(detail::lstm_gemm_chunk, total_ - k);
-                G.middleCols(k, n).noalias() = Wih * in.middleCols(k, n);
-            }
+            detail::matmul_nn<Scalar>(Wih, in.leftCols(total_), G.leftCols(total_), false);
             for (Index t = 0; t < steps(); ++t) {
                 const Index o = off_[static_cast<std::size_t>(t)];
                 const Index bt = batch_[static_cast<std::size_t>(t)];
                 const Index prev = t > 0 ? off_[static_cast<std::size_t>(t) - 1] : 0;
-                if (t > 0) G.middleCols(o, bt).noalias() += Whh * Hs.middleCols(prev, bt);
+                if (t > 0) detail::matmul_nn<Scalar>(Whh, Hs.middleCols(prev, bt), G.middleCols(o, bt), true);
                 // Gate nonlinearities column by column over contiguous
                 // segments: Eigen vectorises these, whereas a whole-matrix
                 // expression with a broadcast bias ran many times slower.
@@ -478,8 +468,10 @@ private:
             const Matrix<Scalar>& C = C_[ls];
             const Matrix<Scalar>& TC = TC_[ls];
             const Matrix<Scalar>& Hs = Hs_[ls];
-            const ConstMatrixMap Wih = std::as_const(*this).w_ih(l);
-            const ConstMatrixMap Whh = std::as_const(*this).w_hh(l);
+            // The recurrence multiplies by W_hh^T once per step; a transposed
+            // copy turns that into the plain product the fast narrow (batch
+            // 1) kernels serve, instead of re-packing W_hh^T at every step.
+            WhhT_ = w_hh(l).transpose();
             // Columns of sequences that end at step t were never written by
             // a later step (later steps use fewer columns), so one zeroing
             // makes their incoming cell gradient zero.
@@ -510,16 +502,12 @@ private:
                     dg.tail(H) = dh * tc * go * (Scalar(1) - go);
                     dc *= gf;
                 }
-                if (t > 0) dH_.middleCols(prev, bt).noalias() += Whh.transpose() * dG_.middleCols(o, bt);
+                if (t > 0) detail::matmul_nn<Scalar>(WhhT_, dG_.middleCols(o, bt), dH_.middleCols(prev, bt), true);
             }
 
             VectorMap db = grad_bias(l);
             for (Index k = 0; k < N; ++k) db += dG_.col(k);
-            MatrixMap dWih = grad_w_ih(l);
-            for (Index k = 0; k < N; k += detail::lstm_gemm_chunk) {
-                const Index n = std::min(detail::lstm_gemm_chunk, N - k);
-                dWih.noalias() += dG_.middleCols(k, n) * in.middleCols(k, n).transpose();
-            }
+            detail::matmul_nt<Scalar>(dG_.leftCols(N), in.leftCols(N), grad_w_ih(l), true);
             // dW_hh = sum_t dgates_t h_{t-1}^T as one product: P holds, for
             // each packed column of steps >= 1, the previous hidden state of
             // the same sequence (h_{-1} = 0 makes step 0 contribute nothing).
@@ -527,17 +515,9 @@ private:
             for (Index t = 1; t < steps(); ++t)
                 P_.middleCols(off_[static_cast<std::size_t>(t)] - first, batch_[static_cast<std::size_t>(t)]) =
                     Hs.middleCols(off_[static_cast<std::size_t>(t) - 1], batch_[static_cast<std::size_t>(t)]);
-            MatrixMap dWhh = grad_w_hh(l);
-            for (Index k = first; k < N; k += detail::lstm_gemm_chunk) {
-                const Index n = std::min(detail::lstm_gemm_chunk, N - k);
-                dWhh.noalias() += dG_.middleCols(k, n) * P_.middleCols(k - first, n).transpose();
-            }
-            if (l > 0) {
-                for (Index k = 0; k < N; k += detail::lstm_gemm_chunk) {
-                    const Index n = std::min(detail::lstm_gemm_chunk, N - k);
-                    dH_.middleCols(k, n).noalias() = Wih.transpose() * dG_.middleCols(k, n);
-                }
-            }
+            if (N > first)
+                detail::matmul_nt<Scalar>(dG_.middleCols(first, N - first), P_.leftCols(N - first), grad_w_hh(l), true);
+            if (l > 0) detail::matmul_tn<Scalar>(w_ih(l), dG_.leftCols(N), dH_.leftCols(N), false);
         }
         has_backward_ = true;
     }
@@ -553,7 +533,7 @@ private:
     Matrix<Scalar> X_, last_;
     std::vector<Matrix<Scalar>> G_, C_, TC_, Hs_;
     // Backward workspace (dG_ of layer 0 is kept for input_gradients()).
-    Matrix<Scalar> dG_, dH_, P_, dC_;
+    Matrix<Scalar> dG_, dH_, P_, dC_, WhhT_;
     bool has_forward_ = false;
     bool has_backward_ = false;
 };
