@@ -157,7 +157,7 @@ TEST_CASE("BlockStacking: observation layout", "[envs][block_stacking]") {
     CHECK(d == s);  // t is 0 in both
 }
 
-TEST_CASE("BlockStacking: the open gripper closing around an aligned block grasps it; the block then moves with the gripper", "[envs][block_stacking]") {
+TEST_CASE("BlockStacking: the open gripper closing around an aligned block grasps it, then the block moves with the gripper", "[envs][block_stacking]") {
     BlockStacking env;
     BlockStackingState s = spread_state();
     const double offset = GENERATE(0.0, 0.015, -0.015);  // within the open fingers' clearance
@@ -562,7 +562,7 @@ TEST_CASE("BlockStacking: bad inputs throw errors naming the problem", "[envs][b
     CHECK_THROWS_AS(env.set_state(s), mpirl::InvalidArgument);
 }
 
-TEST_CASE("BlockStacking: same seed, same trajectory (hashed); different seed, different one", "[envs][block_stacking]") {
+TEST_CASE("BlockStacking: same seed gives the same trajectory (hashed), a different seed another", "[envs][block_stacking]") {
     const auto run = [](std::uint64_t seed) {
         BlockStacking env;
         BlockStackingExpertOptions eo;

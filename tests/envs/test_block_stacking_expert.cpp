@@ -157,7 +157,7 @@ TEST_CASE("BlockStackingExpert: acting on the observation equals acting on the s
     }
 }
 
-TEST_CASE("BlockStackingExpert: disturbed subgoals vary the demos of one layout; without them the expert is deterministic", "[envs][block_stacking]") {
+TEST_CASE("BlockStackingExpert: disturbed subgoals vary the demos of one layout, without them the expert is deterministic", "[envs][block_stacking]") {
     const auto actions = [](const BlockStackingExpertOptions& eo, std::uint64_t expert_seed) {
         BlockStacking env;
         Rng layout(4);
