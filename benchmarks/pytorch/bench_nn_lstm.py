@@ -1,12 +1,16 @@
 #!/usr/bin/env python3
-# PyTorch counterpart of benchmarks/bench_nn_lstm.cpp: the same 2-layer LSTM
-# (input 34, hidden 128) over 500-step sequences, forward and forward+backward
-# with the loss on the top layer's last hidden state, on one thread.
+# PyTorch counterpart of benchmarks/bench_nn_lstm.cpp: torch.nn.LSTM(34, 128,
+# num_layers=2) over 500-step sequences at batch 1 and 16, forward and
+# forward+backward with the loss sum(w * h_last) on the top layer's last
+# hidden state (the C++ program's work), on one thread.
 #
-# Prints Google Benchmark style JSON ({"benchmarks": [{"name", "real_time",
-# "cpu_time", "time_unit"}]}) with the same benchmark names as the C++ program, so a run
-# script can pair the two outputs by name; real_time (wall) and cpu_time are
-# medians in milliseconds.
+# PyTorch gets its best shot: each case runs in every variant that does the
+# same arithmetic (forward under no_grad and inference_mode; gradients
+# zeroed in place or set to None) and the fastest median is reported, with
+# the variant. Prints Google Benchmark style JSON ({"benchmarks": [{"name",
+# "real_time", "cpu_time", "time_unit"}]}) with the C++ program's benchmark
+# names, so a run script can pair the two outputs by name; real_time (wall)
+# and cpu_time are medians of repeated timings.
 # Run with the Debian interpreter that has torch: /usr/bin/python3.
 import argparse
 import json
@@ -20,9 +24,9 @@ INPUT, HIDDEN, LAYERS, STEPS = 34, 128, 2, 500
 
 
 def median_ms(fn, min_time, min_reps):
-    """Median wall and CPU time of fn() in milliseconds, and the repetitions."""
-    fn()  # warm-up: first calls allocate and pick kernels
-    fn()
+    """Median wall and CPU milliseconds of fn(), and the repetitions."""
+    for _ in range(3):  # warm-up: first calls allocate and pick kernels
+        fn()
     wall, cpu = [], []
     start = time.perf_counter()
     while len(wall) < min_reps or time.perf_counter() - start < min_time:
@@ -34,9 +38,9 @@ def median_ms(fn, min_time, min_reps):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--min-time", type=float, default=2.0, help="seconds per case (default 2)")
-    parser.add_argument("--min-reps", type=int, default=5, help="repetitions per case at least (default 5)")
+    parser = argparse.ArgumentParser(description="PyTorch side of bench_nn_lstm")
+    parser.add_argument("--min-time", type=float, default=2.0, help="seconds per variant (default 2)")
+    parser.add_argument("--min-reps", type=int, default=5, help="repetitions per variant at least (default 5)")
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 16])
     args = parser.parse_args()
 
@@ -44,27 +48,40 @@ def main():
     torch.manual_seed(0)
     lstm = torch.nn.LSTM(INPUT, HIDDEN, num_layers=LAYERS)
     results = []
-    for batch in args.batches:
-        x = torch.randn(STEPS, batch, INPUT)
-        w = torch.randn(batch, HIDDEN)  # fixed weights: loss = sum(w * h_last)
 
-        def forward():
-            with torch.no_grad():  # inference mode is PyTorch's fastest forward
-                _, (h, _) = lstm(x)
-                return h[-1]
-
-        def forward_backward():
-            lstm.zero_grad(set_to_none=False)
-            _, (h, _) = lstm(x)
-            loss = (h[-1] * w).sum()
-            loss.backward()
-
-        for name, fn in (("BM_LstmForward", forward), ("BM_LstmForwardBackward", forward_backward)):
+    def record(name, variants):
+        best = None
+        for label, fn in variants:
             ms, cpu_ms, reps = median_ms(fn, args.min_time, args.min_reps)
-            results.append({"name": f"{name}/batch:{batch}", "real_time": ms, "cpu_time": cpu_ms,
-                            "time_unit": "ms", "iterations": reps, "aggregate_name": "median"})
-            print(f"{name}/batch:{batch}: {ms:.3f} ms wall, {cpu_ms:.3f} ms CPU (median of {reps})",
-                  file=sys.stderr)
+            print(f"{name} [{label}]: {ms:.2f} ms wall, {cpu_ms:.2f} ms CPU (median of {reps})", file=sys.stderr)
+            if best is None or ms < best[0]:
+                best = (ms, cpu_ms, reps, label)
+        results.append({"name": name, "real_time": best[0], "cpu_time": best[1], "time_unit": "ms",
+                        "iterations": best[2], "aggregate_name": "median", "variant": best[3]})
+
+    for batch in args.batches:
+        x = torch.randn(STEPS, batch, INPUT)  # time-major, as nn.LSTM expects
+        w = torch.randn(batch, HIDDEN)
+
+        def fwd_no_grad(x=x):
+            with torch.no_grad():
+                return lstm(x)[1][0][-1]
+
+        def fwd_inference(x=x):
+            with torch.inference_mode():
+                return lstm(x)[1][0][-1]
+
+        record(f"BM_LstmForward/batch:{batch}", [("no_grad", fwd_no_grad), ("inference_mode", fwd_inference)])
+
+        variants = []
+        for set_to_none in (False, True):
+            def fwd_bwd(x=x, w=w, set_to_none=set_to_none):
+                lstm.zero_grad(set_to_none=set_to_none)
+                _, (h, _) = lstm(x)
+                (h[-1] * w).sum().backward()
+
+            variants.append((f"zero_grad set_to_none={set_to_none}", fwd_bwd))
+        record(f"BM_LstmForwardBackward/batch:{batch}", variants)
 
     context = {"library": "torch " + torch.__version__, "threads": torch.get_num_threads(),
                "input": INPUT, "hidden": HIDDEN, "layers": LAYERS, "steps": STEPS}

@@ -210,6 +210,46 @@ TEST_CASE("Lstm: matches torch.nn.LSTM on a packed batch of unequal lengths", "[
     CHECK((lstm.hidden_states(1).col(1) - h11).cwiseAbs().maxCoeff() < 1e-11);
 }
 
+TEST_CASE("Lstm: float (SIMD products) agrees with double (Eigen products)", "[nn][lstm]") {
+    // The gradient checks run in double; this carries their verdict over to
+    // float, whose products take other code paths (nn/detail/gemm.hpp), at
+    // both the narrow (batch 1) and the blocked (batch 16) shapes, with a
+    // hidden size that is no multiple of the vector width.
+    Rng rng(11);
+    const Index in = 13, hidden = 20;
+    Lstm<double> ld(in, hidden, 2, rng);
+    Lstm<float> lf(in, hidden, 2, rng);
+    for (Index k = 0; k < ld.num_parameters(); ++k)
+        lf.parameters()[static_cast<std::size_t>(k)] = static_cast<float>(ld.parameters()[static_cast<std::size_t>(k)]);
+    for (const std::vector<Index>& lengths : {std::vector<Index>{40}, std::vector<Index>{9, 40, 17, 33, 1, 40, 25, 8,
+                                                                                          12, 30, 40, 2, 19, 22, 5, 36}}) {
+        INFO("batch " << lengths.size());
+        const std::vector<Matrix<double>> xd = random_batch<double>(in, lengths, rng);
+        std::vector<Matrix<float>> xf;
+        for (const auto& x : xd) xf.push_back(x.cast<float>());
+        Matrix<double> dd(hidden, static_cast<Index>(lengths.size()));
+        rng.fill_normal(dd);
+        ld.zero_grad();
+        lf.zero_grad();
+        const Matrix<double> yd = ld.forward(xd);
+        const Matrix<float> yf = lf.forward(xf);
+        CHECK((yf.cast<double>() - yd).cwiseAbs().maxCoeff() < 1e-5);
+        ld.backward(dd);
+        lf.backward(dd.cast<float>());
+        double worst = 0, scale = 0;
+        for (Index k = 0; k < ld.num_parameters(); ++k) {
+            const double g = ld.gradients()[static_cast<std::size_t>(k)];
+            worst = std::max(worst, std::abs(g - static_cast<double>(lf.gradients()[static_cast<std::size_t>(k)])));
+            scale = std::max(scale, std::abs(g));
+        }
+        CHECK(worst < 1e-4 * std::max(1.0, scale));
+        const auto gxd = ld.input_gradients();
+        const auto gxf = lf.input_gradients();
+        for (std::size_t j = 0; j < gxd.size(); ++j)
+            CHECK((gxf[j].cast<double>() - gxd[j]).cwiseAbs().maxCoeff() < 1e-4 * std::max(1.0, scale));
+    }
+}
+
 TEST_CASE("Lstm: gradients match finite differences (loss on the last state)", "[nn][lstm][gradient]") {
     check_gradients(false);
 }
