@@ -423,7 +423,9 @@ TEST_CASE("HDF5: malformed episodes name the file, episode and field", "[data][h
     }
 }
 
-TEST_CASE("HDF5: no corrupted block crashes the reader or loads changed data", "[data][hdf5]") {
+// [slow]: 260 loads, and HDF5 1.10 leaks internally after a metadata checksum
+// failure, which the sanitizer run (fast tests only) would report as ours.
+TEST_CASE("HDF5: no corrupted block crashes the reader or loads changed data", "[data][hdf5][slow]") {
     const fs::path p = temp_file("sweep.hdf5");
     const auto eps = sample_episodes();
     save_demos(p, eps, sample_meta());
