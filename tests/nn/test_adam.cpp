@@ -172,3 +172,38 @@ TEST_CASE("Adam: save/load resumes bit-identically", "[nn][adam][serialize]") {
         REQUIRE_THROWS_WITH(f.load(rb, "opt"), Catch::Contains("opt.adam.v"));
     }
 }
+
+TEST_CASE("Adam: the SIMD updates round exactly like the scalar reference", "[nn][adam]") {
+    const Index n = 1003;  // not a multiple of the vector widths
+    Rng rng(6);
+    std::vector<float> p(n), g(n), m(n), v(n);
+    for (Index i = 0; i < n; ++i) {
+        p[std::size_t(i)] = float(rng.normal());
+        g[std::size_t(i)] = float(rng.normal());
+        m[std::size_t(i)] = float(0.1 * rng.normal());
+        v[std::size_t(i)] = float(rng.uniform(0.0, 0.01));
+    }
+    for (float l2 : {0.0f, 0.01f}) {
+        const nn::detail::AdamStepCoeffs<float> k{0.9f, 0.1f, 0.999f, 0.001f, 3e-3f, 1.2f, 1e-8f, l2};
+        auto run = [&](auto&& update) {
+            std::vector<float> pp = p, mm = m, vv = v;
+            update(pp.data(), g.data(), mm.data(), vv.data(), n, k);
+            pp.insert(pp.end(), mm.begin(), mm.end());
+            pp.insert(pp.end(), vv.begin(), vv.end());
+            return pp;
+        };
+        const auto ref = run([](auto... a) { nn::detail::adam_update_reference<float>(a...); });
+        // The Eigen fallback rounds differently (no fma, fast sqrt): equal up to
+    // float rounding of terms of size ~1.
+        const auto eig = run([](auto... a) { nn::detail::adam_update_eigen(a...); });
+        for (std::size_t i = 0; i < ref.size(); ++i) REQUIRE(eig[i] == Approx(ref[i]).epsilon(1e-5).margin(1e-6));
+#ifdef MPIRL_NN_SIMD_DISPATCH
+        if (nn::detail::cpu_simd_level() != nn::detail::SimdLevel::Baseline)
+            REQUIRE(run([](auto... a) { nn::detail::adam_update_avx2(a...); }) == ref);
+        if (nn::detail::cpu_simd_level() == nn::detail::SimdLevel::Avx512)
+            REQUIRE(run([](auto... a) { nn::detail::adam_update_avx512(a...); }) == ref);
+        if (nn::detail::cpu_simd_level() != nn::detail::SimdLevel::Baseline)
+            REQUIRE(run([](auto... a) { nn::detail::adam_update<float>(a...); }) == ref);
+#endif
+    }
+}

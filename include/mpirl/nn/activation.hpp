@@ -64,14 +64,31 @@ void activation_inplace(Eigen::MatrixBase<DY>& y, Activation act) {
 
 /// d <- d * act'(z), with act' expressed through the activation's output
 /// y = act(z) (what a forward pass caches): tanh' = 1 - y^2; relu' = [y > 0]
-/// (the subgradient 0 at z = 0, as PyTorch); identity' = 1.
+/// (the subgradient 0 at z = 0, as PyTorch); identity' = 1. Written as
+/// plain column loops: Eigen's select() for the ReLU mask compiles to a
+/// branch per element here, which random signs make 10x slower.
 template <class DD, class DY>
 void activation_backward_inplace(Eigen::MatrixBase<DD>& d, const Eigen::MatrixBase<DY>& y, Activation act) {
     using S = typename DD::Scalar;
+    static_assert(int(DD::InnerStrideAtCompileTime) == 1 && int(DY::InnerStrideAtCompileTime) == 1,
+                  "activation_backward_inplace needs column-contiguous storage (Matrix, Map, Ref)");
+    const Eigen::Index rows = d.rows();
     switch (act) {
         case Activation::Identity: break;
-        case Activation::Tanh: d.array() *= S(1) - y.array().square(); break;
-        case Activation::Relu: d.array() = (y.array() > S(0)).select(d.array(), S(0)); break;
+        case Activation::Tanh:
+            for (Eigen::Index j = 0; j < d.cols(); ++j) {
+                S* dc = d.derived().data() + j * d.derived().outerStride();
+                const S* yc = y.derived().data() + j * y.derived().outerStride();
+                for (Eigen::Index i = 0; i < rows; ++i) dc[i] *= S(1) - yc[i] * yc[i];
+            }
+            break;
+        case Activation::Relu:
+            for (Eigen::Index j = 0; j < d.cols(); ++j) {
+                S* dc = d.derived().data() + j * d.derived().outerStride();
+                const S* yc = y.derived().data() + j * y.derived().outerStride();
+                for (Eigen::Index i = 0; i < rows; ++i) dc[i] = yc[i] > S(0) ? dc[i] : S(0);
+            }
+            break;
     }
 }
 

@@ -1,0 +1,91 @@
+// MLP 30 -> 256 -> 256 -> 4 on one thread: train step (zero_grad, forward,
+// MSE, backward, Adam) at batch 64, 128 and 2048; forward alone at batch 1;
+// and the machine's single-core FP32 SGEMM rate at 1024^3 measured in this
+// binary, to judge the MLP's products against. benchmarks/pytorch/bench_nn_mlp.py
+// runs the same cases in PyTorch; benchmarks/run_nn_vs_pytorch.sh compares them.
+#include <benchmark/benchmark.h>
+
+#include <mpirl/nn/adam.hpp>
+#include <mpirl/nn/detail/gemm.hpp>
+#include <mpirl/nn/loss.hpp>
+#include <mpirl/nn/mlp.hpp>
+
+#include <cstdio>
+
+namespace {
+
+using mpirl::Index;
+using mpirl::MatrixF;
+using mpirl::nn::Activation;
+
+constexpr Index kIn = 30, kHidden = 256, kOut = 4;
+
+// Multiply-adds of one forward pass per sample.
+constexpr double kMacsPerSample = double(kIn * kHidden + kHidden * kHidden + kHidden * kOut);
+
+void train_step(benchmark::State& state, Activation act) {
+    const Index batch = state.range(0);
+    mpirl::Rng rng(1);
+    mpirl::nn::Mlp<float> net(kIn, {kHidden, kHidden}, kOut, act, Activation::Identity, rng);
+    mpirl::nn::Adam<float> opt(mpirl::nn::AdamOptions{.lr = 1e-4});
+    MatrixF x(kIn, batch), target(kOut, batch), grad;
+    rng.fill_normal(x);
+    rng.fill_normal(target);
+    for (auto _ : state) {
+        net.zero_grad();
+        const float loss = mpirl::nn::mse(net.forward(x), target, grad);
+        net.accumulate_gradients(grad);
+        opt.step(net.parameters(), net.gradients());
+        benchmark::DoNotOptimize(loss);
+    }
+    // forward 2 flops per MAC, weight gradients the same, input gradients of
+    // layers 2 and 3 (layer 1's is skipped, as PyTorch skips it).
+    const double flops = double(batch) * 2.0 *
+                         (2.0 * kMacsPerSample + double(kHidden * kHidden + kHidden * kOut));
+    state.counters["GFLOPS"] = benchmark::Counter(flops / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_MlpTrainStep(benchmark::State& state) { train_step(state, Activation::Relu); }
+void BM_MlpTrainStepTanh(benchmark::State& state) { train_step(state, Activation::Tanh); }
+
+void forward(benchmark::State& state, Activation act) {
+    const Index batch = state.range(0);
+    mpirl::Rng rng(1);
+    mpirl::nn::Mlp<float> net(kIn, {kHidden, kHidden}, kOut, act, Activation::Identity, rng);
+    MatrixF x(kIn, batch);
+    rng.fill_normal(x);
+    for (auto _ : state) {
+        const MatrixF& y = net.forward(x);
+        benchmark::DoNotOptimize(y.data());
+        benchmark::ClobberMemory();
+    }
+    state.counters["GFLOPS"] = benchmark::Counter(2.0 * kMacsPerSample * double(batch) / 1e9,
+                                                  benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_MlpForward(benchmark::State& state) { forward(state, Activation::Relu); }
+void BM_MlpForwardTanh(benchmark::State& state) { forward(state, Activation::Tanh); }
+
+// C = A B with 1024 x 1024 float matrices through the same product routine
+// the layers use.
+void BM_Sgemm1024(benchmark::State& state) {
+    const Index n = 1024;
+    MatrixF a = MatrixF::Random(n, n), b = MatrixF::Random(n, n), c(n, n);
+    for (auto _ : state) {
+        mpirl::nn::detail::matmul_nn<float>(a, b, c, false);
+        benchmark::DoNotOptimize(c.data());
+        benchmark::ClobberMemory();
+    }
+    state.counters["GFLOPS"] = benchmark::Counter(2.0 * double(n) * double(n) * double(n) / 1e9,
+                                                  benchmark::Counter::kIsIterationInvariantRate);
+}
+
+}  // namespace
+
+BENCHMARK(BM_Sgemm1024)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+BENCHMARK(BM_MlpTrainStep)->ArgName("batch")->Arg(64)->Arg(128)->Arg(2048)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_MlpTrainStepTanh)->ArgName("batch")->Arg(64)->Arg(128)->Arg(2048)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_MlpForward)->ArgName("batch")->Arg(1)->Arg(128)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_MlpForwardTanh)->ArgName("batch")->Arg(1)->Unit(benchmark::kMicrosecond);
+
+BENCHMARK_MAIN();
