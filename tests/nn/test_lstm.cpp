@@ -7,6 +7,7 @@
 #include <mpirl/nn/adam.hpp>
 #include <mpirl/nn/clip.hpp>
 #include <mpirl/nn/lstm.hpp>
+#include <mpirl/nn/serialize.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -375,15 +376,25 @@ TEST_CASE("Lstm: save/load round trip and architecture checks", "[nn][lstm][seri
     Rng rng(5);
     Lstm<float> a(6, 8, 2, rng);
     const auto path = temp_file("lstm_roundtrip.bin");
-    a.save(path);
+    mpirl::nn::save_network(path, a);
 
     Lstm<float> b(6, 8, 2, rng);  // different draws
     REQUIRE_FALSE(std::equal(a.parameters().begin(), a.parameters().end(), b.parameters().begin()));
-    b.load(path);
+    mpirl::nn::load_network(path, b);
     REQUIRE(std::equal(a.parameters().begin(), a.parameters().end(), b.parameters().begin()));
     const std::vector<Matrix<float>> seqs = random_batch<float>(6, {7, 3}, rng);
     const Matrix<float> ya = a.forward(seqs);
     REQUIRE(b.forward(seqs) == ya);
+
+    SECTION("restore builds the architecture from the file") {
+        mpirl::ArchiveReader r(path, mpirl::nn::kNetworkMagic, 1, mpirl::nn::kNetworkFormatVersion);
+        Lstm<float> c = Lstm<float>::restore(r, "net");
+        r.expect_end();
+        REQUIRE(c.input_dim() == 6);
+        REQUIRE(c.hidden() == 8);
+        REQUIRE(c.layers() == 2);
+        REQUIRE(c.forward(seqs) == ya);
+    }
 
     SECTION("inside a larger archive, under a prefix") {
         mpirl::ArchiveWriter w;
@@ -400,24 +411,25 @@ TEST_CASE("Lstm: save/load round trip and architecture checks", "[nn][lstm][seri
     }
     SECTION("a different architecture is a FormatError naming the field") {
         Lstm<float> wrong_in(5, 8, 2, rng), wrong_h(6, 9, 2, rng), wrong_l(6, 8, 3, rng);
-        REQUIRE_THROWS_WITH(wrong_in.load(path), Catch::Contains("input_dim") && Catch::Contains("is 6"));
-        REQUIRE_THROWS_WITH(wrong_h.load(path), Catch::Contains("hidden"));
-        REQUIRE_THROWS_WITH(wrong_l.load(path), Catch::Contains("layers"));
-        REQUIRE_THROWS_AS(wrong_l.load(path), mpirl::FormatError);
+        REQUIRE_THROWS_WITH(mpirl::nn::load_network(path, wrong_in),
+                            Catch::Contains("input_dim") && Catch::Contains("is 6"));
+        REQUIRE_THROWS_WITH(mpirl::nn::load_network(path, wrong_h), Catch::Contains("hidden"));
+        REQUIRE_THROWS_WITH(mpirl::nn::load_network(path, wrong_l), Catch::Contains("layers"));
+        REQUIRE_THROWS_AS(mpirl::nn::load_network(path, wrong_l), mpirl::FormatError);
     }
     SECTION("another scalar type is a FormatError and leaves the parameters alone") {
         Rng r2(9);
         Lstm<double> d(6, 8, 2, r2);
         const std::vector<double> before(d.parameters().begin(), d.parameters().end());
-        REQUIRE_THROWS_AS(d.load(path), mpirl::FormatError);
+        REQUIRE_THROWS_AS(mpirl::nn::load_network(path, d), mpirl::FormatError);
         REQUIRE(std::equal(before.begin(), before.end(), d.parameters().begin()));
     }
-    SECTION("another kind of file is rejected") {
+    SECTION("another network's file is rejected") {
         mpirl::ArchiveWriter w;
-        w.write_u64("x", 1);
+        w.write_u64("net.mlp.layers", 1);
         const auto p3 = temp_file("not_an_lstm.bin");
-        w.save(p3, "MPIRLNET", 1);
-        REQUIRE_THROWS_AS(b.load(p3), mpirl::FormatError);
+        w.save(p3, mpirl::nn::kNetworkMagic, mpirl::nn::kNetworkFormatVersion);
+        REQUIRE_THROWS_WITH(mpirl::nn::load_network(p3, b), Catch::Contains("net.lstm.input_dim"));
     }
 }
 

@@ -9,7 +9,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <filesystem>
 #include <numeric>
 #include <span>
 #include <string>
@@ -80,9 +79,14 @@ void reserve_cols(Matrix<S>& m, Index rows, Index cols) {
 /// sorted by decreasing length, so that step t works on the first b_t
 /// columns only, without padding.
 ///
-/// forward() keeps what backward() needs (gates, cells, hidden states of
-/// every layer); backward() adds dL/dtheta to gradients(). Not thread-safe:
-/// one object serves one thread.
+/// forward() keeps what backward() needs (gates, cells, tanh(cells) and
+/// hidden states of every layer: 7H values per layer and sequence step, e.g.
+/// 3.6 MB per 500-step demo at H = 128 with two float layers); backward()
+/// adds dL/dtheta to gradients(). Workspaces only grow, so repeated batches
+/// of similar size do not allocate. Products go through nn/detail/gemm.hpp
+/// (run-time-dispatched SIMD kernels for float), so float results are
+/// reproducible for one binary on one CPU family. Not thread-safe: one
+/// object serves one thread. Files: nn::save_network / nn::load_network.
 template <class Scalar_ = float>
 class Lstm {
     static_assert(std::is_same_v<Scalar_, float> || std::is_same_v<Scalar_, double>,
@@ -95,33 +99,15 @@ public:
     using VectorMap = Eigen::Map<Vector<Scalar>>;
     using ConstVectorMap = Eigen::Map<const Vector<Scalar>>;
 
-    /// Magic and version of files written by save(path).
-    static constexpr std::string_view file_magic = "MPIRLSTM";
-    static constexpr std::uint32_t file_version = 1;
-
     /// InvalidArgument unless input_dim, hidden and layers are >= 1 and the
     /// options are finite (gain > 0).
     Lstm(Index input_dim, Index hidden, Index layers, Rng& rng, const LstmOptions& options = {})
-        : input_dim_(input_dim), hidden_(hidden), layers_(layers) {
-        if (input_dim < 1 || hidden < 1 || layers < 1)
-            throw InvalidArgument("Lstm: input_dim, hidden and layers must be >= 1, got " + std::to_string(input_dim) +
-                                  ", " + std::to_string(hidden) + ", " + std::to_string(layers));
+        : Lstm(input_dim, hidden, layers) {
         if (!std::isfinite(options.forget_bias))
             throw InvalidArgument("LstmOptions: forget_bias must be finite");
         if (options.init == LstmInit::Orthogonal && !(std::isfinite(options.gain) && options.gain > 0.0))
             throw InvalidArgument("LstmOptions: gain must be finite and > 0, got " + std::to_string(options.gain));
-        Index n = 0;
-        for (Index l = 0; l < layers; ++l) {
-            offsets_.push_back(n);
-            n += 4 * hidden * (layer_input_dim(l) + hidden + 1);
-        }
-        params_ = Vector<Scalar>::Zero(n);
-        grads_ = Vector<Scalar>::Zero(n);
         initialize(rng, options);
-        G_.resize(static_cast<std::size_t>(layers));
-        C_.resize(static_cast<std::size_t>(layers));
-        TC_.resize(static_cast<std::size_t>(layers));
-        Hs_.resize(static_cast<std::size_t>(layers));
     }
 
     /// Re-draws every parameter as the constructor does (gradients untouched).
@@ -320,19 +306,43 @@ public:
         has_backward_ = false;
     }
 
-    /// Whole-file save/load (magic "MPIRLSTM"), atomic on save.
-    void save(const std::filesystem::path& path) const {
-        ArchiveWriter w;
-        save(w, "net");
-        w.save(path, file_magic, file_version);
-    }
-    void load(const std::filesystem::path& path) {
-        ArchiveReader r(path, file_magic, 1, file_version);
-        load(r, "net");
-        r.expect_end();
+    /// Builds an Lstm from what save() wrote (architecture from the file).
+    /// For whole files use nn::save_network / nn::load_network (nn/serialize.hpp).
+    static Lstm restore(ArchiveReader& r, std::string_view prefix) {
+        const std::string b = std::string(prefix) + ".lstm.";
+        const auto dim = [&](const std::string& field) {
+            const std::uint64_t v = r.read_u64(b + field);
+            if (v < 1 || v > (std::uint64_t{1} << 24)) r.fail(b + field, "is " + std::to_string(v) + ", not a valid size");
+            return static_cast<Index>(v);
+        };
+        const Index input_dim = dim("input_dim");
+        const Index hidden = dim("hidden");
+        const Index layers = dim("layers");
+        Lstm lstm(input_dim, hidden, layers);
+        const Matrix<Scalar> p = r.template read_array<Scalar>(b + "parameters", lstm.params_.size(), 1);
+        lstm.params_ = p;
+        return lstm;
     }
 
 private:
+    /// Sizes everything, parameters zero (the public constructor initialises them).
+    Lstm(Index input_dim, Index hidden, Index layers) : input_dim_(input_dim), hidden_(hidden), layers_(layers) {
+        if (input_dim < 1 || hidden < 1 || layers < 1)
+            throw InvalidArgument("Lstm: input_dim, hidden and layers must be >= 1, got " + std::to_string(input_dim) +
+                                  ", " + std::to_string(hidden) + ", " + std::to_string(layers));
+        Index n = 0;
+        for (Index l = 0; l < layers; ++l) {
+            offsets_.push_back(n);
+            n += 4 * hidden * (layer_input_dim(l) + hidden + 1);
+        }
+        params_ = Vector<Scalar>::Zero(n);
+        grads_ = Vector<Scalar>::Zero(n);
+        G_.resize(static_cast<std::size_t>(layers));
+        C_.resize(static_cast<std::size_t>(layers));
+        TC_.resize(static_cast<std::size_t>(layers));
+        Hs_.resize(static_cast<std::size_t>(layers));
+    }
+
     Index layer_input_dim(Index l) const { return l == 0 ? input_dim_ : hidden_; }
     Index off_w_ih(Index l) const {
         check_layer(l);
