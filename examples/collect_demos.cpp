@@ -6,9 +6,11 @@
 //   collect_demos --env block_stacking --tasks paper --count 200 --noise 0.1 --out stacking.hdf5
 //
 // --env      maze2d (with --layout umaze|medium|large), block_stacking (the
-//            analytic env) or box2d_stacking (its Box2D version)
+//            analytic env), box2d_stacking (its Box2D version) or tabletop
+//            (the Box2D manipulation suite standing in for FactorWorld)
 // --tasks    "all", "paper" (the paper's target and multi-task tasks), or a
-//            comma-separated list of task indices or names (purple_on_blue)
+//            comma-separated list of task indices or names (purple_on_blue,
+//            door-open)
 // --count    demos per task; --successful-only keeps only successful ones
 // --noise    std of the Gaussian noise the expert adds to its actions
 // --out      output file; an existing file is kept unless --overwrite
@@ -19,6 +21,8 @@
 #include <mpirl/envs/block_stacking_expert.hpp>
 #include <mpirl/envs/box2d/stacking.hpp>
 #include <mpirl/envs/box2d/stacking_expert.hpp>
+#include <mpirl/envs/box2d/tabletop.hpp>
+#include <mpirl/envs/box2d/tabletop_expert.hpp>
 #include <mpirl/envs/maze2d.hpp>
 #include <mpirl/envs/maze2d_expert.hpp>
 
@@ -177,8 +181,8 @@ int run(Env& env, Expert& expert, const Args& args, const std::vector<Index>& ta
 int main(int argc, char** argv) try {
     Args args;
     CLI::App app{"Record scripted-expert demonstrations to a Minari-layout HDF5 file"};
-    app.add_option("--env", args.env, "maze2d, block_stacking or box2d_stacking")
-        ->check(CLI::IsMember({"maze2d", "block_stacking", "box2d_stacking"}))
+    app.add_option("--env", args.env, "maze2d, block_stacking, box2d_stacking or tabletop")
+        ->check(CLI::IsMember({"maze2d", "block_stacking", "box2d_stacking", "tabletop"}))
         ->capture_default_str();
     app.add_option("--layout", args.layout, "Maze2D layout: umaze, medium or large")->capture_default_str();
     app.add_option("--tasks", args.tasks, "all, paper, or a comma-separated list of indices or names")
@@ -220,6 +224,21 @@ int main(int argc, char** argv) try {
         std::vector<Index> all;
         for (Index t = 0; t < env.num_tasks(); ++t) all.push_back(t);
         return run(env, expert, args, parse_tasks(args.tasks, env.num_tasks(), all, name), name);
+    }
+    if (args.env == "tabletop") {
+        TabletopEnv env;  // every task of the suite, indexed in suite order
+        TabletopExpertOptions eo;
+        eo.action_noise = args.noise;
+        ResetAndActOnEnv<TabletopExpert> expert{TabletopExpert(eo)};
+        const auto name = [&env](Index t) { return env.task_name(t); };
+        // The paper's seven target tasks, then its multi-task pool.
+        std::vector<std::string> paper_names = TabletopEnv::paper_target_tasks();
+        for (const auto& t : TabletopEnv::paper_pool_tasks()) paper_names.push_back(t);
+        std::vector<Index> paper;
+        for (const auto& n : paper_names)
+            for (Index t = 0; t < env.num_tasks(); ++t)
+                if (env.task_name(t) == n) paper.push_back(t);
+        return run(env, expert, args, parse_tasks(args.tasks, env.num_tasks(), paper, name), name);
     }
     const std::vector<Index> paper{BlockStacking::target_task, BlockStacking::multi_tasks[0],
                                    BlockStacking::multi_tasks[1], BlockStacking::multi_tasks[2]};
