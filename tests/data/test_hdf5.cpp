@@ -13,6 +13,8 @@
 #include <functional>
 #include <limits>
 
+#include <unistd.h>
+
 #include "point_env.hpp"
 
 namespace fs = std::filesystem;
@@ -21,10 +23,20 @@ using mpirl_test::make_trajectory;
 
 namespace {
 
+// One folder per process, removed at exit: ctest runs test cases as
+// parallel processes, and several builds may run their suites at once.
+struct TempDir {
+    fs::path path = fs::temp_directory_path() / ("mpirl_test_data_" + std::to_string(::getpid()));
+    TempDir() { fs::create_directories(path); }
+    ~TempDir() {
+        std::error_code ec;
+        fs::remove_all(path, ec);
+    }
+};
+
 fs::path temp_file(const std::string& name) {
-    const fs::path dir = fs::temp_directory_path() / "mpirl_test_data";
-    fs::create_directories(dir);
-    const fs::path p = dir / name;
+    static const TempDir dir;
+    const fs::path p = dir.path / name;
     fs::remove(p);
     return p;
 }
