@@ -173,8 +173,17 @@ TEST_CASE("Tabletop: sweep-into counts the puck once it falls into the hole", "[
     for (int k = 0; k < 20; ++k) REQUIRE(env.step(action(1, 1, -1)).success);
 }
 
-TEST_CASE("Tabletop: every scripted expert succeeds in >= 95% of 50 episodes with all factors on",
+TEST_CASE("Tabletop: every scripted expert succeeds in 10 of 10 episodes with all factors on",
           "[box2d][tabletop]") {
+    for (const auto& name : TabletopEnv::all_task_names()) {
+        INFO(name);
+        TabletopEnv env(name, all_factors());
+        CHECK(run_expert(env, 2000, 10).successes == 10);
+    }
+}
+
+TEST_CASE("Tabletop: every scripted expert succeeds in >= 95% of 50 episodes with all factors on",
+          "[box2d][tabletop][slow]") {
     for (Split split : {Split::Train, Split::Eval}) {
         for (const auto& name : TabletopEnv::all_task_names()) {
             INFO(name << (split == Split::Train ? " (train)" : " (eval)"));

@@ -218,6 +218,9 @@ public:
     /// The scene itself (privileged state for scripted experts and renders;
     /// valid until the next reset).
     const detail::tabletop::Scene& scene() const { return scene_; }
+    /// The scene for tools and tests that put it in a chosen state (moving
+    /// bodies by hand). A replay stays bit-identical only if the same edits
+    /// are made at the same steps.
     detail::tabletop::Scene& mutable_scene() { return scene_; }
 
     /// The task id behind a name; InvalidArgument listing the valid names.

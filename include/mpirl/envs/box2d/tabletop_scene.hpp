@@ -545,13 +545,12 @@ inline void build_plate_slide(Scene& sc, b2Vec2 goal) {
 }
 
 inline void build_plate_slide_back(Scene& sc, b2Vec2 goal) {
-    b2Body* cab = add_cabinet(sc, sc.fx.point(0, 0), sc.fx.angle);
+    add_cabinet(sc, sc.fx.point(0, 0), sc.fx.angle);
     sc.object = add_puck(sc, sc.fx.point(0, 0), geom::plate_r * sc.size);
     sc.add_graspable(sc.object);
     sc.goal = goal;
     b2Body* marker = add_marker(sc, goal, geom::marker_r);
     sc.slot = {sc.object, marker};
-    (void)cab;
     keep(sc, sc.fx.point(0, 0), sc.fx.point(0, 0), 0.14);
     keep(sc, sc.fx.point(0, -0.16), goal, 0.1);
     keep(sc, sc.eff_start, sc.fx.point(0, -0.16), 0.07);
