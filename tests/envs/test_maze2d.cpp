@@ -360,7 +360,7 @@ TEST_CASE("Maze2D: no tunnelling into walls or corners from many angles and spee
     }
 }
 
-TEST_CASE("Maze2D: episodes run to the horizon; success is per step", "[envs][maze2d]") {
+TEST_CASE("Maze2D: episodes run to the horizon, success is per step", "[envs][maze2d]") {
     Maze2DOptions o = open_options();
     o.horizon = 30;
     Maze2D env(o);

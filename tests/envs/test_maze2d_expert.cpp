@@ -140,7 +140,7 @@ TEST_CASE("Maze2DExpert: one seed gives the same demonstrations", "[envs][maze2d
     REQUIRE(run(9) != run(10));
 }
 
-TEST_CASE("maze2d_floor: a constant push solves a dead-end goal; the default floors are low", "[envs][maze2d]") {
+TEST_CASE("maze2d_floor: a constant push solves a dead-end goal, the default floors are low", "[envs][maze2d]") {
     Maze2DOptions corridor;
     corridor.layout = "#######\n#OOOOO#\n#######";
     corridor.goals = {{1, 1}, {1, 3}};

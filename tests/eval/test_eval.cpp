@@ -114,7 +114,7 @@ TEST_CASE("evaluate: bad options and endless episodes raise errors", "[eval]") {
     REQUIRE_THROWS_AS(evaluate(env, [](const VectorD&) { return VectorD::Zero(2); }, rng), ShapeError);
 }
 
-TEST_CASE("CSV: write, append on resume, read back; malformed files are rejected", "[eval][csv]") {
+TEST_CASE("CSV: write, append on resume, read back, malformed files are rejected", "[eval][csv]") {
     const auto p = tmp("curve.csv");
     {
         CsvWriter w(p, {"steps", "success"});
