@@ -595,3 +595,33 @@ TEST_CASE("Tabletop: the paper's task lists name tasks of the suite; the expert'
     TabletopEnv fresh("push");
     REQUIRE_THROWS_AS(clean.act(fresh), StateError);
 }
+
+TEST_CASE("Tabletop: the table factor shifts objects, goals, effector start and bounds together",
+          "[box2d][tabletop]") {
+    for (const char* name : {"push", "door-lock", "plate-slide-side"}) {
+        INFO(name);
+        TabletopOptions plain;
+        plain.factors = FactorConfig::none();
+        TabletopOptions shifted = plain;
+        shifted.factors.table_position.enabled = true;
+        shifted.factors.table_position.train = {{{0.07, 0.07}, {-0.05, -0.05}}};
+        TabletopEnv a(name, plain), b(name, shifted);
+        Rng ra(1), rb(1);
+        const Vector<double> oa = a.reset(ra), ob = b.reset(rb);
+        for (Index i : {0, 3, 7}) {
+            if (oa(i) == 0.0 && oa(i + 1) == 0.0) continue;  // an empty slot
+            REQUIRE(ob(i) - oa(i) == Approx(0.07).margin(1e-6));
+            REQUIRE(ob(i + 1) - oa(i + 1) == Approx(-0.05).margin(1e-6));
+        }
+        REQUIRE(tt::M(b.scene().hi.x - a.scene().hi.x) == Approx(0.07).margin(1e-6));
+        REQUIRE(tt::M(b.scene().lo.y - a.scene().lo.y) == Approx(-0.05).margin(1e-6));
+        // and the same actions play out the same, shifted
+        TabletopExpert ea, eb;
+        for (int k = 0; k < 60; ++k) {
+            a.step(ea.act(a));
+            b.step(eb.act(b));
+        }
+        REQUIRE(a.success() == b.success());
+        REQUIRE(b.observation()(3) - a.observation()(3) == Approx(0.07).margin(1e-3));
+    }
+}
