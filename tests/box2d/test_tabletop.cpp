@@ -277,7 +277,7 @@ TEST_CASE("Tabletop: the observation follows the documented layout", "[box2d][ta
     REQUIRE(into == push.observation());
 }
 
-TEST_CASE("Tabletop: an action of 1 moves the effector by max_step; the table bounds it", "[box2d][tabletop]") {
+TEST_CASE("Tabletop: an action of 1 moves the effector by max_step and the table bounds it", "[box2d][tabletop]") {
     TabletopEnv env("reach");
     Rng rng(1);
     const Vector<double> o = env.reset(rng);
@@ -292,7 +292,7 @@ TEST_CASE("Tabletop: an action of 1 moves the effector by max_step; the table bo
     REQUIRE(corner(1) >= -0.4 + tt::kEffRadius - 1e-3);
 }
 
-TEST_CASE("Tabletop: walls stop the effector; a held object passes over low walls", "[box2d][tabletop]") {
+TEST_CASE("Tabletop: walls stop the effector and a held object passes over low walls", "[box2d][tabletop]") {
     SECTION("the wall of button-press-wall blocks the way to the button") {
         TabletopEnv env("button-press-wall", [] {
             TabletopOptions o;
@@ -420,7 +420,7 @@ TEST_CASE("Tabletop: factor values stay within each split's ranges and the split
     }
 }
 
-TEST_CASE("Tabletop: finite value sets per split are disjoint; schedules resample as asked", "[box2d][tabletop]") {
+TEST_CASE("Tabletop: finite value sets per split are disjoint and schedules resample as asked", "[box2d][tabletop]") {
     FactorConfig f = FactorConfig::all();
     f.object_pose.values = 4;
     f.distractors.values = 3;
@@ -564,7 +564,7 @@ TEST_CASE("Tabletop: renders every task to PNG", "[box2d][tabletop]") {
     REQUIRE_THROWS_AS(render_tabletop(fresh), StateError);
 }
 
-TEST_CASE("Tabletop: the paper's task lists name tasks of the suite; the expert's noise option",
+TEST_CASE("Tabletop: the paper task lists name tasks of the suite, and the expert noise option",
           "[box2d][tabletop]") {
     const auto names = TabletopEnv::all_task_names();
     const std::set<std::string> have(names.begin(), names.end());

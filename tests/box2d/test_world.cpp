@@ -87,7 +87,7 @@ TEST_CASE("World joints hold their limits", "[box2d][world]") {
     REQUIRE(w.joint_count() == 1);
 }
 
-TEST_CASE("World table friction stops a sliding body; weld carries it", "[box2d][world]") {
+TEST_CASE("World table friction stops a sliding body and a weld carries it", "[box2d][world]") {
     World w;
     b2Body* puck = w.add_body(b2_dynamicBody, b2Vec2(0.0f, 0.0f));
     World::add_circle(puck, 0.3f);
