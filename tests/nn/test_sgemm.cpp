@@ -34,7 +34,7 @@ std::vector<float> random_buffer(Index size, Rng& rng) {
 TEST_CASE("sgemm: every kernel family matches a double reference", "[nn][sgemm]") {
     const std::vector<Case> cases{{1, 1, 1},   {4, 1, 256},  {256, 1, 30},  {37, 3, 19},   {32, 12, 128},
                                   {33, 13, 129}, {256, 128, 256}, {4, 128, 256}, {256, 256, 128}, {70, 600, 5},
-                                  {5, 7, 0},   {17, 700, 300}};
+                                  {5, 7, 0},   {17, 700, 300}, {7, 50, 33}, {8, 70, 129}, {3, 5, 260}};
     std::vector<d::SimdLevel> isas{d::SimdLevel::Baseline};
     if (d::sgemm_level() != d::SimdLevel::Baseline) isas.push_back(d::SimdLevel::Avx2);
     if (d::sgemm_level() == d::SimdLevel::Avx512) isas.push_back(d::SimdLevel::Avx512);
@@ -73,7 +73,7 @@ TEST_CASE("sgemm: SIMD kernels accumulate in the documented fma order", "[nn][sg
         return;
     }
     Rng rng(2);
-    for (const Case& cs : std::vector<Case>{{256, 128, 256}, {33, 2, 300}, {64, 17, 129}})
+    for (const Case& cs : std::vector<Case>{{256, 128, 256}, {33, 2, 300}, {64, 17, 129}, {5, 2, 31}, {4, 40, 200}, {8, 97, 300}})
         for (int t = 0; t < 4; ++t) {
             const bool ta = t & 1, tb = t & 2;
             const Index lda = ta ? cs.k : cs.m, ldb = tb ? cs.n : cs.k;
@@ -89,6 +89,19 @@ TEST_CASE("sgemm: SIMD kernels accumulate in the documented fma order", "[nn][sg
                         s = std::fma(static_cast<float>(op_a(g, i, p)), static_cast<float>(op_b(g, p, j)), s);
                     ref[std::size_t(i + j * cs.m)] = s;
                 }
+            if (cs.m <= 8 && cs.n < 4 && !ta) {
+                // gemv_small: four interleaved partial sums over p.
+                for (Index j = 0; j < cs.n; ++j)
+                    for (Index i = 0; i < cs.m; ++i) {
+                        float s[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+                        const Index k4 = cs.k - cs.k % 4;
+                        for (Index p = 0; p < cs.k; ++p) {
+                            const int r = p < k4 ? int(p % 4) : 0;
+                            s[r] = std::fma(static_cast<float>(op_a(g, i, p)), static_cast<float>(op_b(g, p, j)), s[r]);
+                        }
+                        ref[std::size_t(i + j * cs.m)] = (s[0] + s[1]) + (s[2] + s[3]);
+                    }
+            }
             REQUIRE(c2 == ref);
             if (d::sgemm_level() == d::SimdLevel::Avx512) {
                 g.c = c512.data();

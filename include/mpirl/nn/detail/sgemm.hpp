@@ -8,8 +8,10 @@
 //   op(B)(p, j) = tb ? B[j + p*ldb] : B[p + j*ldb].
 // Every C entry is accumulated in one fixed order, c = fma(a_p, b_p, c) for
 // p = 0..k-1, starting from 0 (or from C when accumulating), in every kernel
-// and for every blocking, so the AVX-512 and AVX2 paths give bit-identical
-// results and a run is reproducible on any x86-64 CPU with FMA. (The Eigen
+// and for every blocking (one exception: products with n < 4 and m <= 8 use
+// four interleaved partial sums, see gemv_small), so the AVX-512 and AVX2
+// paths give bit-identical results and a run is reproducible on any x86-64
+// CPU with FMA. (The Eigen
 // fallback, used on CPUs without AVX2+FMA or with MPIRL_NN_NO_SIMD_DISPATCH
 // or EIGEN_USE_BLAS defined, rounds differently.)
 //
@@ -183,26 +185,102 @@ struct SgemmAvx512 {
         }
     }
 
-    /// c[0:rows] (+)= A[0:rows, 0:k] x for unpacked column-major A (rows <= 128),
-    /// x[p] = xb[p * xs]; eight independent accumulators hide the FMA latency.
+    /// Accumulator vectors per row in small_m: M * NJV <= 24 registers.
+    static constexpr int small_m_vectors(int m) { return m <= 6 ? 4 : 3; }
+
+    /// C[0:M, j0:j0+cols] (+)= op(A)[0:M, :] op(B)[:, j0:j0+cols] for M <= 8
+    /// rows (an output layer), vectorised along j instead of i, which the
+    /// MR = 32 tile would fill to a quarter at best. Same fma order per entry.
+    template <int M>
+    MPIRL_NN_TARGET_AVX512 static void small_m(const SgemmArgs& g, Index j0, Index cols) {
+        constexpr int NJV = small_m_vectors(M), JB = 16 * NJV;
+        __mmask16 mk[NJV];
+        #pragma GCC unroll 8
+        for (int v = 0; v < NJV; ++v) mk[v] = mask(cols - 16 * v);
+        alignas(64) float tmp[M * JB];
+        __m512 s[M][NJV];
+        if (g.accumulate)
+            #pragma GCC unroll 8
+            for (int i = 0; i < M; ++i)
+                for (Index jj = 0; jj < cols; ++jj) tmp[i * JB + jj] = g.c[i + (j0 + jj) * g.ldc];
+        #pragma GCC unroll 8
+        for (int i = 0; i < M; ++i)
+            #pragma GCC unroll 8
+            for (int v = 0; v < NJV; ++v)
+                s[i][v] = g.accumulate ? _mm512_maskz_loadu_ps(mk[v], tmp + i * JB + 16 * v) : _mm512_setzero_ps();
+        // (Two copies of the inner loop rather than a lambda: a lambda that
+        // captures s by reference keeps the accumulators in memory.)
+        if (g.tb) {
+            for (Index p = 0; p < g.k; ++p) {
+                __m512 bv[NJV];
+                #pragma GCC unroll 8
+                for (int v = 0; v < NJV; ++v) bv[v] = _mm512_maskz_loadu_ps(mk[v], g.b + j0 + p * g.ldb + 16 * v);
+                #pragma GCC unroll 8
+                for (int i = 0; i < M; ++i) {
+                    const __m512 ai = _mm512_set1_ps(g.a[i + p * g.lda]);
+                    #pragma GCC unroll 8
+                    for (int v = 0; v < NJV; ++v) s[i][v] = _mm512_fmadd_ps(ai, bv[v], s[i][v]);
+                }
+            }
+        } else {
+            // op(B) columns are contiguous in p: transpose kc x cols blocks first.
+            alignas(64) float bt[kSgemmKC * JB];
+            SgemmArgs src = g;
+            src.a = g.b;
+            src.lda = g.ldb;
+            for (Index pc = 0; pc < g.k; pc += kSgemmKC) {
+                const Index kc = std::min(kSgemmKC, g.k - pc);
+                sgemm_pack_a_transposed<JB>(bt, src, j0, pc, cols, kc);
+                for (Index q = 0; q < kc; ++q) {
+                    __m512 bv[NJV];
+                    #pragma GCC unroll 8
+                    for (int v = 0; v < NJV; ++v) bv[v] = _mm512_load_ps(bt + q * JB + 16 * v);
+                    #pragma GCC unroll 8
+                    for (int i = 0; i < M; ++i) {
+                        const __m512 ai = _mm512_set1_ps(g.a[i + (pc + q) * g.lda]);
+                        #pragma GCC unroll 8
+                        for (int v = 0; v < NJV; ++v) s[i][v] = _mm512_fmadd_ps(ai, bv[v], s[i][v]);
+                    }
+                }
+            }
+        }
+        #pragma GCC unroll 8
+        for (int i = 0; i < M; ++i)
+            #pragma GCC unroll 8
+            for (int v = 0; v < NJV; ++v) _mm512_store_ps(tmp + i * JB + 16 * v, s[i][v]);
+        #pragma GCC unroll 8
+        for (int i = 0; i < M; ++i)
+            for (Index jj = 0; jj < cols; ++jj) g.c[i + (j0 + jj) * g.ldc] = tmp[i * JB + jj];
+    }
+
+    static constexpr Index small_m_block(Index m) { return 16 * small_m_vectors(static_cast<int>(m)); }
+
+    /// Rows per matrix-vector block: 16 registers cover a 256-row column, so
+    /// A streams through memory in order (the prefetcher's best case).
+    static constexpr int kGemvVectors = 16;
+
+    /// c[0:rows] (+)= A[0:rows, 0:k] x for unpacked column-major A (rows <= 16 * NV),
+    /// x[p] = xb[p * xs]; NV independent accumulators hide the FMA latency.
     template <int NV>
     MPIRL_NN_TARGET_AVX512 static void gemv_block(Index k, const float* a, Index lda, const float* xb, Index xs,
                                                  float* c, Index rows, bool acc) {
-        __mmask16 mk[NV];
+        // Only the last vector can be partial: one mask, so none spills
+        // (there are 8 mask registers).
+        const __mmask16 last = mask(rows - 16 * (NV - 1));
         __m512 s[NV];
-#pragma GCC unroll 8
-        for (int v = 0; v < NV; ++v) {
-            mk[v] = mask(rows - 16 * v);
-            s[v] = acc ? _mm512_maskz_loadu_ps(mk[v], c + 16 * v) : _mm512_setzero_ps();
-        }
+#pragma GCC unroll 16
+        for (int v = 0; v < NV - 1; ++v) s[v] = acc ? _mm512_loadu_ps(c + 16 * v) : _mm512_setzero_ps();
+        s[NV - 1] = acc ? _mm512_maskz_loadu_ps(last, c + 16 * (NV - 1)) : _mm512_setzero_ps();
         for (Index p = 0; p < k; ++p) {
             const __m512 x = _mm512_set1_ps(xb[p * xs]);
             const float* col = a + p * lda;
-#pragma GCC unroll 8
-            for (int v = 0; v < NV; ++v) s[v] = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(mk[v], col + 16 * v), x, s[v]);
+#pragma GCC unroll 16
+            for (int v = 0; v < NV - 1; ++v) s[v] = _mm512_fmadd_ps(_mm512_loadu_ps(col + 16 * v), x, s[v]);
+            s[NV - 1] = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(last, col + 16 * (NV - 1)), x, s[NV - 1]);
         }
-#pragma GCC unroll 8
-        for (int v = 0; v < NV; ++v) _mm512_mask_storeu_ps(c + 16 * v, mk[v], s[v]);
+#pragma GCC unroll 16
+        for (int v = 0; v < NV - 1; ++v) _mm512_storeu_ps(c + 16 * v, s[v]);
+        _mm512_mask_storeu_ps(c + 16 * (NV - 1), last, s[NV - 1]);
     }
 };
 
@@ -261,25 +339,114 @@ struct SgemmAvx2 {
         }
     }
 
-    /// As SgemmAvx512::gemv_block with 8-float vectors (rows <= 64).
+    /// Accumulator vectors per row in small_m: M * NJV <= 12 registers.
+    static constexpr int small_m_vectors(int m) { return m <= 3 ? 4 : m <= 4 ? 3 : m <= 6 ? 2 : 1; }
+
+    /// As SgemmAvx512::small_m with 8-float vectors.
+    template <int M>
+    MPIRL_NN_TARGET_AVX2 static void small_m(const SgemmArgs& g, Index j0, Index cols) {
+        constexpr int NJV = small_m_vectors(M), JB = 8 * NJV;
+        __m256i mk[NJV];
+        #pragma GCC unroll 8
+        for (int v = 0; v < NJV; ++v) mk[v] = mask(cols - 8 * v);
+        alignas(32) float tmp[M * JB];
+        __m256 s[M][NJV];
+        if (g.accumulate)
+            #pragma GCC unroll 8
+            for (int i = 0; i < M; ++i)
+                for (Index jj = 0; jj < cols; ++jj) tmp[i * JB + jj] = g.c[i + (j0 + jj) * g.ldc];
+        #pragma GCC unroll 8
+        for (int i = 0; i < M; ++i)
+            #pragma GCC unroll 8
+            for (int v = 0; v < NJV; ++v)
+                s[i][v] = g.accumulate ? _mm256_load_ps(tmp + i * JB + 8 * v) : _mm256_setzero_ps();
+        if (g.tb) {
+            for (Index p = 0; p < g.k; ++p) {
+                __m256 bv[NJV];
+                #pragma GCC unroll 8
+                for (int v = 0; v < NJV; ++v) bv[v] = _mm256_maskload_ps(g.b + j0 + p * g.ldb + 8 * v, mk[v]);
+                #pragma GCC unroll 8
+                for (int i = 0; i < M; ++i) {
+                    const __m256 ai = _mm256_broadcast_ss(g.a + i + p * g.lda);
+                    #pragma GCC unroll 8
+                    for (int v = 0; v < NJV; ++v) s[i][v] = _mm256_fmadd_ps(ai, bv[v], s[i][v]);
+                }
+            }
+        } else {
+            alignas(32) float bt[kSgemmKC * JB];
+            SgemmArgs src = g;
+            src.a = g.b;
+            src.lda = g.ldb;
+            for (Index pc = 0; pc < g.k; pc += kSgemmKC) {
+                const Index kc = std::min(kSgemmKC, g.k - pc);
+                sgemm_pack_a_transposed<JB>(bt, src, j0, pc, cols, kc);
+                for (Index q = 0; q < kc; ++q) {
+                    __m256 bv[NJV];
+                    #pragma GCC unroll 8
+                    for (int v = 0; v < NJV; ++v) bv[v] = _mm256_load_ps(bt + q * JB + 8 * v);
+                    #pragma GCC unroll 8
+                    for (int i = 0; i < M; ++i) {
+                        const __m256 ai = _mm256_broadcast_ss(g.a + i + (pc + q) * g.lda);
+                        #pragma GCC unroll 8
+                        for (int v = 0; v < NJV; ++v) s[i][v] = _mm256_fmadd_ps(ai, bv[v], s[i][v]);
+                    }
+                }
+            }
+        }
+        #pragma GCC unroll 8
+        for (int i = 0; i < M; ++i)
+            #pragma GCC unroll 8
+            for (int v = 0; v < NJV; ++v) _mm256_store_ps(tmp + i * JB + 8 * v, s[i][v]);
+        #pragma GCC unroll 8
+        for (int i = 0; i < M; ++i)
+            for (Index jj = 0; jj < cols; ++jj) g.c[i + (j0 + jj) * g.ldc] = tmp[i * JB + jj];
+    }
+
+    static constexpr Index small_m_block(Index m) { return 8 * small_m_vectors(static_cast<int>(m)); }
+
+    /// c[0:rows] (+)= A[0:rows, 0:k] x for rows <= 8: one vector of rows
+    /// would be a single chain of k dependent fmas, so p is split into four
+    /// interleaved partial sums (p mod 4), combined as (s0 + s1) + (s2 + s3)
+    /// and then added to c. Both families call this one, so they agree.
+    MPIRL_NN_TARGET_AVX2 static void gemv_small(Index k, const float* a, Index lda, const float* xb, Index xs,
+                                               float* c, Index rows, bool acc) {
+        const __m256i mk = mask(rows);
+        __m256 s0 = _mm256_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
+        const Index k4 = k - k % 4;
+        for (Index p = 0; p < k4; p += 4) {
+            s0 = _mm256_fmadd_ps(_mm256_maskload_ps(a + p * lda, mk), _mm256_broadcast_ss(xb + p * xs), s0);
+            s1 = _mm256_fmadd_ps(_mm256_maskload_ps(a + (p + 1) * lda, mk), _mm256_broadcast_ss(xb + (p + 1) * xs), s1);
+            s2 = _mm256_fmadd_ps(_mm256_maskload_ps(a + (p + 2) * lda, mk), _mm256_broadcast_ss(xb + (p + 2) * xs), s2);
+            s3 = _mm256_fmadd_ps(_mm256_maskload_ps(a + (p + 3) * lda, mk), _mm256_broadcast_ss(xb + (p + 3) * xs), s3);
+        }
+        for (Index p = k4; p < k; ++p)
+            s0 = _mm256_fmadd_ps(_mm256_maskload_ps(a + p * lda, mk), _mm256_broadcast_ss(xb + p * xs), s0);
+        __m256 sum = _mm256_add_ps(_mm256_add_ps(s0, s1), _mm256_add_ps(s2, s3));
+        if (acc) sum = _mm256_add_ps(_mm256_maskload_ps(c, mk), sum);
+        _mm256_maskstore_ps(c, mk, sum);
+    }
+
+    static constexpr int kGemvVectors = 8;  // of 16 registers
+
+    /// As SgemmAvx512::gemv_block with 8-float vectors (rows <= 8 * NV).
     template <int NV>
     MPIRL_NN_TARGET_AVX2 static void gemv_block(Index k, const float* a, Index lda, const float* xb, Index xs,
                                                float* c, Index rows, bool acc) {
-        __m256i mk[NV];
+        const __m256i last = mask(rows - 8 * (NV - 1));
         __m256 s[NV];
 #pragma GCC unroll 8
-        for (int v = 0; v < NV; ++v) {
-            mk[v] = mask(rows - 8 * v);
-            s[v] = acc ? _mm256_maskload_ps(c + 8 * v, mk[v]) : _mm256_setzero_ps();
-        }
+        for (int v = 0; v < NV - 1; ++v) s[v] = acc ? _mm256_loadu_ps(c + 8 * v) : _mm256_setzero_ps();
+        s[NV - 1] = acc ? _mm256_maskload_ps(c + 8 * (NV - 1), last) : _mm256_setzero_ps();
         for (Index p = 0; p < k; ++p) {
             const __m256 x = _mm256_broadcast_ss(xb + p * xs);
             const float* col = a + p * lda;
 #pragma GCC unroll 8
-            for (int v = 0; v < NV; ++v) s[v] = _mm256_fmadd_ps(_mm256_maskload_ps(col + 8 * v, mk[v]), x, s[v]);
+            for (int v = 0; v < NV - 1; ++v) s[v] = _mm256_fmadd_ps(_mm256_loadu_ps(col + 8 * v), x, s[v]);
+            s[NV - 1] = _mm256_fmadd_ps(_mm256_maskload_ps(col + 8 * (NV - 1), last), x, s[NV - 1]);
         }
 #pragma GCC unroll 8
-        for (int v = 0; v < NV; ++v) _mm256_maskstore_ps(c + 8 * v, mk[v], s[v]);
+        for (int v = 0; v < NV - 1; ++v) _mm256_storeu_ps(c + 8 * v, s[v]);
+        _mm256_maskstore_ps(c + 8 * (NV - 1), last, s[NV - 1]);
     }
 };
 
@@ -302,30 +469,42 @@ inline void sgemm_tile_dispatch(std::integer_sequence<int, NCs...>, Index cols, 
     ((cols == NCs + 1 ? (sgemm_tile_dispatch_fixed<K, NCs + 1>(tb, kc, ap, b, ldb, c, ldc, rows, acc), 0) : 0), ...);
 }
 
+template <class K, int NV>
+inline void sgemm_gemv_call(Index nv, Index k, const float* a, Index lda, const float* xb, Index xs, float* c,
+                            Index rows, bool acc) {
+    if constexpr (NV > 1) {
+        if (nv < NV) return sgemm_gemv_call<K, NV - 1>(nv, k, a, lda, xb, xs, c, rows, acc);
+    }
+    K::template gemv_block<NV>(k, a, lda, xb, xs, c, rows, acc);
+}
+
 template <class K>
 inline void sgemm_gemv(const SgemmArgs& g) {
     constexpr Index V = K::MR / 2;  // floats per vector register
-    constexpr Index block = 8 * V;
+    constexpr Index block = K::kGemvVectors * V;
     for (Index j = 0; j < g.n; ++j) {
         const float* xb = g.tb ? g.b + j : g.b + j * g.ldb;
         const Index xs = g.tb ? g.ldb : 1;
         float* c = g.c + j * g.ldc;
+        if (g.m <= 8) {
+            SgemmAvx2::gemv_small(g.k, g.a, g.lda, xb, xs, c, g.m, g.accumulate);
+            continue;
+        }
         for (Index i = 0; i < g.m; i += block) {
             const Index rows = std::min(block, g.m - i);
-            const Index nv = (rows + V - 1) / V;
-            const float* a = g.a + i;
-            switch (nv) {
-                case 1: K::template gemv_block<1>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-                case 2: K::template gemv_block<2>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-                case 3: K::template gemv_block<3>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-                case 4: K::template gemv_block<4>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-                case 5: K::template gemv_block<5>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-                case 6: K::template gemv_block<6>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-                case 7: K::template gemv_block<7>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-                default: K::template gemv_block<8>(g.k, a, g.lda, xb, xs, c + i, rows, g.accumulate); break;
-            }
+            sgemm_gemv_call<K, K::kGemvVectors>((rows + V - 1) / V, g.k, g.a + i, g.lda, xb, xs, c + i, rows,
+                                                g.accumulate);
         }
     }
+}
+
+template <class K, int M>
+inline void sgemm_small_m_call(const SgemmArgs& g) {
+    if constexpr (M > 1) {
+        if (g.m < M) return sgemm_small_m_call<K, M - 1>(g);
+    }
+    constexpr Index jb = K::small_m_block(M);
+    for (Index j0 = 0; j0 < g.n; j0 += jb) K::template small_m<M>(g, j0, std::min(jb, g.n - j0));
 }
 
 /// The blocked driver shared by both kernel families.
@@ -339,6 +518,10 @@ inline void sgemm_blocked(const SgemmArgs& g) {
     }
     if (g.n < kSgemmSmallN && !g.ta) {
         sgemm_gemv<K>(g);
+        return;
+    }
+    if (g.m <= 8 && !g.ta) {
+        sgemm_small_m_call<K, 8>(g);
         return;
     }
     alignas(64) float panel[K::MR * kSgemmKC];
