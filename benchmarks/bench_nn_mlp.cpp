@@ -7,10 +7,10 @@
 
 #include <mpirl/nn/adam.hpp>
 #include <mpirl/nn/detail/gemm.hpp>
+#include <mpirl/nn/detail/sgemm.hpp>
 #include <mpirl/nn/loss.hpp>
 #include <mpirl/nn/mlp.hpp>
 
-#include <cstdio>
 
 namespace {
 
@@ -67,7 +67,7 @@ void BM_MlpForward(benchmark::State& state) { forward(state, Activation::Relu); 
 void BM_MlpForwardTanh(benchmark::State& state) { forward(state, Activation::Tanh); }
 
 // C = A B with 1024 x 1024 float matrices through the same product routine
-// the layers use.
+// the layers use (mpirl's SIMD kernels; OpenBLAS in an MPIRL_USE_BLAS build).
 void BM_Sgemm1024(benchmark::State& state) {
     const Index n = 1024;
     MatrixF a = MatrixF::Random(n, n), b = MatrixF::Random(n, n), c(n, n);
@@ -80,12 +80,40 @@ void BM_Sgemm1024(benchmark::State& state) {
                                                   benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// The same product by Eigen's own kernel, which the default -O3 build
+// compiles for baseline x86-64 (SSE2); OpenBLAS in an MPIRL_USE_BLAS build.
+void BM_SgemmEigen1024(benchmark::State& state) {
+    const Index n = 1024;
+    MatrixF a = MatrixF::Random(n, n), b = MatrixF::Random(n, n), c(n, n);
+    for (auto _ : state) {
+        c.noalias() = a * b;
+        benchmark::DoNotOptimize(c.data());
+        benchmark::ClobberMemory();
+    }
+    state.counters["GFLOPS"] = benchmark::Counter(2.0 * double(n) * double(n) * double(n) / 1e9,
+                                                  benchmark::Counter::kIsIterationInvariantRate);
+}
+
 }  // namespace
 
+BENCHMARK(BM_SgemmEigen1024)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 BENCHMARK(BM_Sgemm1024)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 BENCHMARK(BM_MlpTrainStep)->ArgName("batch")->Arg(64)->Arg(128)->Arg(2048)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MlpTrainStepTanh)->ArgName("batch")->Arg(64)->Arg(128)->Arg(2048)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MlpForward)->ArgName("batch")->Arg(1)->Arg(128)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_MlpForwardTanh)->ArgName("batch")->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_MlpForwardTanh)->ArgName("batch")->Arg(1)->Arg(128)->Unit(benchmark::kMicrosecond);
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+    benchmark::AddCustomContext("mpirl_sgemm_kernels",
+                                mpirl::nn::detail::simd_level_name(mpirl::nn::detail::sgemm_level()));
+#ifdef EIGEN_USE_BLAS
+    benchmark::AddCustomContext("mpirl_products", "Eigen with EIGEN_USE_BLAS");
+#else
+    benchmark::AddCustomContext("mpirl_products", "mpirl sgemm");
+#endif
+    benchmark::Initialize(&argc, argv);
+    if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+    benchmark::RunSpecifiedBenchmarks();
+    benchmark::Shutdown();
+    return 0;
+}
