@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <mpirl/envs/sanity.hpp>
+#include <mpirl/rl/trajectory.hpp>
 #include <mpirl/rl/vec_env.hpp>
 
 #include <filesystem>
@@ -115,6 +116,12 @@ TEST_CASE("VecEnv: records whole episodes with their final observation", "[rl][v
         REQUIRE(ep.task == 0);
         REQUIRE_FALSE(ep.terminated);
     }
+    const Trajectory<float> traj = rl::to_trajectory(eps[1]);
+    REQUIRE(traj.length() == 3);
+    REQUIRE(traj.observations() == eps[1].obs);
+    REQUIRE(traj.actions() == eps[1].act);
+    REQUIRE(traj.truncations() == std::vector<bool>{false, false, true});
+    REQUIRE(traj.terminations() == std::vector<bool>{false, false, false});
     REQUIRE(vec.take_episodes().empty());
     const auto stats = vec.take_episode_stats();
     REQUIRE(stats.size() == 2);

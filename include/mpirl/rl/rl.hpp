@@ -13,4 +13,5 @@
 #include "mpirl/rl/replay_buffer.hpp"
 #include "mpirl/rl/rollout.hpp"
 #include "mpirl/rl/sac.hpp"
+#include "mpirl/rl/trajectory.hpp"
 #include "mpirl/rl/vec_env.hpp"
