@@ -164,17 +164,19 @@ public:
     /// ShapeError for a wrong row count, NumericError for NaN/inf inputs or
     /// outputs.
     const Matrix<Scalar>& forward(std::span<const Matrix<Scalar>> seqs) {
-        const std::string what = "Lstm::forward";
-        if (seqs.empty()) throw InvalidArgument(what + ": the batch is empty (no sequences)");
-        std::vector<Index> lengths(seqs.size());
+        // Messages are built only on failure: a call on valid input allocates
+        // nothing once the workspaces have grown to the batch.
+        const auto name = [](std::size_t j) { return "Lstm::forward: sequence " + std::to_string(j); };
+        if (seqs.empty()) throw InvalidArgument("Lstm::forward: the batch is empty (no sequences)");
         for (std::size_t j = 0; j < seqs.size(); ++j) {
-            const std::string name = what + ": sequence " + std::to_string(j);
-            check_shape(seqs[j], input_dim_, -1, name);
-            if (seqs[j].cols() == 0) throw InvalidArgument(name + " has no steps (every sequence needs >= 1)");
-            check_finite(seqs[j], name);
-            lengths[j] = seqs[j].cols();
+            if (seqs[j].rows() != input_dim_) check_shape(seqs[j], input_dim_, -1, name(j));
+            if (seqs[j].cols() == 0) throw InvalidArgument(name(j) + " has no steps (every sequence needs >= 1)");
+            if (!seqs[j].allFinite()) check_finite(seqs[j], name(j));
         }
-        plan(lengths);
+        invalidate();
+        lengths_.resize(seqs.size());
+        for (std::size_t j = 0; j < seqs.size(); ++j) lengths_[j] = seqs[j].cols();
+        plan();
         for (Index t = 0; t < steps(); ++t)
             for (Index r = 0; r < batch_[t]; ++r)
                 X_.col(off_[t] + r) = seqs[static_cast<std::size_t>(order_[r])].col(t);
@@ -188,21 +190,24 @@ public:
     /// with column t * B + j holding step t of sequence j, B = lengths.size(),
     /// T_max = max(lengths). Columns past a sequence's length are never read.
     const Matrix<Scalar>& forward_padded(const Eigen::Ref<const Matrix<Scalar>>& x, std::span<const Index> lengths) {
-        const std::string what = "Lstm::forward_padded";
-        if (lengths.empty()) throw InvalidArgument(what + ": the batch is empty (no lengths)");
+        const char* what = "Lstm::forward_padded";
+        if (lengths.empty()) throw InvalidArgument(std::string(what) + ": the batch is empty (no lengths)");
         Index t_max = 0;
         for (std::size_t j = 0; j < lengths.size(); ++j) {
             if (lengths[j] < 1)
-                throw InvalidArgument(what + ": sequence " + std::to_string(j) + " has length " +
+                throw InvalidArgument(std::string(what) + ": sequence " + std::to_string(j) + " has length " +
                                       std::to_string(lengths[j]) + " (every sequence needs >= 1)");
             t_max = std::max(t_max, lengths[j]);
         }
         const Index B = static_cast<Index>(lengths.size());
-        check_shape(x, input_dim_, t_max * B, what + ": x (input_dim x T_max*B)");
-        plan(std::vector<Index>(lengths.begin(), lengths.end()));
+        if (x.rows() != input_dim_ || x.cols() != t_max * B)
+            check_shape(x, input_dim_, t_max * B, std::string(what) + ": x (input_dim x T_max*B)");
+        invalidate();
+        lengths_.assign(lengths.begin(), lengths.end());
+        plan();
         for (Index t = 0; t < steps(); ++t)
             for (Index r = 0; r < batch_[t]; ++r) X_.col(off_[t] + r) = x.col(t * B + order_[r]);
-        check_finite(X_.leftCols(total_), what + ": x (within the sequence lengths)");
+        if (!X_.leftCols(total_).allFinite()) check_finite(X_.leftCols(total_), std::string(what) + ": x (within the sequence lengths)");
         return run_forward();
     }
 
@@ -241,18 +246,20 @@ public:
     /// The same plus dL/d(top-layer hidden state at every step): d_hidden is
     /// empty (none) or holds one hidden x T_j matrix per sequence.
     void backward(const Eigen::Ref<const Matrix<Scalar>>& d_last, std::span<const Matrix<Scalar>> d_hidden) {
-        const std::string what = "Lstm::backward";
-        require_forward(what);
-        check_shape(d_last, hidden_, batch_size(), what + ": d_last (hidden x batch)");
-        check_finite(d_last, what + ": d_last");
+        const std::string what = "Lstm::backward";  // short enough to need no allocation
+        require_forward("Lstm::backward");
+        if (d_last.rows() != hidden_ || d_last.cols() != batch_size())
+            check_shape(d_last, hidden_, batch_size(), what + ": d_last (hidden x batch)");
+        if (!d_last.allFinite()) check_finite(d_last, what + ": d_last");
         if (!d_hidden.empty()) {
             if (static_cast<Index>(d_hidden.size()) != batch_size())
                 throw ShapeError(what + ": d_hidden has " + std::to_string(d_hidden.size()) +
                                  " matrices, expected one per sequence (" + std::to_string(batch_size()) + ")");
             for (Index j = 0; j < batch_size(); ++j) {
-                const std::string name = what + ": d_hidden[" + std::to_string(j) + "]";
-                check_shape(d_hidden[static_cast<std::size_t>(j)], hidden_, len(j), name + " (hidden x T_j)");
-                check_finite(d_hidden[static_cast<std::size_t>(j)], name);
+                const Matrix<Scalar>& dj = d_hidden[static_cast<std::size_t>(j)];
+                const auto name = [&] { return what + ": d_hidden[" + std::to_string(j) + "]"; };
+                if (dj.rows() != hidden_ || dj.cols() != len(j)) check_shape(dj, hidden_, len(j), name() + " (hidden x T_j)");
+                if (!dj.allFinite()) check_finite(dj, name());
             }
         }
         run_backward(d_last, d_hidden);
@@ -360,8 +367,8 @@ private:
             throw InvalidArgument(what + ": sequence " + std::to_string(j) + " out of range [0, " +
                                   std::to_string(batch_size()) + ")");
     }
-    void require_forward(const std::string& what) const {
-        if (!has_forward_) throw StateError(what + ": call forward first");
+    void require_forward(const char* what) const {
+        if (!has_forward_) throw StateError(std::string(what) + ": call forward first");
     }
     Index steps() const { return static_cast<Index>(batch_.size()); }
     Index len(Index j) const { return lengths_[static_cast<std::size_t>(j)]; }
@@ -369,14 +376,23 @@ private:
     /// Packing plan: order_[r] is the sequence at rank r (stable sort by
     /// decreasing length), rank_ its inverse; step t occupies the packed
     /// columns [off_[t], off_[t] + batch_[t]).
-    void plan(std::vector<Index> lengths) {
+    void invalidate() {
         has_forward_ = false;
         has_backward_ = false;
-        lengths_ = std::move(lengths);
+    }
+    /// Builds the plan for lengths_ (all >= 1) and grows the workspaces.
+    void plan() {
         const Index B = static_cast<Index>(lengths_.size());
         order_.resize(lengths_.size());
         std::iota(order_.begin(), order_.end(), Index{0});
-        std::stable_sort(order_.begin(), order_.end(), [&](Index a, Index b) { return len(a) > len(b); });
+        // Stable insertion sort by decreasing length: batches are small, and
+        // unlike std::stable_sort it needs no temporary buffer.
+        for (std::size_t i = 1; i < order_.size(); ++i) {
+            const Index v = order_[i];
+            std::size_t k = i;
+            for (; k > 0 && len(order_[k - 1]) < len(v); --k) order_[k] = order_[k - 1];
+            order_[k] = v;
+        }
         rank_.resize(lengths_.size());
         for (Index r = 0; r < B; ++r) rank_[static_cast<std::size_t>(order_[static_cast<std::size_t>(r)])] = r;
         const Index T = len(order_[0]);
@@ -444,7 +460,7 @@ private:
         const Matrix<Scalar>& top = Hs_.back();
         last_.resize(H, batch_size());
         for (Index j = 0; j < batch_size(); ++j) last_.col(j) = top.col(off_[static_cast<std::size_t>(len(j)) - 1] + rank_[j]);
-        check_finite(last_, "Lstm::forward: last hidden state (are the parameters finite?)");
+        if (!last_.allFinite()) check_finite(last_, "Lstm::forward: last hidden state (are the parameters finite?)");
         has_forward_ = true;
         return last_;
     }
