@@ -56,18 +56,23 @@ bool same_agent(P& a, P& b) {
 }  // namespace
 
 TEST_CASE("PPO: the minibatch gradient matches finite differences", "[rl][ppo]") {
-    for (const bool clip_value : {false, true}) {
+    // Clip mode with a tanh-bounded mean, and Squash mode (unbounded mean) with value clipping.
+    for (const bool squash : {false, true}) {
+        const bool clip_value = squash;
         PpoConfig c;
         c.hidden = {5};
         c.ent_coef = 0.03;
         c.clip_range_value = clip_value ? 0.05 : 0.0;
+        c.action_mode = squash ? rl::ActionMode::Squash : rl::ActionMode::Clip;
         c.init_log_std = -0.3;
         Rng rng(11);
         Ppo<double> ppo(3, 2, c, rng);
         const Index b = 6;
         MatrixD obs(3, b), u(2, b);
         rng.fill_normal(obs);
-        const MatrixD mean = ppo.act_deterministic(obs);
+        // the Gaussian's mean: the deterministic action before squashing
+        const MatrixD det = ppo.act_deterministic(obs);
+        const MatrixD mean = squash ? MatrixD(det.array().atanh().matrix()) : det;
         rng.fill_normal(u);
         u = mean + 0.5 * u;
         // old log-probs put some ratios inside and some outside the clip range
@@ -95,7 +100,7 @@ TEST_CASE("PPO: the minibatch gradient matches finite differences", "[rl][ppo]")
                 params[k] = keep - h;
                 const double down = ppo.minibatch_loss(x, u, old_lp, adv, ret, old_v);
                 params[k] = keep;
-                INFO(what << " parameter " << k << (clip_value ? " (value clipping)" : ""));
+                INFO(what << " parameter " << k << (squash ? " (squash, value clipping)" : " (clip, bounded mean)"));
                 REQUIRE(g[k] == Approx((up - down) / (2 * h)).margin(1e-7).epsilon(1e-5));
             }
         };
@@ -242,6 +247,18 @@ TEST_CASE("PPO: diagnostics of an update are consistent", "[rl][ppo]") {
     const rl::PpoStats st2 = strict.update(r2, rng2);
     REQUIRE(st2.early_stopped);
     REQUIRE(st2.minibatches < 4 * 6);
+
+    // Squash mode stores the pre-squash sample and executes its tanh.
+    c.target_kl = 0;
+    c.action_mode = rl::ActionMode::Squash;
+    Rng rng3(3);
+    Ppo<float> squash(env.obs_dim(), env.act_dim(), c, rng3);
+    rl::Rollout<float> r3 = squash.collect(vec, 64, rng3);
+    REQUIRE(r3.env_actions.isApprox(MatrixF(r3.actions.array().tanh().matrix())));
+    REQUIRE(r3.actions.cwiseAbs().maxCoeff() > 1.0f);  // some samples lie beyond the bounds before squashing
+    REQUIRE(r3.env_actions.cwiseAbs().maxCoeff() < 1.0f);
+    // Clip mode executes the clipped sample.
+    REQUIRE(r.env_actions == MatrixF(r.actions.cwiseMax(-1.f).cwiseMin(1.f)));
 }
 
 TEST_CASE("PPO: BC pre-training keeps the mean bounded and the log-std; value warm-up fits returns", "[rl][ppo]") {
