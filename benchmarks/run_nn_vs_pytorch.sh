@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs the MLP benchmarks of mpirl (benchmarks/bench_nn_mlp.cpp) and of
-# PyTorch (benchmarks/pytorch/bench_nn_mlp.py, one thread) back to back and
-# prints one Markdown report: machine, both sides side by side, ratios and
-# the targets of docs/benchmarks.md.
+# PyTorch (benchmarks/pytorch/bench_nn_mlp.py, one thread) back to back, then
+# the LSTM pair (bench_nn_lstm.cpp, pytorch/bench_nn_lstm.py) when
+# bench_nn_lstm is built, and prints one Markdown report: machine, both
+# sides side by side, ratios and the targets of docs/benchmarks.md.
 #
 # Usage: benchmarks/run_nn_vs_pytorch.sh [BUILD_DIR [BLAS_BUILD_DIR]]
 #   BUILD_DIR       build of the `release` preset (-O3) with bench_nn_mlp
@@ -54,6 +55,13 @@ OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$python" "$here/pytorch/bench_nn_mlp.p
   > "$out/torch_default.json"
 echo "running PyTorch at its best ..." >&2
 "${best_env[@]}" "$python" "$here/pytorch/bench_nn_mlp.py" --min-time "$pt_min_time" > "$out/torch_best.json"
+if [[ -x "$build/benchmarks/bench_nn_lstm" ]]; then
+  echo "running the LSTM pair (mpirl, PyTorch as it is, PyTorch at its best) ..." >&2
+  "${best_env[@]}" "$build/benchmarks/bench_nn_lstm" "${gb_args[@]}" > "$out/lstm_mpirl.json"
+  OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$python" "$here/pytorch/bench_nn_lstm.py" --min-time "$pt_min_time" \
+    > "$out/lstm_torch_default.json"
+  "${best_env[@]}" "$python" "$here/pytorch/bench_nn_lstm.py" --min-time "$pt_min_time" > "$out/lstm_torch_best.json"
+fi
 load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
 
 "$python" - "$out" "$load_before" "$load_after" <<'PY'
@@ -137,6 +145,23 @@ for n in names:
     print("| " + " | ".join(cells) + " |")
 print()
 
+_, lstm = load("lstm_mpirl.json")
+_, lstm_def = load("lstm_torch_default.json")
+_, lstm_best = load("lstm_torch_best.json")
+if lstm:
+    print("## LSTM 2 layers, input 34, hidden 128, 500 steps, one thread: median times in milliseconds")
+    print()
+    print("| case | mpirl | PyTorch (env as is) | PyTorch (best env) | PyTorch best / mpirl | same, CPU time |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for n in [n for n in lstm_best if n in lstm]:
+        o, d, b = lstm[n], lstm_def.get(n), lstm_best[n]
+        best_wall = min(us(d), us(b)) if d else us(b)
+        best_cpu = min(us(d, "cpu_time"), us(b, "cpu_time")) if d else us(b, "cpu_time")
+        ratios[n] = (best_wall / us(o), best_cpu / us(o, "cpu_time"))
+        print(f"| {n} | {us(o) / 1e3:.2f} | {us(d) / 1e3:.1f} | {us(b) / 1e3:.1f} | {ratios[n][0]:.1f}x |"
+              f" {ratios[n][1]:.1f}x |")
+    print()
+
 sg = sgemm_rate(ours, "BM_Sgemm1024")
 print("## Targets")
 print()
@@ -144,7 +169,8 @@ print("| target | measured | met |")
 print("|---|---:|:---:|")
 def verdict(ok):
     return "yes" if ok else "**no**"
-for n, need in (("BM_MlpTrainStep/batch:128", 2.5), ("BM_MlpForward/batch:1", 8.0)):
+for n, need in (("BM_MlpTrainStep/batch:128", 2.5), ("BM_MlpForward/batch:1", 8.0),
+                ("BM_LstmForwardBackward/batch:1", 10.0)):
     if n in ratios:
         r, rc = ratios[n]
         print(f"| {n} at least {need}x faster than PyTorch at its best | {r:.2f}x (CPU time {rc:.2f}x) |"
