@@ -122,3 +122,7 @@ add_test(NAME "consumer: configure and build"
           --test-command ${consumer_build}/mpirl_consumer)
 set_tests_properties("consumer: install" PROPERTIES FIXTURES_SETUP mpirl_consumer LABELS consumer)
 set_tests_properties("consumer: configure and build" PROPERTIES FIXTURES_REQUIRED mpirl_consumer LABELS consumer)
+
+# Test names must survive catch_discover_tests (no ';').
+add_test(NAME "lint: test case names"
+  COMMAND ${CMAKE_COMMAND} -DDIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)

@@ -73,7 +73,7 @@ TEST_CASE("DiagGaussian: samples have the right mean and spread, and repeat with
     REQUIRE(g.sample(mean.leftCols(5), r1) == g.sample(mean.leftCols(5), r2));
 }
 
-TEST_CASE("DiagGaussian: shape and NaN errors; save/load", "[nn][gaussian]") {
+TEST_CASE("DiagGaussian: shape and NaN errors, save/load", "[nn][gaussian]") {
     nn::DiagGaussian<float> g(2);
     Rng rng(1);
     REQUIRE_THROWS_AS(nn::DiagGaussian<float>(0), InvalidArgument);

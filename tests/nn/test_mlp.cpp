@@ -82,7 +82,7 @@ TEST_CASE("Mlp: gradients match finite differences", "[nn][mlp][gradcheck]") {
     }
 }
 
-TEST_CASE("Mlp: backward accumulates; accumulate_gradients matches backward", "[nn][mlp]") {
+TEST_CASE("Mlp: backward accumulates, accumulate_gradients matches backward", "[nn][mlp]") {
     Rng rng(3);
     Mlp<double> net(4, {16}, 3, Activation::Tanh, Activation::Identity, rng);
     MatrixD x(4, 6), r(3, 6);
@@ -119,7 +119,7 @@ TEST_CASE("Mlp: input and state errors", "[nn][mlp]") {
     REQUIRE_THROWS_AS(net.forward(x), NumericError);
 }
 
-TEST_CASE("Mlp: copies own their buffers; copy_parameters_from and soft_update", "[nn][mlp]") {
+TEST_CASE("Mlp: copies own their buffers, copy_parameters_from and soft_update", "[nn][mlp]") {
     Rng rng(8);
     Mlp<float> a(3, {5}, 2, Activation::Relu, Activation::Identity, rng);
     Mlp<float> b = a;

@@ -261,7 +261,7 @@ TEST_CASE("PPO: diagnostics of an update are consistent", "[rl][ppo]") {
     REQUIRE(r.env_actions == MatrixF(r.actions.cwiseMax(-1.f).cwiseMin(1.f)));
 }
 
-TEST_CASE("PPO: BC pre-training keeps the mean bounded and the log-std; value warm-up fits returns", "[rl][ppo]") {
+TEST_CASE("PPO: BC pre-training keeps the mean bounded and the log-std, value warm-up fits returns", "[rl][ppo]") {
     // Expert demonstrations on PointGoal.
     PointGoal<float> env;
     Rng rng(4);

@@ -49,7 +49,7 @@ TEST_CASE("PointGoal: kinematics, dense and sparse reward, truncation at the hor
     REQUIRE(reached);  // the greedy expert always arrives within the horizon
 }
 
-TEST_CASE("PointGoal: goals lie around the current task's centre; observe_goal off hides them", "[rl][envs]") {
+TEST_CASE("PointGoal: goals lie around the current task's centre, observe_goal off hides them", "[rl][envs]") {
     PointGoalOptions opt;
     opt.num_tasks = 4;
     opt.goal_jitter = 0.1;
@@ -81,7 +81,7 @@ TEST_CASE("PointGoal: wrong-sized or non-finite action is rejected", "[rl][envs]
     REQUIRE_THROWS_AS(env.step(a), NumericError);
 }
 
-TEST_CASE("KeyDoor: the door counts only after the key; the expert solves it", "[rl][envs]") {
+TEST_CASE("KeyDoor: the door counts only after the key, the expert solves it", "[rl][envs]") {
     KeyDoorOptions opt;
     opt.reward = SanityReward::Sparse;
     KeyDoor<double> env(opt);

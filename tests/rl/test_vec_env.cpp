@@ -55,7 +55,7 @@ static_assert(rl::SaveableEnvironment<PointGoal<float>>);
 
 }  // namespace
 
-TEST_CASE("VecEnv: steps N copies together; each copy matches a lone env on its split Rng", "[rl][vecenv]") {
+TEST_CASE("VecEnv: steps N copies together, each copy matches a lone env on its split Rng", "[rl][vecenv]") {
     const Index n = 3;
     VecEnv<PointGoal<float>> vec(PointGoal<float>(short_episodes(4)), n);
     Rng rng(7);
