@@ -32,9 +32,13 @@ std::vector<float> random_buffer(Index size, Rng& rng) {
 }  // namespace
 
 TEST_CASE("sgemm: every kernel family matches a double reference", "[nn][sgemm]") {
+#ifdef MPIRL_NN_SGEMM_KERNELS
+    REQUIRE(d::sgemm_is_large({false, false, 300, 500, 700, nullptr, 300, nullptr, 700, nullptr, 300, false}));
+#endif
     const std::vector<Case> cases{{1, 1, 1},   {4, 1, 256},  {256, 1, 30},  {37, 3, 19},   {32, 12, 128},
                                   {33, 13, 129}, {256, 128, 256}, {4, 128, 256}, {256, 256, 128}, {70, 600, 5},
-                                  {5, 7, 0},   {17, 700, 300}, {7, 50, 33}, {8, 70, 129}, {3, 5, 260}};
+                                  {5, 7, 0},   {17, 700, 300}, {7, 50, 33}, {8, 70, 129}, {3, 5, 260},
+                                  {300, 500, 700}};  // the last takes the large-problem blocking
     std::vector<d::SimdLevel> isas{d::SimdLevel::Baseline};
     if (d::sgemm_level() != d::SimdLevel::Baseline) isas.push_back(d::SimdLevel::Avx2);
     if (d::sgemm_level() == d::SimdLevel::Avx512) isas.push_back(d::SimdLevel::Avx512);
@@ -73,7 +77,7 @@ TEST_CASE("sgemm: SIMD kernels accumulate in the documented fma order", "[nn][sg
         return;
     }
     Rng rng(2);
-    for (const Case& cs : std::vector<Case>{{256, 128, 256}, {33, 2, 300}, {64, 17, 129}, {5, 2, 31}, {4, 40, 200}, {8, 97, 300}})
+    for (const Case& cs : std::vector<Case>{{256, 128, 256}, {33, 2, 300}, {64, 17, 129}, {5, 2, 31}, {4, 40, 200}, {8, 97, 300}, {200, 700, 400}})
         for (int t = 0; t < 4; ++t) {
             const bool ta = t & 1, tb = t & 2;
             const Index lda = ta ? cs.k : cs.m, ldb = tb ? cs.n : cs.k;

@@ -29,6 +29,7 @@
 #include <cstdint>
 #include <cstring>
 #include <utility>
+#include <vector>
 
 #include "mpirl/core/types.hpp"
 #include "mpirl/nn/detail/simd.hpp"
@@ -507,6 +508,49 @@ inline void sgemm_small_m_call(const SgemmArgs& g) {
     for (Index j0 = 0; j0 < g.n; j0 += jb) K::template small_m<M>(g, j0, std::min(jb, g.n - j0));
 }
 
+// Large products (C larger than L2, deep k): the loop order of BLIS. An
+// MC x KC block of op(A) is packed into a heap buffer that lives in L2, and
+// each KC x NR strip of B stays in L1 while the MR-row panels of the block
+// stream past it. Fewer, deeper k blocks mean fewer passes over C.
+inline constexpr Index kSgemmLargeKC = 384;
+inline constexpr Index kSgemmLargeMC = 128;
+inline constexpr Index kSgemmLargeNC = 512;
+
+inline bool sgemm_is_large(const SgemmArgs& g) {
+    return g.k > kSgemmKC && g.m * g.n * Index(sizeof(float)) > (Index(1) << 19) && g.m >= kSgemmLargeMC;
+}
+
+template <class K>
+inline void sgemm_blocked_large(const SgemmArgs& g) {
+    constexpr Index panel = K::MR * kSgemmLargeKC;
+    std::vector<float> buffer(static_cast<std::size_t>(panel * (kSgemmLargeMC / K::MR) + 16));
+    // 64-byte alignment for the aligned panel loads.
+    float* block = reinterpret_cast<float*>((reinterpret_cast<std::uintptr_t>(buffer.data()) + 63) & ~std::uintptr_t(63));
+    for (Index jc = 0; jc < g.n; jc += kSgemmLargeNC) {
+        const Index nc = std::min(kSgemmLargeNC, g.n - jc);
+        for (Index pc = 0; pc < g.k; pc += kSgemmLargeKC) {
+            const Index kc = std::min(kSgemmLargeKC, g.k - pc);
+            const bool acc = g.accumulate || pc > 0;
+            for (Index ic = 0; ic < g.m; ic += kSgemmLargeMC) {
+                const Index mc = std::min(kSgemmLargeMC, g.m - ic);
+                for (Index ir = 0; ir < mc; ir += K::MR)
+                    K::pack_a(block + (ir / K::MR) * panel, g, ic + ir, pc, std::min<Index>(K::MR, mc - ir), kc);
+                for (Index jp = jc; jp < jc + nc; jp += K::NR) {
+                    const Index cols = std::min<Index>(K::NR, jc + nc - jp);
+                    const float* b = g.tb ? g.b + jp + pc * g.ldb : g.b + pc + jp * g.ldb;
+                    for (Index ir = 0; ir < mc; ir += K::MR)
+                        sgemm_tile_dispatch<K>(std::make_integer_sequence<int, K::NR>{}, cols, g.tb, kc,
+                                               block + (ir / K::MR) * panel, b, g.ldb, g.c + ic + ir + jp * g.ldc,
+                                               g.ldc, std::min<Index>(K::MR, mc - ir), acc);
+                }
+            }
+        }
+    }
+}
+
+template <class K>
+void sgemm_blocked_regular(const SgemmArgs& g);
+
 /// The blocked driver shared by both kernel families.
 template <class K>
 inline void sgemm_blocked(const SgemmArgs& g) {
@@ -524,6 +568,17 @@ inline void sgemm_blocked(const SgemmArgs& g) {
         sgemm_small_m_call<K, 8>(g);
         return;
     }
+    if (sgemm_is_large(g)) {
+        sgemm_blocked_large<K>(g);
+        return;
+    }
+    sgemm_blocked_regular<K>(g);
+}
+
+/// The default blocking: one packed MR x KC panel of op(A) on the stack,
+/// reused from L1 across the whole width of B.
+template <class K>
+inline void sgemm_blocked_regular(const SgemmArgs& g) {
     alignas(64) float panel[K::MR * kSgemmKC];
     for (Index jc = 0; jc < g.n; jc += kSgemmNC) {
         const Index nc = std::min(kSgemmNC, g.n - jc);
