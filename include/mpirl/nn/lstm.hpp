@@ -103,15 +103,16 @@ public:
     /// options are finite (gain > 0).
     Lstm(Index input_dim, Index hidden, Index layers, Rng& rng, const LstmOptions& options = {})
         : Lstm(input_dim, hidden, layers) {
-        if (!std::isfinite(options.forget_bias))
-            throw InvalidArgument("LstmOptions: forget_bias must be finite");
-        if (options.init == LstmInit::Orthogonal && !(std::isfinite(options.gain) && options.gain > 0.0))
-            throw InvalidArgument("LstmOptions: gain must be finite and > 0, got " + std::to_string(options.gain));
         initialize(rng, options);
     }
 
     /// Re-draws every parameter as the constructor does (gradients untouched).
+    /// InvalidArgument (parameters untouched) for options that are not finite.
     void initialize(Rng& rng, const LstmOptions& options = {}) {
+        if (!std::isfinite(options.forget_bias))
+            throw InvalidArgument("LstmOptions: forget_bias must be finite");
+        if (options.init == LstmInit::Orthogonal && !(std::isfinite(options.gain) && options.gain > 0.0))
+            throw InvalidArgument("LstmOptions: gain must be finite and > 0, got " + std::to_string(options.gain));
         const double k = 1.0 / std::sqrt(static_cast<double>(hidden_));
         const Index H = hidden_;
         for (Index l = 0; l < layers_; ++l) {
