@@ -5,6 +5,7 @@
 
 #include <mpirl/envs/sanity.hpp>
 #include <mpirl/eval/evaluate.hpp>
+#include <mpirl/rl/algorithm.hpp>
 #include <mpirl/rl/checkpoint.hpp>
 #include <mpirl/rl/ppo.hpp>
 
@@ -17,6 +18,9 @@ using envs::PointGoal;
 using rl::Ppo;
 using rl::PpoConfig;
 using rl::VecEnv;
+
+static_assert(rl::OnlineAlgorithm<Ppo<float>, PointGoal<float>, EnvironmentReward<float>>);
+static_assert(!rl::OnlineAlgorithm<Ppo<float>, PointGoal<double>, EnvironmentReward<float>>);
 
 namespace {
 
@@ -223,6 +227,7 @@ TEST_CASE("PPO: diagnostics of an update are consistent", "[rl][ppo]") {
     REQUIRE_THROWS_AS(ppo.update(r, rng), StateError);  // not labelled yet
     ppo.label(r, reward, rng);
     REQUIRE(r.rewards == r.env_rewards);
+    REQUIRE(r.labelled);
     // 128 steps in each of 4 envs with horizon 50: two truncations per env
     REQUIRE(r.truncated_index.size() == 8);
     REQUIRE(r.episodes.size() == 8);

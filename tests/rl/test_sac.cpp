@@ -5,6 +5,7 @@
 
 #include <mpirl/envs/sanity.hpp>
 #include <mpirl/eval/evaluate.hpp>
+#include <mpirl/rl/algorithm.hpp>
 #include <mpirl/rl/checkpoint.hpp>
 #include <mpirl/rl/sac.hpp>
 
@@ -255,6 +256,42 @@ TEST_CASE("SAC: two threads give bit-identical parameters to one", "[rl][sac]") 
     };
     Sac<float> one = run(1), two = run(2);
     REQUIRE(same_agent(one, two));
+}
+
+static_assert(rl::OnlineAlgorithm<Sac<float>, PointGoal<float>, EnvironmentReward<float>>);
+
+namespace {
+
+// What an IRL method's loop looks like, for any OnlineAlgorithm.
+template <class Algo, class Env, class Model>
+    requires rl::OnlineAlgorithm<Algo, Env, Model>
+Index online_loop(Algo& algo, VecEnv<Env>& vec, Model& model, Rng& rng, int iterations, Index steps) {
+    Index episodes = 0;
+    for (int i = 0; i < iterations; ++i) {
+        auto rollout = algo.collect(vec, steps, rng);
+        episodes += static_cast<Index>(rollout.episodes.size());  // e.g. into a proximity dataset
+        algo.train(rollout, model, rng);
+    }
+    return episodes;
+}
+
+}  // namespace
+
+TEST_CASE("SAC: collect then train, as an IRL loop drives it", "[rl][sac]") {
+    SacConfig c = small_config();
+    c.hidden = {16};
+    c.batch_size = 32;
+    c.learning_starts = 150;
+    c.utd_ratio = 0.5;
+    Rng rng(4);
+    PointGoal<float> env;
+    Sac<float> sac(4, 2, c, rng);
+    VecEnv<PointGoal<float>> vec(env, 2);
+    EnvironmentReward<float> reward;
+    const Index episodes = online_loop(sac, vec, reward, rng, 3, 100);
+    REQUIRE(sac.total_steps() == 300);
+    REQUIRE(sac.gradient_steps() == 75);  // 0.5 per step beyond the first 150
+    REQUIRE(episodes == 6);               // 150 steps per env, horizon 50
 }
 
 TEST_CASE("SAC: mismatched environments and bad configurations raise clear errors", "[rl][sac]") {

@@ -225,8 +225,8 @@ public:
     /// frozen), and stores everything update() needs. Rewards are left for
     /// label(). Whole episodes that finished are moved into the rollout.
     template <class Env>
+        requires std::same_as<typename Env::Scalar, S>  // the environment's Scalar must be the agent's
     void collect(VecEnv<Env>& vec, Index n_steps, Rng& rng, Rollout<S>& out) {
-        static_assert(std::same_as<typename Env::Scalar, S>, "Ppo::collect: the environment's Scalar must be the agent's");
         if (vec.obs_dim() != obs_dim_ || vec.act_dim() != act_dim_)
             throw ShapeError("Ppo::collect: environment has obs_dim " + std::to_string(vec.obs_dim()) + ", act_dim " +
                              std::to_string(vec.act_dim()) + "; the agent expects " + std::to_string(obs_dim_) +
@@ -277,6 +277,7 @@ public:
     }
 
     template <class Env>
+        requires std::same_as<typename Env::Scalar, S>
     Rollout<S> collect(VecEnv<Env>& vec, Index n_steps, Rng& rng) {
         Rollout<S> r;
         collect(vec, n_steps, rng, r);
@@ -288,6 +289,15 @@ public:
         requires RewardModel<Model, S>
     void label(Rollout<S>& rollout, Model& model, Rng& rng) const {
         label_rollout(rollout, model, rng);
+    }
+
+    /// label then update: what every online algorithm does with the rollout
+    /// it just collected (see OnlineAlgorithm in rl/algorithm.hpp).
+    template <class Model>
+        requires RewardModel<Model, S>
+    PpoStats train(Rollout<S>& rollout, Model& model, Rng& rng) {
+        label_rollout(rollout, model, rng);
+        return update(rollout, rng);
     }
 
     /// One PPO update on a labelled rollout: GAE, then cfg.epochs passes of

@@ -3,6 +3,7 @@
 // rollouts, GAE, PPO, replay buffers and SAC.
 #pragma once
 
+#include "mpirl/rl/algorithm.hpp"
 #include "mpirl/rl/checkpoint.hpp"
 #include "mpirl/rl/common.hpp"
 #include "mpirl/rl/gae.hpp"

@@ -196,8 +196,8 @@ public:
     /// no gradient steps. Truncated transitions keep bootstrapping
     /// (terminal = 0). Returns what was collected (log_probs and values unset).
     template <class Env>
+        requires std::same_as<typename Env::Scalar, S>  // the environment's Scalar must be the agent's
     Rollout<S> collect(VecEnv<Env>& vec, Index n_steps, Rng& rng) {
-        static_assert(std::same_as<typename Env::Scalar, S>, "Sac::collect: the environment's Scalar must be the agent's");
         if (vec.obs_dim() != obs_dim_ || vec.act_dim() != act_dim_)
             throw ShapeError("Sac::collect: environment dimensions differ from the agent's");
         if (n_steps < 1) throw InvalidArgument("Sac::collect: n_steps must be >= 1");
@@ -236,6 +236,17 @@ public:
         out.episodes = vec.take_episodes();
         out.episode_stats = vec.take_episode_stats();
         return out;
+    }
+
+    /// After collect(): utd_ratio gradient steps for each of the rollout's
+    /// env steps beyond learning_starts, on batches from the own buffer
+    /// labelled by `model` (see OnlineAlgorithm in rl/algorithm.hpp). The
+    /// rollout must be the one collected last.
+    template <class Model>
+        requires RewardModel<Model, S>
+    SacStats train(const Rollout<S>& rollout, Model& model, Rng& rng) {
+        const Index k = take_credit(total_steps_ - rollout.size(), total_steps_);
+        return k > 0 ? update(model, rng, k) : SacStats{};
     }
 
     /// `steps` gradient steps on batches from the agent's own replay buffer,
@@ -291,14 +302,8 @@ public:
             const Rollout<S> r = collect(vec, n, rng);
             done += r.size();
             SacStats st;
-            // credit only the env steps beyond the warm-up
-            const Index counted = total_steps_ - std::max(before, cfg_.learning_starts);
-            if (counted > 0) {
-                update_credit_ += static_cast<double>(counted) * cfg_.utd_ratio;
-                const auto k = static_cast<Index>(std::floor(update_credit_));
-                update_credit_ -= static_cast<double>(k);
-                if (k > 0) st = update(mix, model, rng, k);
-            }
+            const Index k = take_credit(before, total_steps_);
+            if (k > 0) st = update(mix, model, rng, k);
             if (detail::invoke_callback(callback, *this, r, st)) break;
         }
     }
@@ -398,6 +403,17 @@ private:
         nn::AdamOptions o;
         o.lr = lr;
         return nn::Adam<S>(o);
+    }
+
+    // Gradient steps earned by the env steps (before, after]: utd_ratio per
+    // step beyond the warm-up, fractions carried over.
+    Index take_credit(Index before, Index after) {
+        const Index counted = after - std::max(before, cfg_.learning_starts);
+        if (counted <= 0) return 0;
+        update_credit_ += static_cast<double>(counted) * cfg_.utd_ratio;
+        const auto k = static_cast<Index>(std::floor(update_credit_));
+        update_credit_ -= static_cast<double>(k);
+        return k;
     }
 
     void validate() const {
