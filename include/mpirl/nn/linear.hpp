@@ -39,7 +39,9 @@ void dense_backward(const Eigen::MatrixBase<DW>& w, const ConstRef<S>& x, const 
                     Matrix<S>& dz, Eigen::MatrixBase<DGW>& gw, Eigen::MatrixBase<DGB>& gb, Matrix<S>* dx) {
     activation_backward_inplace(dz, y, act);
     matmul_nt<S>(dz, x, gw.derived(), true);
-    gb.noalias() += dz.rowwise().sum();
+    // Column by column: Eigen's rowwise().sum() here walks the rows of a
+    // column-major matrix (strided), several times slower.
+    for (Index j = 0; j < dz.cols(); ++j) gb += dz.col(j);
     if (dx) {
         if (dx->rows() != w.cols() || dx->cols() != dz.cols()) dx->resize(w.cols(), dz.cols());
         matmul_tn<S>(w, dz, *dx, false);
