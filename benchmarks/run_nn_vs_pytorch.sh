@@ -162,7 +162,15 @@ if lstm:
               f" {ratios[n][1]:.1f}x |")
     print()
 
-sg = sgemm_rate(ours, "BM_Sgemm1024")
+# The machine's SGEMM rate: the best single-core 1024^3 rate measured in
+# these binaries (mpirl's kernels, Eigen's, and OpenBLAS's when a BLAS build
+# was given), so the MLP is judged against the fastest product available.
+rates = {"mpirl kernels": sgemm_rate(ours, "BM_Sgemm1024"), "Eigen": sgemm_rate(ours, "BM_SgemmEigen1024")}
+if blas:
+    rates["OpenBLAS"] = sgemm_rate(blas, "BM_Sgemm1024")
+rates = {k: v for k, v in rates.items() if v == v}
+sg_name = max(rates, key=rates.get)
+sg = rates[sg_name]
 print("## Targets")
 print()
 print("| target | measured | met |")
@@ -178,7 +186,7 @@ for n, need in (("BM_MlpTrainStep/batch:128", 2.5), ("BM_MlpForward/batch:1", 8.
 n = "BM_MlpTrainStep/batch:128"
 if n in ours:
     g = ours[n].get("GFLOPS", float("nan"))
-    print(f"| {n} above 65% of the SGEMM rate | {g:.1f} of {sg:.1f} GFLOP/s = {100 * g / sg:.0f}% |"
+    print(f"| {n} above 65% of the SGEMM rate | {g:.1f} of {sg:.1f} GFLOP/s ({sg_name}) = {100 * g / sg:.0f}% |"
           f" {verdict(g >= 0.65 * sg)} |")
 print()
 print(f"(JSON files in {out})")

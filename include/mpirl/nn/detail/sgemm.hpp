@@ -29,7 +29,6 @@
 #include <cstdint>
 #include <cstring>
 #include <utility>
-#include <vector>
 
 #include "mpirl/core/types.hpp"
 #include "mpirl/nn/detail/simd.hpp"
@@ -509,11 +508,13 @@ inline void sgemm_small_m_call(const SgemmArgs& g) {
 }
 
 // Large products (C larger than L2, deep k): the loop order of BLIS. An
-// MC x KC block of op(A) is packed into a heap buffer that lives in L2, and
+// MC x KC block of op(A) is packed into a stack buffer that lives in L2, and
 // each KC x NR strip of B stays in L1 while the MR-row panels of the block
-// stream past it. Fewer, deeper k blocks mean fewer passes over C.
+// stream past it. Fewer, deeper k blocks mean fewer passes over C. The
+// buffer (96 KB with AVX-512) stays under Eigen's own 128 KB limit for stack
+// temporaries; a heap buffer would cost page faults on every call.
 inline constexpr Index kSgemmLargeKC = 384;
-inline constexpr Index kSgemmLargeMC = 128;
+inline constexpr Index kSgemmLargeMC = 64;
 inline constexpr Index kSgemmLargeNC = 512;
 
 inline bool sgemm_is_large(const SgemmArgs& g) {
@@ -523,9 +524,7 @@ inline bool sgemm_is_large(const SgemmArgs& g) {
 template <class K>
 inline void sgemm_blocked_large(const SgemmArgs& g) {
     constexpr Index panel = K::MR * kSgemmLargeKC;
-    std::vector<float> buffer(static_cast<std::size_t>(panel * (kSgemmLargeMC / K::MR) + 16));
-    // 64-byte alignment for the aligned panel loads.
-    float* block = reinterpret_cast<float*>((reinterpret_cast<std::uintptr_t>(buffer.data()) + 63) & ~std::uintptr_t(63));
+    alignas(64) float block[panel * (kSgemmLargeMC / K::MR)];
     for (Index jc = 0; jc < g.n; jc += kSgemmLargeNC) {
         const Index nc = std::min(kSgemmLargeNC, g.n - jc);
         for (Index pc = 0; pc < g.k; pc += kSgemmLargeKC) {
