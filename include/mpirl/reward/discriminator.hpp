@@ -34,6 +34,18 @@ S softplus(S z) {
     return z > S(0) ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z));
 }
 
+/// [obs; act] stacked row-wise, with shape checks naming `what`.
+template <class S>
+Matrix<S> stack_pairs(const Eigen::Ref<const Matrix<S>>& obs, const Eigen::Ref<const Matrix<S>>& act, Index obs_dim,
+                      Index act_dim, const char* what) {
+    check_shape(obs, obs_dim, -1, std::string(what) + " observations");
+    check_shape(act, act_dim, obs.cols(), std::string(what) + " actions");
+    Matrix<S> x(obs_dim + act_dim, obs.cols());
+    x.topRows(obs_dim) = obs;
+    x.bottomRows(act_dim) = act;
+    return x;
+}
+
 template <class S>
 S stable_sigmoid(S z) {
     const S e = std::exp(-std::abs(z));
@@ -159,12 +171,7 @@ public:
 private:
     Matrix<Scalar> stack(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
                          const char* what) const {
-        check_shape(obs, obs_dim_, -1, std::string(what) + " observations");
-        check_shape(act, act_dim_, obs.cols(), std::string(what) + " actions");
-        Matrix<Scalar> x(obs_dim_ + act_dim_, obs.cols());
-        x.topRows(obs_dim_) = obs;
-        x.bottomRows(act_dim_) = act;
-        return x;
+        return detail::stack_pairs<Scalar>(obs, act, obs_dim_, act_dim_, what);
     }
 
     DiscriminatorOptions opt_;

@@ -295,12 +295,7 @@ private:
 
     Matrix<Scalar> stack(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
                          const char* what) const {
-        check_shape(obs, obs_dim_, -1, std::string(what) + " observations");
-        check_shape(act, act_dim_, obs.cols(), std::string(what) + " actions");
-        Matrix<Scalar> x(obs_dim_ + act_dim_, obs.cols());
-        x.topRows(obs_dim_) = obs;
-        x.bottomRows(act_dim_) = act;
-        return x;
+        return detail::stack_pairs<Scalar>(obs, act, obs_dim_, act_dim_, what);
     }
 
     void clip_all(Scalar max_norm) {
