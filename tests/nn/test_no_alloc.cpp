@@ -1,11 +1,15 @@
 // The acting path allocates nothing: after a first call, Mlp::forward at
-// batch 1 and DiagGaussian::sample make no heap allocation. Counted by
+// batch 1 and DiagGaussian::sample make no heap allocation; neither does a
+// whole training step (forward, loss, backward, Adam) at a batch size seen
+// before. Counted by
 // replacing the global operator new and, on glibc, by interposing malloc
 // (Eigen allocates with malloc, not new). Interposition is left out under
 // sanitizers, which provide their own allocator.
 #include <catch2/catch.hpp>
 
+#include <mpirl/nn/adam.hpp>
 #include <mpirl/nn/gaussian.hpp>
+#include <mpirl/nn/loss.hpp>
 #include <mpirl/nn/mlp.hpp>
 
 #include <atomic>
@@ -150,6 +154,39 @@ TEST_CASE("No heap allocation: Mlp::forward at batch 1 and DiagGaussian::sample"
         map_allocs = c.count();
     }
     REQUIRE(map_allocs == 0);
+#else
+    WARN("allocation counting is disabled under sanitizers");
+#endif
+}
+
+TEST_CASE("No heap allocation: a training step at a batch size seen before", "[nn][alloc]") {
+#ifdef MPIRL_TEST_COUNTS_ALLOCATIONS
+    Rng rng(2);
+    nn::Mlp<float> net(30, {256, 256}, 4, nn::Activation::Tanh, nn::Activation::Identity, rng);
+    nn::Adam<float> opt;
+    for (Index batch : {Index(128), Index(2048)}) {
+        INFO("batch " << batch);
+        MatrixF x(30, batch), y(4, batch), grad;
+        rng.fill_normal(x);
+        rng.fill_normal(y);
+        auto step = [&] {
+            net.zero_grad();
+            const float loss = nn::mse(net.forward(x), y, grad);
+            net.accumulate_gradients(grad);
+            opt.step(net.parameters(), net.gradients());
+            return loss;
+        };
+        step();  // sizes the caches, the gradient and Adam's moments
+        long allocs = 0;
+        float loss = 0.0f;
+        {
+            AllocationCounter c;
+            for (int i = 0; i < 3; ++i) loss = step();
+            allocs = c.count();
+        }
+        REQUIRE(std::isfinite(loss));
+        REQUIRE(allocs == 0);
+    }
 #else
     WARN("allocation counting is disabled under sanitizers");
 #endif

@@ -39,7 +39,10 @@ namespace mpirl::nn {
 /// which returns dL/dx and *adds* dL/dtheta to gradients() (call zero_grad()
 /// between optimiser steps). All work buffers keep their storage while the
 /// batch size stays the same: forward at batch 1, what an acting policy pays
-/// per environment step, does no heap allocation after the first call.
+/// per environment step, does no heap allocation after the first call, and
+/// neither does a training step (forward, backward, Adam) at a batch size
+/// seen before (tests/nn/test_no_alloc.cpp). Alternating two batch sizes
+/// reallocates the caches at each switch; keep one Mlp copy per size.
 /// backward must follow the forward whose activations it differentiates;
 /// calling forward again (e.g. to act) invalidates them.
 ///
