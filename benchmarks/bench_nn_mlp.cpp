@@ -11,10 +11,35 @@
 #include <mpirl/nn/loss.hpp>
 #include <mpirl/nn/mlp.hpp>
 
+#include <algorithm>
+#include <chrono>
+#include <vector>
+
 
 namespace {
 
 using mpirl::Index;
+
+// Google Benchmark reports the mean time of an iteration. On a shared
+// machine that mean carries every preemption, while the PyTorch side times
+// each call and keeps the median; to compare like with like, each iteration
+// is also timed alone and the median reported as the counter wall_median_us.
+class IterationTimes {
+public:
+    explicit IterationTimes(const benchmark::State& state) { t_.reserve(static_cast<std::size_t>(state.max_iterations)); }
+    void start() { t0_ = std::chrono::steady_clock::now(); }
+    void stop() { t_.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0_).count()); }
+    void report(benchmark::State& state) {
+        if (t_.empty()) return;
+        auto mid = t_.begin() + static_cast<std::ptrdiff_t>(t_.size() / 2);
+        std::nth_element(t_.begin(), mid, t_.end());
+        state.counters["wall_median_us"] = *mid;
+    }
+
+private:
+    std::vector<double> t_;
+    std::chrono::steady_clock::time_point t0_;
+};
 using mpirl::MatrixF;
 using mpirl::nn::Activation;
 
@@ -31,13 +56,17 @@ void train_step(benchmark::State& state, Activation act) {
     MatrixF x(kIn, batch), target(kOut, batch), grad;
     rng.fill_normal(x);
     rng.fill_normal(target);
+    IterationTimes times(state);
     for (auto _ : state) {
+        times.start();
         net.zero_grad();
         const float loss = mpirl::nn::mse(net.forward(x), target, grad);
         net.accumulate_gradients(grad);
         opt.step(net.parameters(), net.gradients());
         benchmark::DoNotOptimize(loss);
+        times.stop();
     }
+    times.report(state);
     // forward 2 flops per MAC, weight gradients the same, input gradients of
     // layers 2 and 3 (layer 1's is skipped, as PyTorch skips it).
     const double flops = double(batch) * 2.0 *
@@ -54,11 +83,15 @@ void forward(benchmark::State& state, Activation act) {
     mpirl::nn::Mlp<float> net(kIn, {kHidden, kHidden}, kOut, act, Activation::Identity, rng);
     MatrixF x(kIn, batch);
     rng.fill_normal(x);
+    IterationTimes times(state);
     for (auto _ : state) {
+        times.start();
         const MatrixF& y = net.forward(x);
         benchmark::DoNotOptimize(y.data());
         benchmark::ClobberMemory();
+        times.stop();
     }
+    times.report(state);
     state.counters["GFLOPS"] = benchmark::Counter(2.0 * kMacsPerSample * double(batch) / 1e9,
                                                   benchmark::Counter::kIsIterationInvariantRate);
 }

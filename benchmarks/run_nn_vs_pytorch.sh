@@ -90,7 +90,13 @@ pctx, pt_def = load("torch_default.json")
 _, pt_best = load("torch_best.json")
 
 def us(row, field="real_time"):
-    return row[field] * scale[row["time_unit"]] if row else float("nan")
+    """Microseconds; for real_time, the per-iteration median (counter
+    wall_median_us) when the program reports one, like the PyTorch side."""
+    if not row:
+        return float("nan")
+    if field == "real_time" and "wall_median_us" in row:
+        return row["wall_median_us"]
+    return row[field] * scale[row["time_unit"]]
 
 cpu = "unknown"
 try:
