@@ -7,8 +7,10 @@
 
 #include <string>
 #include <string_view>
+#include <type_traits>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/nn/detail/elementwise.hpp"
 
 namespace mpirl::nn {
 
@@ -32,11 +34,37 @@ inline Activation activation_from_name(std::string_view name) {
     throw InvalidArgument("unknown activation '" + std::string(name) + "' (expected identity, tanh or relu)");
 }
 
-/// y <- act(y + b) for every column of y, one column at a time: Eigen 3.4
-/// evaluates `(Y.colwise() + b).array().tanh()` more than 10x slower than
-/// this loop, because the broadcast defeats its packet path for tanh.
+namespace detail {
+
+inline EwAct ew_code(Activation a) {
+    switch (a) {
+        case Activation::Tanh: return EwAct::Tanh;
+        case Activation::Relu: return EwAct::Relu;
+        case Activation::Identity: break;
+    }
+    return EwAct::Identity;
+}
+
+/// Column-major float storage the vector kernels can walk with raw pointers.
+template <class D>
+constexpr bool kFloatColumnMajorDirect = std::is_same_v<typename D::Scalar, float> &&
+                                         (int(D::Flags) & Eigen::DirectAccessBit) != 0 && !bool(D::IsRowMajor) &&
+                                         int(D::InnerStrideAtCompileTime) == 1;
+
+}  // namespace detail
+
+/// y <- act(y + b) for every column of y. Float blocks go to the
+/// run-time-dispatched kernels of detail/elementwise.hpp; other types loop
+/// over columns: Eigen 3.4 evaluates `(Y.colwise() + b).array().tanh()`
+/// more than 10x slower than such a loop (the broadcast defeats its packet
+/// path for tanh).
 template <class DY, class DB>
 void bias_activation_inplace(Eigen::MatrixBase<DY>& y, const Eigen::MatrixBase<DB>& b, Activation act) {
+    if constexpr (detail::kFloatColumnMajorDirect<DY> && detail::kFloatColumnMajorDirect<DB>) {
+        detail::ew_bias_act(y.derived().data(), y.rows(), y.cols(), y.derived().outerStride(), b.derived().data(),
+                            detail::ew_code(act));
+        return;
+    }
     const Eigen::Index n = y.cols();
     switch (act) {
         case Activation::Identity:
@@ -72,6 +100,11 @@ void activation_backward_inplace(Eigen::MatrixBase<DD>& d, const Eigen::MatrixBa
     using S = typename DD::Scalar;
     static_assert(int(DD::InnerStrideAtCompileTime) == 1 && int(DY::InnerStrideAtCompileTime) == 1,
                   "activation_backward_inplace needs column-contiguous storage (Matrix, Map, Ref)");
+    if constexpr (detail::kFloatColumnMajorDirect<DD> && detail::kFloatColumnMajorDirect<DY>) {
+        detail::ew_act_backward(d.derived().data(), d.derived().outerStride(), y.derived().data(),
+                                y.derived().outerStride(), d.rows(), d.cols(), detail::ew_code(act));
+        return;
+    }
     const Eigen::Index rows = d.rows();
     switch (act) {
         case Activation::Identity: break;

@@ -7,12 +7,14 @@
 
 #include <span>
 #include <string>
+#include <type_traits>
 
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/network.hpp"
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/nn/detail/checks.hpp"
+#include "mpirl/nn/detail/elementwise.hpp"
 #include "mpirl/nn/activation.hpp"
 #include "mpirl/nn/detail/gemm.hpp"
 #include "mpirl/nn/init.hpp"
@@ -41,7 +43,10 @@ void dense_backward(const Eigen::MatrixBase<DW>& w, const ConstRef<S>& x, const 
     matmul_nt<S>(dz, x, gw.derived(), true);
     // Column by column: Eigen's rowwise().sum() here walks the rows of a
     // column-major matrix (strided), several times slower.
-    for (Index j = 0; j < dz.cols(); ++j) gb += dz.col(j);
+    if constexpr (std::is_same_v<S, float> && detail::kFloatColumnMajorDirect<DGB>)
+        ew_col_sum_add(dz.data(), dz.rows(), dz.cols(), dz.rows(), gb.derived().data());
+    else
+        for (Index j = 0; j < dz.cols(); ++j) gb += dz.col(j);
     if (dx) {
         if (dx->rows() != w.cols() || dx->cols() != dz.cols()) dx->resize(w.cols(), dz.cols());
         matmul_tn<S>(w, dz, *dx, false);
