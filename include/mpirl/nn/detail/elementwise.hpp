@@ -216,6 +216,8 @@ inline void ew_bias_act(float* y, Index rows, Index cols, Index ld, const float*
         case SimdLevel::Avx2: return EwAvx2::bias_act(y, rows, cols, ld, b, a);
         case SimdLevel::Baseline: break;
     }
+#else
+    (void)level;
 #endif
     Eigen::Map<Matrix<float>, 0, Eigen::OuterStride<>> ym(y, rows, cols, Eigen::OuterStride<>(ld));
     const Eigen::Map<const Vector<float>> bv(b, rows);
@@ -237,6 +239,8 @@ inline void ew_act_backward(float* d, Index ldd, const float* y, Index ldy, Inde
         case SimdLevel::Avx2: return EwAvx2::act_backward(d, ldd, y, ldy, rows, cols, a);
         case SimdLevel::Baseline: break;
     }
+#else
+    (void)level;
 #endif
     if (a == EwAct::Identity) return;
     for (Index j = 0; j < cols; ++j) {
@@ -258,6 +262,8 @@ inline void ew_col_sum_add(const float* d, Index rows, Index cols, Index ld, flo
         case SimdLevel::Avx2: return EwAvx2::col_sum_add(d, rows, cols, ld, out);
         case SimdLevel::Baseline: break;
     }
+#else
+    (void)level;
 #endif
     Eigen::Map<Vector<float>> o(out, rows);
     for (Index j = 0; j < cols; ++j) o += Eigen::Map<const Vector<float>>(d + j * ld, rows);
