@@ -13,7 +13,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <vector>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#endif
 
 
 namespace {
@@ -113,6 +118,27 @@ void BM_Sgemm1024(benchmark::State& state) {
                                                   benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// The products of one batch-128 train step alone, as the layers issue them:
+// forward W X (256x128x256), weight gradient dZ X^T (256x256x128), input
+// gradient W^T dZ (256x128x256).
+void BM_LayerProduct(benchmark::State& state) {
+    const int kind = static_cast<int>(state.range(0));
+    const Index m = 256, n = kind == 1 ? 256 : 128, k = kind == 1 ? 128 : 256;
+    MatrixF a = MatrixF::Random(kind == 2 ? k : m, kind == 2 ? m : k);
+    MatrixF b = MatrixF::Random(kind == 1 ? n : k, kind == 1 ? k : n);
+    MatrixF c = MatrixF::Zero(m, n);
+    for (auto _ : state) {
+        if (kind == 0) mpirl::nn::detail::matmul_nn<float>(a, b, c, false);
+        if (kind == 1) mpirl::nn::detail::matmul_nt<float>(a, b, c, true);
+        if (kind == 2) mpirl::nn::detail::matmul_tn<float>(a, b, c, false);
+        benchmark::DoNotOptimize(c.data());
+        benchmark::ClobberMemory();
+    }
+    state.SetLabel(kind == 0 ? "W X" : kind == 1 ? "dZ X^T (accumulate)" : "W^T dZ");
+    state.counters["GFLOPS"] = benchmark::Counter(2.0 * double(m * n * k) / 1e9,
+                                                  benchmark::Counter::kIsIterationInvariantRate);
+}
+
 // The same product by Eigen's own kernel, which the default -O3 build
 // compiles for baseline x86-64 (SSE2); OpenBLAS in an MPIRL_USE_BLAS build.
 void BM_SgemmEigen1024(benchmark::State& state) {
@@ -127,10 +153,47 @@ void BM_SgemmEigen1024(benchmark::State& state) {
                                                   benchmark::Counter::kIsIterationInvariantRate);
 }
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+// The core's peak FP32 rate: 24 independent chains of 512-bit fmas (two
+// fmas per cycle need 8+ in flight), nothing else. The roof every product
+// above is measured against.
+__attribute__((target("avx512f,fma"))) float fma_peak_avx512(std::int64_t iters, float seed) {
+    __m512 acc[24];
+    for (int i = 0; i < 24; ++i) acc[i] = _mm512_set1_ps(seed + 0.001f * static_cast<float>(i));
+    const __m512 a = _mm512_set1_ps(0.999f), b = _mm512_set1_ps(1e-4f);
+    for (std::int64_t it = 0; it < iters; ++it) {
+#pragma GCC unroll 24
+        for (int i = 0; i < 24; ++i) acc[i] = _mm512_fmadd_ps(acc[i], a, b);
+    }
+    __m512 sum = acc[0];
+    for (int i = 1; i < 24; ++i) sum = _mm512_add_ps(sum, acc[i]);
+    alignas(64) float out[16];
+    _mm512_store_ps(out, sum);
+    return out[0];
+}
+
+void BM_FmaPeakAvx512(benchmark::State& state) {
+    if (!__builtin_cpu_supports("avx512f")) {
+        state.SkipWithError("no AVX-512 on this CPU");
+        return;
+    }
+    const std::int64_t iters = 1 << 20;
+    float seed = 0.5f;
+    for (auto _ : state) {
+        benchmark::DoNotOptimize(seed);  // else the pure call is hoisted out of the loop
+        benchmark::DoNotOptimize(fma_peak_avx512(iters, seed));
+    }
+    state.counters["GFLOPS"] = benchmark::Counter(double(iters) * 24 * 16 * 2 / 1e9,
+                                                  benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_FmaPeakAvx512)->Unit(benchmark::kMillisecond);
+#endif
+
 }  // namespace
 
 BENCHMARK(BM_SgemmEigen1024)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 BENCHMARK(BM_Sgemm1024)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+BENCHMARK(BM_LayerProduct)->ArgName("kind")->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MlpTrainStep)->ArgName("batch")->Arg(64)->Arg(128)->Arg(2048)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MlpTrainStepTanh)->ArgName("batch")->Arg(64)->Arg(128)->Arg(2048)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MlpForward)->ArgName("batch")->Arg(1)->Arg(128)->Unit(benchmark::kMicrosecond);
