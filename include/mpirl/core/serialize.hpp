@@ -265,7 +265,7 @@ public:
         const Matrix<S> m = read_array<S>(name);
         if (static_cast<std::size_t>(m.size()) != n || m.cols() != 1)
             fail(name, "has " + std::to_string(m.size()) + " values, expected " + std::to_string(n));
-        std::memcpy(out, m.data(), sizeof(S) * n);
+        if (n != 0) std::memcpy(out, m.data(), sizeof(S) * n);
     }
 
     void read_rng(std::string_view name, Rng& rng) {
@@ -294,6 +294,7 @@ private:
     std::size_t remaining() const { return buf_.size() - pos_; }
     void raw(void* out, std::size_t n, std::string_view name) {
         if (n > remaining()) fail(name, "is truncated");
+        if (n == 0) return;  // an empty array has no storage to copy into
         std::memcpy(out, buf_.data() + pos_, n);
         pos_ += n;
     }
