@@ -40,6 +40,7 @@
 #include "mpirl/core/environment.hpp"
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 
 namespace mpirl::envs {
@@ -692,6 +693,35 @@ public:
     }
     void set_state(const Eigen::Vector2d& position, const Eigen::Vector2d& velocity) {
         set_state(Maze2DState{position, velocity});
+    }
+
+    /// The episode state (ball, task, clock) under `prefix`, so a run can be
+    /// checkpointed mid-episode; the layout and options are not saved.
+    void save(ArchiveWriter& w, std::string_view prefix) const {
+        const std::string b(prefix);
+        const Eigen::Vector4d st(state_.position.x(), state_.position.y(), state_.velocity.x(), state_.velocity.y());
+        w.write_array(b + ".state", Matrix<double>(st));
+        w.write_i64(b + ".task", task_);
+        w.write_i64(b + ".t", t_);
+        w.write_bool(b + ".done", done_);
+        w.write_i64(b + ".contacts", contacts_);
+    }
+    void load(ArchiveReader& r, std::string_view prefix) {
+        const std::string b(prefix);
+        const Matrix<double> st = r.read_array<double>(b + ".state", 4, 1);
+        if (!st.allFinite()) r.fail(b + ".state", "is not finite");
+        const auto task = r.read_i64(b + ".task");
+        if (task < 0 || task >= num_tasks()) r.fail(b + ".task", "is outside this maze's task range");
+        const auto t = r.read_i64(b + ".t");
+        if (t < -1 || t > opt_.horizon) r.fail(b + ".t", "is outside [-1, horizon]");
+        const bool done = r.read_bool(b + ".done");
+        const auto contacts = r.read_i64(b + ".contacts");
+        state_.position = Eigen::Vector2d(st(0), st(1));
+        state_.velocity = Eigen::Vector2d(st(2), st(3));
+        task_ = static_cast<Index>(task);
+        t_ = static_cast<Index>(t);
+        done_ = done;
+        contacts_ = static_cast<int>(contacts);
     }
 
     /// The observation of the current state.

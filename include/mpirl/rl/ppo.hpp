@@ -134,6 +134,7 @@ template <class S = float, class PolicyNet = nn::Mlp<S>, class ValueNet = nn::Ml
 class Ppo {
 public:
     using Scalar = S;
+    using config_type = PpoConfig;
     using policy_net_type = PolicyNet;
     using value_net_type = ValueNet;
 

@@ -112,6 +112,7 @@ template <class S = float, class ActorNet = nn::Mlp<S>, class CriticNet = nn::Ml
 class Sac {
 public:
     using Scalar = S;
+    using config_type = SacConfig;
 
     static constexpr std::string_view kFileMagic = "MPIRLSAC";
     static constexpr std::uint32_t kFileVersion = 1;
