@@ -93,6 +93,22 @@ inline Callback on_evaluation(std::function<void(const EvalPoint&)> f) {
     };
 }
 
+/// Wall-clock phases of one iteration into IterationInfo::diagnostics as
+/// "time/<phase>" in seconds (what the per-phase benchmark reads).
+class PhaseTimer {
+public:
+    explicit PhaseTimer(IterationInfo& info) : info_(&info), last_(std::chrono::steady_clock::now()) {}
+    void lap(std::string_view phase) {
+        const auto now = std::chrono::steady_clock::now();
+        info_->diagnostics["time/" + std::string(phase)] += std::chrono::duration<double>(now - last_).count();
+        last_ = now;
+    }
+
+private:
+    IterationInfo* info_;
+    std::chrono::steady_clock::time_point last_;
+};
+
 /// A bounded FIFO of the most recent policy (s, a) pairs: the negatives of
 /// the discriminators.
 template <class S>

@@ -232,7 +232,9 @@ private:
 
     // ---- stage 2 ----
     void iterate(IterationInfo& info) {
+        PhaseTimer timer(info);
         rl::Rollout<S> rollout = agent_.collect(this->vec_, this->opt_.rollout_steps, this->rng_);
+        timer.lap("collect");
         detail::add_rollout_stats(info, rollout);
         policy_.add(rollout.obs, rollout.env_actions);
         for (const auto& ep : rollout.episodes) {
@@ -241,6 +243,7 @@ private:
             const Matrix<S> states = ep.obs.leftCols(T);
             dprox_.add_policy(states, ep.act, prox_.predict(states));
         }
+        timer.lap("store");
         // 2. label with R = D + lambda P and update the policy
         rl::label_rollout(rollout, reward_, this->rng_);
         {
@@ -250,6 +253,7 @@ private:
             info.diagnostics["reward/P"] = static_cast<double>(terms.proximity.mean());
             info.diagnostics["reward/mean"] = static_cast<double>(rollout.rewards.mean());
         }
+        timer.lap("label");
         if constexpr (detail::PpoLike<Agent>) {
             if (this->iteration_ == 0 && cfg_.value_warmup_epochs > 0)
                 agent_.warmup_value(rollout, cfg_.value_warmup_epochs, this->rng_);
@@ -257,6 +261,7 @@ private:
         } else {
             detail::add_agent_stats(info, agent_.train(rollout, reward_, this->rng_));
         }
+        timer.lap("policy_update");
         // 3. update D (policy pairs are negatives for every task)
         if (cfg_.reward.use_discriminator || cfg_.reward.use_proximity) {
             const Matrix<S> po = policy_.observations(), pa = policy_.actions();
@@ -274,13 +279,16 @@ private:
                 info.diagnostics["disc/other_acc"] = acc_o / m;
             }
         }
+        timer.lap("disc_update");
         // 4. update P on the current labels; 5. relabel
         if (cfg_.reward.use_proximity) {
             if (cfg_.prox_iterations > 0)
                 info.diagnostics["prox/loss"] = prox_.train(dprox_, cfg_.prox_iterations, this->rng_);
+            timer.lap("prox_update");
             Index flagged = 0;
             for (Index k = 0; k < cfg_.relabel_passes; ++k) flagged += relabel_once();
             info.diagnostics["prox/new_expert_states"] = static_cast<double>(flagged);
+            timer.lap("relabel");
         }
     }
 
