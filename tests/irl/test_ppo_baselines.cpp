@@ -1,0 +1,340 @@
+// The PPO-based baselines GAIL, DVD and GoalPro on a small maze: end-to-end
+// runs with finite diagnostics, bit-identical resume from a checkpoint, the
+// errors they must raise, and that their reward models learn what they
+// should (GAIL's D prefers demo actions, GoalPro's P rises along the demos).
+#include <catch2/catch.hpp>
+
+#include <mpirl/data/collect.hpp>
+#include <mpirl/envs/maze2d.hpp>
+#include <mpirl/envs/maze2d_expert.hpp>
+#include <mpirl/irl/dvd.hpp>
+#include <mpirl/irl/gail.hpp>
+#include <mpirl/irl/goalpro.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+using namespace mpirl;
+using Env = envs::Maze2DF;
+
+namespace {
+
+constexpr Index kTarget = 0;
+constexpr Index kHorizon = 100;
+
+Env small_env() {
+    auto o = envs::Maze2DOptions::preset("umaze");
+    o.horizon = kHorizon;
+    return Env(o);
+}
+
+/// `n_target` demos of the target task and `n_pool` of each other task.
+MultiTaskDataset<float> make_demos(Index n_target, Index n_pool) {
+    Env env = small_env();
+    envs::Maze2DExpert expert;
+    auto act = [&expert](const Env& e, const VectorF&, Rng& r) { return expert.act(e, r); };
+    MultiTaskDataset<float> demos;
+    for (Index t = 0; t < env.num_tasks(); ++t) {
+        const Index n = t == kTarget ? n_target : n_pool;
+        if (n == 0) continue;
+        env.set_task(t);
+        Rng rng(101 + static_cast<std::uint64_t>(t));
+        for (auto& d : collect(env, act, n, rng).demos) demos.add(std::move(d));
+    }
+    return demos;
+}
+
+irl::TrainOptions small_train(Index total_steps) {
+    irl::TrainOptions t;
+    t.total_steps = total_steps;
+    t.rollout_steps = 400;
+    t.num_envs = 2;
+    t.eval_interval = 0;
+    t.eval_episodes = 4;
+    return t;
+}
+
+rl::PpoConfig small_ppo() {
+    rl::PpoConfig c;
+    c.hidden = {32, 32};
+    c.epochs = 4;
+    return c;
+}
+
+rl::BcOptions small_bc() {
+    rl::BcOptions b;
+    b.epochs = 20;
+    return b;
+}
+
+irl::GailConfig gail_config(Index total_steps) {
+    irl::GailConfig c;
+    c.train = small_train(total_steps);
+    c.discriminator.hidden = {32, 32};
+    c.bc = small_bc();
+    c.policy_buffer = 2000;
+    return c;
+}
+
+irl::DvdConfig dvd_config(Index total_steps) {
+    irl::DvdConfig c;
+    c.train = small_train(total_steps);
+    c.discriminator.lstm_hidden = 16;
+    c.discriminator.lstm_layers = 1;
+    c.discriminator.head_hidden = {32, 32};
+    c.bc = small_bc();
+    c.disc_steps = 40;
+    return c;
+}
+
+irl::GoalProConfig goalpro_config(Index total_steps) {
+    irl::GoalProConfig c;
+    c.train = small_train(total_steps);
+    c.proximity.hidden = {32, 32};
+    c.proximity.batch_size = 128;
+    c.delta = std::exp(-1.0 / static_cast<double>(kHorizon));  // the documented choice for this horizon
+    c.bc = small_bc();
+    c.prox_iterations = 20;
+    c.policy_buffer = 2000;
+    return c;
+}
+
+/// Trains `m`, recording every diagnostic of every iteration, and checks
+/// they are finite and the history holds evaluations with success in [0, 1].
+template <class Method>
+std::map<std::string, double> run_and_check(Method& m) {
+    std::map<std::string, double> seen;
+    Index iterations = 0;
+    bool finite = true;
+    std::string bad;
+    m.add_callback([&](const irl::IterationInfo& it) {
+        if (it.iteration > 0) ++iterations;
+        for (const auto& [k, v] : it.diagnostics) {
+            seen[k] = v;
+            if (!std::isfinite(v)) {
+                finite = false;
+                bad = k;
+            }
+        }
+        return false;
+    });
+    const irl::EvalPoint last = m.train();
+    INFO("non-finite diagnostic: " << bad);
+    CHECK(finite);
+    CHECK(iterations >= 3);
+    CHECK(m.env_steps() >= m.train_options().total_steps);
+    REQUIRE(m.history().size() == 2);  // at step 0 and at the end
+    CHECK(m.history().front().env_steps == 0);
+    CHECK(m.history().back().env_steps == m.env_steps());
+    for (const auto& e : m.history()) {
+        CHECK(e.success_rate >= 0.0);
+        CHECK(e.success_rate <= 1.0);
+        CHECK(std::isfinite(e.mean_return));
+    }
+    CHECK(last.env_steps == m.env_steps());
+    for (const char* k : {"ppo/approx_kl", "ppo/value_loss", "reward/mean", "rollout/success", "time/collect",
+                          "time/policy_update"})
+        CHECK(seen.count(k) == 1);
+    return seen;
+}
+
+bool same(std::span<const float> a, std::span<const float> b) {
+    return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin());
+}
+
+/// Trains 1600 steps uninterrupted, and 800 steps with a checkpoint then a
+/// fresh method resumed from it for the rest; the final agents and
+/// histories must be identical.
+template <class Method, class MakeConfig>
+void check_resume(MakeConfig make_config, const MultiTaskDataset<float>& demos, const std::string& tag) {
+    const std::filesystem::path ckpt =
+        std::filesystem::temp_directory_path() / ("mpirl_test_ppo_baselines_" + tag + ".ckpt");
+    std::filesystem::remove(ckpt);
+    const Env env = small_env();
+    auto full_cfg = make_config(1600);
+    full_cfg.train.eval_interval = 800;
+
+    Method full(env, demos, kTarget, full_cfg, small_ppo(), 3);
+    full.train();
+
+    auto first_cfg = full_cfg;
+    first_cfg.train.total_steps = 800;
+    first_cfg.train.checkpoint_path = ckpt;
+    first_cfg.train.checkpoint_interval = 800;
+    {
+        Method first(env, demos, kTarget, first_cfg, small_ppo(), 3);
+        first.train();
+        REQUIRE(first.env_steps() == 800);
+    }
+    REQUIRE(std::filesystem::exists(ckpt));
+    Method resumed(env, demos, kTarget, full_cfg, small_ppo(), 99);  // the seed is restored from the file
+    REQUIRE(resumed.resume_if_present(ckpt));
+    CHECK(resumed.env_steps() == 800);
+    resumed.train();
+    std::filesystem::remove(ckpt);
+
+    CHECK(resumed.env_steps() == full.env_steps());
+    CHECK(resumed.iteration() == full.iteration());
+    CHECK(same(resumed.agent().policy_net().parameters(), full.agent().policy_net().parameters()));
+    CHECK(same(resumed.agent().value_net().parameters(), full.agent().value_net().parameters()));
+    REQUIRE(resumed.history().size() == full.history().size());
+    CHECK(full.history().size() == 3);
+    for (std::size_t k = 0; k < full.history().size(); ++k) {
+        CHECK(resumed.history()[k].env_steps == full.history()[k].env_steps);
+        CHECK(resumed.history()[k].success_rate == full.history()[k].success_rate);
+        CHECK(resumed.history()[k].mean_return == full.history()[k].mean_return);
+    }
+}
+
+/// Target demos whose observations have one entry too many.
+MultiTaskDataset<float> wrong_dim_demos() {
+    const Index obs_dim = small_env().obs_dim() + 1, T = 10;
+    MultiTaskDataset<float> d;
+    for (Index task : {Index{0}, Index{1}}) {
+        Trajectory<float> tr(MatrixF::Zero(obs_dim, T + 1), MatrixF::Zero(2, T), VectorF::Zero(T),
+                             std::vector<bool>(T, false), std::vector<bool>(T, false), false, task, 0);
+        d.add(std::move(tr));
+    }
+    return d;
+}
+
+/// A rollout-like batch of demo transitions.
+TransitionBatch<float> demo_batch(const MultiTaskDataset<float>& demos, Index n, float env_reward) {
+    Rng rng(5);
+    TransitionBatch<float> b = demos.task(kTarget).sample_transitions(n, rng);
+    b.env_reward.setConstant(env_reward);
+    return b;
+}
+
+}  // namespace
+
+TEST_CASE("GAIL: a short run on a small maze with finite diagnostics and evaluations", "[irl][gail]") {
+    irl::Gail<Env> m(small_env(), make_demos(2, 3), kTarget, gail_config(1200), small_ppo(), 1);
+    const auto seen = run_and_check(m);
+    for (const char* k : {"disc/loss", "disc/expert_acc", "disc/other_acc", "reward/D", "time/disc_update"})
+        CHECK(seen.count(k) == 1);
+    CHECK(m.policy_pairs().size() == 1200);
+}
+
+TEST_CASE("DVD: a short run on a small maze with finite diagnostics and evaluations", "[irl][dvd]") {
+    irl::Dvd<Env> m(small_env(), make_demos(2, 3), kTarget, dvd_config(1200), small_ppo(), 1);
+    const auto seen = run_and_check(m);
+    CHECK(seen.count("reward/D") == 1);
+    CHECK(m.offline_stats().steps == 40);
+    CHECK(std::isfinite(m.offline_stats().loss));
+    // 4 tasks: 128 pairs per step = 4 x (16 positives + 16 negatives)
+    CHECK(m.discriminator().options().positives_per_task == 16);
+}
+
+TEST_CASE("GoalPro: a short run on a small maze with finite diagnostics and evaluations", "[irl][goalpro]") {
+    irl::GoalPro<Env> m(small_env(), make_demos(2, 3), kTarget, goalpro_config(1200), small_ppo(), 1);
+    const auto seen = run_and_check(m);
+    for (const char* k : {"prox/loss", "reward/P", "time/prox_update"}) CHECK(seen.count(k) == 1);
+}
+
+TEST_CASE("GAIL: resuming from a checkpoint is bit-identical to an uninterrupted run", "[irl][gail][checkpoint]") {
+    check_resume<irl::Gail<Env>>(gail_config, make_demos(2, 3), "gail");
+}
+
+TEST_CASE("GoalPro: resuming from a checkpoint is bit-identical to an uninterrupted run",
+          "[irl][goalpro][checkpoint]") {
+    check_resume<irl::GoalPro<Env>>(goalpro_config, make_demos(2, 3), "goalpro");
+}
+
+TEST_CASE("DVD: resuming from a checkpoint is bit-identical to an uninterrupted run", "[irl][dvd][checkpoint]") {
+    check_resume<irl::Dvd<Env>>(dvd_config, make_demos(2, 3), "dvd");
+}
+
+TEST_CASE("DVD: without multi-task demos it throws InvalidArgument", "[irl][dvd]") {
+    const auto demos = make_demos(2, 0);
+    REQUIRE(demos.num_tasks() == 1);
+    CHECK_THROWS_AS(irl::Dvd<Env>(small_env(), demos, kTarget, dvd_config(1200), small_ppo(), 1), InvalidArgument);
+    CHECK_THROWS_WITH(irl::Dvd<Env>(small_env(), demos, kTarget, dvd_config(1200), small_ppo(), 1),
+                      Catch::Contains("D_multi"));
+}
+
+TEST_CASE("GAIL: offline discriminator pretraining without multi-task demos throws InvalidArgument", "[irl][gail]") {
+    auto cfg = gail_config(1200);
+    cfg.disc_pretrain_steps = 10;
+    CHECK_THROWS_AS(irl::Gail<Env>(small_env(), make_demos(2, 0), kTarget, cfg, small_ppo(), 1), InvalidArgument);
+}
+
+TEST_CASE("PPO baselines: demos of other dimensions than the environment throw ShapeError", "[irl]") {
+    const auto bad = wrong_dim_demos();
+    CHECK_THROWS_AS(irl::Gail<Env>(small_env(), bad, kTarget, gail_config(1200), small_ppo(), 1), ShapeError);
+    CHECK_THROWS_AS(irl::Dvd<Env>(small_env(), bad, kTarget, dvd_config(1200), small_ppo(), 1), ShapeError);
+    CHECK_THROWS_AS(irl::GoalPro<Env>(small_env(), bad, kTarget, goalpro_config(1200), small_ppo(), 1), ShapeError);
+}
+
+TEST_CASE("PPO baselines: invalid configurations and a missing target task throw", "[irl]") {
+    const auto demos = make_demos(1, 1);
+    auto g = gail_config(1200);
+    g.multitask_negative_fraction = 1.5;
+    CHECK_THROWS_AS(irl::Gail<Env>(small_env(), demos, kTarget, g, small_ppo(), 1), InvalidArgument);
+    auto d = dvd_config(1200);
+    d.disc_steps = -1;
+    CHECK_THROWS_AS(irl::Dvd<Env>(small_env(), demos, kTarget, d, small_ppo(), 1), InvalidArgument);
+    auto p = goalpro_config(1200);
+    p.delta = 0.0;
+    CHECK_THROWS_AS(irl::GoalPro<Env>(small_env(), demos, kTarget, p, small_ppo(), 1), InvalidArgument);
+    const auto only_target = make_demos(1, 0);
+    CHECK_THROWS_AS(irl::GoalPro<Env>(small_env(), only_target, 2, goalpro_config(1200), small_ppo(), 1),
+                    InvalidArgument);
+}
+
+TEST_CASE("GAIL: after its updates D scores demo pairs above policy and random-action pairs", "[irl][gail]") {
+    // 20 iterations of 50 D steps: enough for D to learn the demo's actions,
+    // not only its states (after a few steps random actions at demo states
+    // still score nearly as high as the demo's own).
+    const auto demos = make_demos(2, 3);
+    auto cfg = gail_config(8000);
+    cfg.disc_updates = 50;
+    irl::Gail<Env> m(small_env(), demos, kTarget, cfg, small_ppo(), 1);
+    m.train();
+    auto [obs, act] = irl::stack_pairs_of(demos, {kTarget});
+    MatrixF random_act(act.rows(), act.cols());
+    Rng rng(11);
+    rng.fill_uniform(random_act, -1.0, 1.0);
+    auto& disc = m.discriminator();
+    const double d_demo = static_cast<double>(disc.probability(obs, act).mean());
+    const double d_random = static_cast<double>(disc.probability(obs, random_act).mean());
+    const double d_policy =
+        static_cast<double>(disc.probability(m.policy_pairs().observations(), m.policy_pairs().actions()).mean());
+    INFO("mean D at demo pairs " << d_demo << ", at the demo states with random actions " << d_random
+                                 << ", at recent policy pairs " << d_policy);
+    CHECK(d_demo > d_random + 0.3);
+    CHECK(d_demo > d_policy + 0.3);
+}
+
+TEST_CASE("GoalPro: after pretraining P is higher at late demo states than at early ones", "[irl][goalpro]") {
+    irl::GoalPro<Env> m(small_env(), make_demos(2, 3), kTarget, goalpro_config(0), small_ppo(), 1);
+    m.train();  // stage 1 only: the budget is spent
+    REQUIRE(m.env_steps() == 0);
+    for (const auto& d : m.demos().task(kTarget).demos()) {
+        const Index T = d.length(), q = (T + 1) / 4;
+        const VectorF p = m.proximity().predict(d.observations().leftCols(T + 1));
+        const double early = static_cast<double>(p.head(q).mean()), late = static_cast<double>(p.tail(q).mean());
+        INFO("mean P over the first quarter " << early << ", over the last quarter " << late);
+        CHECK(late > early + 0.1);
+    }
+}
+
+TEST_CASE("PPO baselines: the reward models ignore the environment's reward", "[irl]") {
+    const auto demos = make_demos(2, 3);
+    Rng rng(3);
+    irl::Gail<Env> gail(small_env(), demos, kTarget, gail_config(0), small_ppo(), 1);
+    gail.train();
+    CHECK(gail.reward().label(demo_batch(demos, 64, 0.f), rng) == gail.reward().label(demo_batch(demos, 64, 7.f), rng));
+    irl::GoalPro<Env> goalpro(small_env(), demos, kTarget, goalpro_config(0), small_ppo(), 1);
+    goalpro.train();
+    CHECK(goalpro.reward().label(demo_batch(demos, 64, 0.f), rng) ==
+          goalpro.reward().label(demo_batch(demos, 64, 7.f), rng));
+    irl::Dvd<Env> dvd(small_env(), demos, kTarget, dvd_config(0), small_ppo(), 1);
+    dvd.train();
+    Rng r1(4), r2(4);  // DVD draws the conditioning demo from the Rng
+    CHECK(dvd.reward().label(demo_batch(demos, 64, 0.f), r1) == dvd.reward().label(demo_batch(demos, 64, 7.f), r2));
+}
