@@ -10,6 +10,7 @@
 #include <mpirl/irl/dvd.hpp>
 #include <mpirl/irl/gail.hpp>
 #include <mpirl/irl/goalpro.hpp>
+#include <mpirl/rl/sac.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -103,10 +104,20 @@ irl::GoalProConfig goalpro_config(Index total_steps) {
     return c;
 }
 
+rl::SacConfig small_sac() {
+    rl::SacConfig c;
+    c.hidden = {32, 32};
+    c.batch_size = 64;
+    c.buffer_capacity = 10000;
+    c.learning_starts = 200;
+    c.utd_ratio = 0.25;
+    return c;
+}
+
 /// Trains `m`, recording every diagnostic of every iteration, and checks
 /// they are finite and the history holds evaluations with success in [0, 1].
 template <class Method>
-std::map<std::string, double> run_and_check(Method& m) {
+std::map<std::string, double> run_and_check(Method& m, bool ppo = true) {
     std::map<std::string, double> seen;
     Index iterations = 0;
     bool finite = true;
@@ -136,9 +147,10 @@ std::map<std::string, double> run_and_check(Method& m) {
         CHECK(std::isfinite(e.mean_return));
     }
     CHECK(last.env_steps == m.env_steps());
-    for (const char* k : {"ppo/approx_kl", "ppo/value_loss", "reward/mean", "rollout/success", "time/collect",
-                          "time/policy_update"})
+    for (const char* k : {"reward/mean", "rollout/success", "time/collect", "time/policy_update"})
         CHECK(seen.count(k) == 1);
+    for (const char* k : {"ppo/approx_kl", "ppo/value_loss"}) CHECK(seen.count(k) == (ppo ? 1u : 0u));
+    CHECK(seen.count("sac/critic_loss") == (ppo ? 0u : 1u));
     return seen;
 }
 
@@ -234,6 +246,22 @@ TEST_CASE("GoalPro: a short run on a small maze with finite diagnostics and eval
     irl::GoalPro<Env> m(small_env(), make_demos(2, 3), kTarget, goalpro_config(1200), small_ppo(), 1);
     const auto seen = run_and_check(m);
     for (const char* k : {"prox/loss", "reward/P", "time/prox_update"}) CHECK(seen.count(k) == 1);
+}
+
+TEST_CASE("GAIL, DVD and GoalPro: short runs with SAC as the agent", "[irl][sac]") {
+    const auto demos = make_demos(2, 3);
+    {
+        irl::Gail<Env, rl::Sac<float>> m(small_env(), demos, kTarget, gail_config(1200), small_sac(), 1);
+        run_and_check(m, false);
+    }
+    {
+        irl::Dvd<Env, rl::Sac<float>> m(small_env(), demos, kTarget, dvd_config(1200), small_sac(), 1);
+        run_and_check(m, false);
+    }
+    {
+        irl::GoalPro<Env, rl::Sac<float>> m(small_env(), demos, kTarget, goalpro_config(1200), small_sac(), 1);
+        run_and_check(m, false);
+    }
 }
 
 TEST_CASE("GAIL: resuming from a checkpoint is bit-identical to an uninterrupted run", "[irl][gail][checkpoint]") {
