@@ -126,3 +126,43 @@ set_tests_properties("consumer: configure and build" PROPERTIES FIXTURES_REQUIRE
 # Test names must survive catch_discover_tests (no ';').
 add_test(NAME "lint: test case names"
   COMMAND ${CMAKE_COMMAND} -DDIR=${CMAKE_CURRENT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake)
+
+# The experiment runner (examples/run_experiment.cpp), end to end: flag
+# errors, a tiny sweep producing every output file, resume after a kill.
+if(MPIRL_BUILD_EXAMPLES)
+  set(runner $<TARGET_FILE:run_experiment>)
+  set(runner_tiny --layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --jobs 2)
+  foreach(bad "--methods;foo" "--steps;-5" "--env;moon" "--pool-tasks;1,x" "--seeds;0" "--pool-tasks;0")
+    string(REPLACE ";" " " name "${bad}")
+    add_test(NAME "runner: rejects ${name}" COMMAND ${runner} ${bad} --steps 100 --out ${CMAKE_CURRENT_BINARY_DIR}/runner_bad)
+    set_tests_properties("runner: rejects ${name}" PROPERTIES WILL_FAIL ON LABELS runner)
+  endforeach()
+  add_test(NAME "runner: unknown method is named" COMMAND ${runner} --methods mpirl,foo --out ${CMAKE_CURRENT_BINARY_DIR}/runner_bad)
+  set_tests_properties("runner: unknown method is named" PROPERTIES
+    PASS_REGULAR_EXPRESSION "unknown method 'foo'" LABELS runner)
+  add_test(NAME "runner: target task inside the pool is named" COMMAND ${runner} ${runner_tiny} --methods bc --seeds 1
+           --pool-tasks 0,1 --steps 100 --out ${CMAKE_CURRENT_BINARY_DIR}/runner_bad2)
+  set_tests_properties("runner: target task inside the pool is named" PROPERTIES
+    PASS_REGULAR_EXPRESSION "must not contain the target task 0" LABELS runner)
+
+  set(sweep ${CMAKE_CURRENT_BINARY_DIR}/runner_sweep)
+  add_test(NAME "runner: tiny sweep" COMMAND ${CMAKE_COMMAND} -E rm -rf ${sweep})
+  add_test(NAME "runner: tiny sweep runs" COMMAND ${runner} ${runner_tiny} --methods bc,mpirl --seeds 2 --steps 4000
+           --eval-interval 2000 --checkpoint-interval 2000 --out ${sweep})
+  find_program(MPIRL_GNUPLOT gnuplot)
+  set(want_png OFF)
+  if(MPIRL_GNUPLOT)
+    set(want_png ON)
+  endif()
+  add_test(NAME "runner: tiny sweep wrote every output" COMMAND ${CMAKE_COMMAND} -DOUT=${sweep} "-DMETHODS=bc;mpirl"
+           "-DSEEDS=0;1" -DPNG=${want_png} -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/check_sweep.cmake)
+  set_tests_properties("runner: tiny sweep" PROPERTIES FIXTURES_SETUP runner_clean LABELS runner)
+  set_tests_properties("runner: tiny sweep runs" PROPERTIES FIXTURES_REQUIRED runner_clean FIXTURES_SETUP runner_sweep LABELS runner)
+  set_tests_properties("runner: tiny sweep wrote every output" PROPERTIES FIXTURES_REQUIRED runner_sweep LABELS runner)
+
+  add_test(NAME "runner: resume after a kill reproduces the uninterrupted sweep"
+           COMMAND ${CMAKE_COMMAND} -DRUNNER=${runner} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/runner_resume -DKILL=4000
+           "-DARGS=--layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --jobs 1 --methods mpirl --seeds 1 --steps 6000 --eval-interval 2000 --checkpoint-interval 2000"
+           -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/resume.cmake)
+  set_tests_properties("runner: resume after a kill reproduces the uninterrupted sweep" PROPERTIES LABELS runner)
+endif()

@@ -8,6 +8,7 @@
 #include "mpirl/data/collect.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/data/trajectory.hpp"
+#include "mpirl/envs/cast.hpp"
 #include "mpirl/envs/maze2d.hpp"
 #include "mpirl/envs/maze2d_expert.hpp"
 #include "mpirl/envs/maze2d_render.hpp"
@@ -16,4 +17,5 @@
 #include "mpirl/eval/evaluate.hpp"
 #include "mpirl/eval/plot.hpp"
 #include "mpirl/eval/progress.hpp"
+#include "mpirl/irl/irl.hpp"
 #include "mpirl/reward/proximity_dataset.hpp"

@@ -26,6 +26,8 @@
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/eval/evaluate.hpp"
+#include "mpirl/rl/ppo.hpp"
+#include "mpirl/rl/rollout.hpp"
 #include "mpirl/rl/vec_env.hpp"
 
 namespace mpirl::irl {
@@ -210,6 +212,51 @@ std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_tas
         if (t != target_task) out.push_back(t);
     return out;
 }
+
+namespace detail {
+template <class A>
+concept PpoLike = requires(A& a, rl::Rollout<typename A::Scalar>& r, Rng& rng, const Matrix<typename A::Scalar>& m,
+                           const rl::BcOptions& bc) {
+    a.bc_pretrain(m, m, bc, rng);
+    a.warmup_value(r, Index{1}, rng);
+    a.update(r, rng);
+    a.normalizer().freeze();
+};
+
+/// Adds the method-independent diagnostics of a PPO or SAC update.
+template <class Stats>
+void add_agent_stats(IterationInfo& info, const Stats& st) {
+    if constexpr (requires { st.approx_kl; st.explained_variance; }) {
+        info.diagnostics["ppo/policy_loss"] = st.policy_loss;
+        info.diagnostics["ppo/value_loss"] = st.value_loss;
+        info.diagnostics["ppo/approx_kl"] = st.approx_kl;
+        info.diagnostics["ppo/clip_fraction"] = st.clip_fraction;
+        info.diagnostics["ppo/explained_variance"] = st.explained_variance;
+        info.diagnostics["ppo/entropy"] = st.entropy;
+        info.diagnostics["ppo/log_std"] = st.log_std_mean;
+    } else if constexpr (requires { st.critic_loss; st.alpha; }) {
+        info.diagnostics["sac/critic_loss"] = st.critic_loss;
+        info.diagnostics["sac/actor_loss"] = st.actor_loss;
+        info.diagnostics["sac/alpha"] = st.alpha;
+        info.diagnostics["sac/q_mean"] = st.q_mean;
+    }
+}
+
+/// Success rate and true return of the episodes a rollout finished
+/// (logging only; no method learns from them).
+template <class S>
+void add_rollout_stats(IterationInfo& info, const rl::Rollout<S>& r) {
+    if (r.episode_stats.empty()) return;
+    double succ = 0, ret = 0;
+    for (const auto& e : r.episode_stats) {
+        succ += e.success ? 1.0 : 0.0;
+        ret += e.env_return;
+    }
+    const double n = static_cast<double>(r.episode_stats.size());
+    info.diagnostics["rollout/success"] = succ / n;
+    info.diagnostics["rollout/return"] = ret / n;
+}
+}  // namespace detail
 
 inline constexpr std::string_view kMethodStateMagic = "MPIRLIRL";
 inline constexpr std::uint32_t kMethodStateVersion = 1;

@@ -26,7 +26,6 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/common.hpp"
-#include "mpirl/irl/mpirl.hpp"  // detail::PpoLike, add_agent_stats, add_rollout_stats
 #include "mpirl/reward/proximity_model.hpp"
 #include "mpirl/rl/ppo.hpp"
 #include "mpirl/rl/rollout.hpp"

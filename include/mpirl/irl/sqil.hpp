@@ -27,7 +27,6 @@
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/common.hpp"
-#include "mpirl/irl/mpirl.hpp"
 #include "mpirl/rl/replay_buffer.hpp"
 #include "mpirl/rl/rollout.hpp"
 #include "mpirl/rl/sac.hpp"

@@ -10,5 +10,6 @@
 #include "mpirl/nn/init.hpp"
 #include "mpirl/nn/linear.hpp"
 #include "mpirl/nn/loss.hpp"
+#include "mpirl/nn/lstm.hpp"
 #include "mpirl/nn/mlp.hpp"
 #include "mpirl/nn/serialize.hpp"

@@ -1,0 +1,657 @@
+// The experiment runner: a sweep of methods x seeds on one environment and
+// target task, run in parallel (one run per core, each single-threaded, so
+// results equal running them one by one), with a progress display for the
+// whole sweep, resumable from per-run checkpoints (a killed sweep restarted
+// with the same command continues and loses no finished run).
+//
+// Per run (<out>/<method>/seed<k>/): curve.csv (env steps, success rate,
+// return, wall time), summary.json, config.json. Per sweep (<out>/):
+// summary.md (mean +- std of the final success per method), curves.svg
+// (success curves with std bands, as the paper's Figure 4), final.svg (bar
+// chart), and .png versions when gnuplot is installed.
+//
+//   run_experiment --env maze2d --methods mpirl,bc,gail,dvd,sqil,goalpro --seeds 4
+//                  --steps 500000 --out results/fig4_maze2d
+//   run_experiment --config sweep.ini       (CLI11 config file with the same keys)
+#include <mpirl/data/collect.hpp>
+#include <mpirl/envs/block_stacking.hpp>
+#include <mpirl/envs/block_stacking_expert.hpp>
+#include <mpirl/envs/cast.hpp>
+#include <mpirl/envs/maze2d.hpp>
+#include <mpirl/envs/maze2d_expert.hpp>
+#include <mpirl/eval/csv.hpp>
+#include <mpirl/eval/plot.hpp>
+#include <mpirl/eval/progress.hpp>
+#include <mpirl/irl/irl.hpp>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace fs = std::filesystem;
+using mpirl::Index;
+using S = float;
+using Json = nlohmann::ordered_json;
+
+namespace {
+
+const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-prox-only", "bc",
+                                           "gail",  "dvd",             "sqil",            "goalpro"};
+
+struct Settings {
+    std::string env = "maze2d";
+    std::string layout = "large";
+    Index horizon = 0;  // 0: the environment's (Maze2D 1500, Block Stacking 500)
+    Index target = -1;  // -1: the environment's default target task
+    Index target_demos = -1;
+    std::vector<Index> pool_tasks;  // empty: the environment's default pool
+    bool no_pool = false;
+    Index pool_demos = 200;
+    std::vector<std::string> methods = {"mpirl", "bc", "gail", "dvd", "sqil", "goalpro"};
+    int seeds = 4;
+    int first_seed = 0;
+    Index steps = 500000;
+    Index eval_interval = 25000;
+    Index eval_episodes = 10;
+    Index checkpoint_interval = 50000;
+    double lambda = 1.0;
+    double sqil_utd = 1.0;
+    int jobs = 0;
+    std::string out = "experiment_out";
+    Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
+};
+
+Json settings_json(const Settings& s) {
+    Json j;
+    j["env"] = s.env;
+    j["layout"] = s.layout;
+    j["horizon"] = s.horizon;
+    j["target"] = s.target;
+    j["target_demos"] = s.target_demos;
+    j["pool_tasks"] = s.pool_tasks;
+    j["pool_demos"] = s.pool_demos;
+    j["methods"] = s.methods;
+    j["seeds"] = s.seeds;
+    j["first_seed"] = s.first_seed;
+    j["steps"] = s.steps;
+    j["eval_interval"] = s.eval_interval;
+    j["eval_episodes"] = s.eval_episodes;
+    j["checkpoint_interval"] = s.checkpoint_interval;
+    j["lambda"] = s.lambda;
+    j["sqil_utd"] = s.sqil_utd;
+    return j;
+}
+
+/// Writes a whole file atomically (temporary + rename): a killed sweep never
+/// leaves a half-written curve or summary behind.
+void write_text(const fs::path& path, const std::string& text) {
+    const fs::path tmp = path.string() + ".tmp";
+    {
+        std::ofstream o(tmp, std::ios::binary | std::ios::trunc);
+        o << text;
+        o.flush();
+        if (!o) throw mpirl::IoError("cannot write '" + tmp.string() + "'");
+    }
+    std::error_code ec;
+    fs::rename(tmp, path, ec);
+    if (ec) throw mpirl::IoError("cannot move '" + tmp.string() + "' to '" + path.string() + "': " + ec.message());
+}
+
+// ------------------------------------------------------------ environments
+
+/// What the runner needs of an environment family: the environment, its
+/// default task split and an expert that records demos.
+struct MazeFamily {
+    using Env = mpirl::envs::Maze2DF;
+    static Env make(const Settings& s) {
+        auto o = mpirl::envs::Maze2DOptions::preset(s.layout);
+        if (s.horizon > 0) o.horizon = s.horizon;
+        return Env(o);
+    }
+    static Index default_target() { return 0; }
+    static std::vector<Index> default_pool(const Env& env, Index target) {
+        std::vector<Index> p;
+        for (Index t = 0; t < env.num_tasks(); ++t)
+            if (t != target) p.push_back(t);
+        return p;
+    }
+    static Index default_target_demos() { return 2; }
+    static Index horizon(const Env& env) { return env.options().horizon; }
+    static mpirl::TaskDataset<S> demos(Env env, Index task, Index n, mpirl::Rng& rng) {
+        env.set_task(task);
+        mpirl::envs::Maze2DExpert expert;
+        auto act = [&expert](const Env& e, const mpirl::VectorF&, mpirl::Rng& r) { return expert.act(e, r); };
+        return mpirl::TaskDataset<S>(mpirl::collect(env, act, n, rng).demos);
+    }
+};
+
+struct BlockFamily {
+    using Inner = mpirl::envs::BlockStacking;
+    using Env = mpirl::envs::ScalarCast<Inner, S>;
+    static Env make(const Settings& s) {
+        mpirl::envs::BlockStackingOptions o;
+        if (s.horizon > 0) o.horizon = s.horizon;
+        return Env(Inner(o));
+    }
+    static Index default_target() { return Inner::target_task; }
+    static std::vector<Index> default_pool(const Env&, Index) {
+        return {Inner::multi_tasks.begin(), Inner::multi_tasks.end()};
+    }
+    static Index default_target_demos() { return 25; }
+    static Index horizon(const Env& env) { return env.inner().options().horizon; }
+    static mpirl::TaskDataset<S> demos(const Env& env, Index task, Index n, mpirl::Rng& rng) {
+        Inner inner = env.inner();
+        inner.set_task(task);
+        mpirl::envs::BlockStackingExpert expert;
+        auto act = [&expert](const Inner& e, const mpirl::VectorD&, mpirl::Rng& r) { return expert.act(e, r); };
+        mpirl::TaskDataset<S> out;
+        for (const auto& d : mpirl::collect(inner, act, n, rng).demos) out.add(d.template cast<S>());
+        return out;
+    }
+};
+
+// ------------------------------------------------------------ one run
+
+struct RunState {
+    std::string method;
+    int seed = 0;
+    fs::path dir;
+    std::atomic<Index> steps{0};
+    std::atomic<double> latest{-1.0};
+    std::atomic<int> status{0};  // 0 queued, 1 running, 2 done, 3 failed
+    double final_success = 0.0;
+    double wall = 0.0;
+    std::vector<mpirl::irl::EvalPoint> history;
+    std::string error;
+};
+
+void write_curve(const fs::path& path, const std::vector<mpirl::irl::EvalPoint>& h) {
+    std::ostringstream o;
+    o << "env_steps,success_rate,return,wall_s\n";
+    o.precision(10);
+    for (const auto& e : h) o << e.env_steps << ',' << e.success_rate << ',' << e.mean_return << ',' << e.wall_seconds << '\n';
+    write_text(path, o.str());
+}
+
+template <class Family>
+void run_one(const Settings& s, RunState& run) {
+    using Env = typename Family::Env;
+    Env env = Family::make(s);
+    const Index target = s.target >= 0 ? s.target : Family::default_target();
+    const Index n_target = s.target_demos > 0 ? s.target_demos : Family::default_target_demos();
+    std::vector<Index> pool = s.no_pool ? std::vector<Index>{} : s.pool_tasks;
+    if (!s.no_pool && pool.empty()) pool = Family::default_pool(env, target);
+    if (std::find(pool.begin(), pool.end(), target) != pool.end())
+        throw mpirl::InvalidArgument("--pool-tasks must not contain the target task " + std::to_string(target));
+    if constexpr (mpirl::MultiTaskEnvironment<Env>)
+        for (Index t : pool)
+            if (t < 0 || t >= env.num_tasks())
+                throw mpirl::InvalidArgument("pool task " + std::to_string(t) + " outside [0, " +
+                                             std::to_string(env.num_tasks()) + ")");
+    // The demos depend on the seed only: every method of a seed sees the same ones.
+    const auto seed = static_cast<std::uint64_t>(run.seed);
+    mpirl::MultiTaskDataset<S> demos;
+    {
+        mpirl::Rng rng(1'000'003ULL * seed + 17);
+        demos.add(Family::demos(env, target, n_target, rng));
+        for (Index t : pool) {
+            mpirl::Rng r(1'000'003ULL * seed + 101 + static_cast<std::uint64_t>(t));
+            demos.add(Family::demos(env, t, s.pool_demos, r));
+        }
+    }
+    mpirl::irl::TrainOptions t;
+    t.total_steps = s.steps;
+    t.eval_interval = s.eval_interval;
+    t.eval_episodes = s.eval_episodes;
+    t.eval_seed = 0x5eed'e7a1ULL + 7919ULL * seed;
+    t.checkpoint_path = run.dir / "checkpoint.bin";
+    t.checkpoint_interval = s.checkpoint_interval;
+    const double gamma = 1.0 / static_cast<double>(Family::horizon(env));
+    const fs::path curve = run.dir / "curve.csv";
+
+    auto go = [&](auto& m) {
+        if (m.resume_if_present(t.checkpoint_path)) run.steps = m.env_steps();
+        m.add_callback([&](const mpirl::irl::IterationInfo& it) {
+            run.steps = it.env_steps;
+            if (it.latest) run.latest = it.latest->success_rate;
+            if (it.evaluation) write_curve(curve, m.history());
+            if (s.kill_after_steps > 0 && it.env_steps >= s.kill_after_steps) {
+                std::fprintf(stderr, "run_experiment: --kill-after-steps reached, exiting abruptly\n");
+                std::_Exit(9);
+            }
+            return false;
+        });
+        const auto last = m.train();
+        run.final_success = last.success_rate;
+        run.history = m.history();
+        run.wall = m.wall_seconds();
+        write_curve(curve, run.history);
+    };
+    const std::string& name = run.method;
+    if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
+        mpirl::irl::MpirlConfig c;
+        c.train = t;
+        c.reward.lambda_prox = s.lambda;
+        c.reward.use_proximity = name != "mpirl-disc-only";
+        c.reward.use_discriminator = name != "mpirl-prox-only";
+        c.proximity_data.gamma = gamma;
+        mpirl::irl::Mpirl<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        go(m);
+    } else if (name == "bc") {
+        mpirl::irl::BcConfig c;
+        c.train = t;
+        mpirl::irl::Bc<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        go(m);
+    } else if (name == "gail") {
+        mpirl::irl::GailConfig c;
+        c.train = t;
+        mpirl::irl::Gail<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        go(m);
+    } else if (name == "dvd") {
+        mpirl::irl::DvdConfig c;
+        c.train = t;
+        mpirl::irl::Dvd<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        go(m);
+    } else if (name == "sqil") {
+        mpirl::irl::SqilConfig c;
+        c.train = t;
+        mpirl::rl::SacConfig sac;
+        sac.utd_ratio = s.sqil_utd;
+        mpirl::irl::Sqil<Env> m(env, std::move(demos), target, c, sac, seed);
+        go(m);
+    } else if (name == "goalpro") {
+        mpirl::irl::GoalProConfig c;
+        c.train = t;
+        mpirl::irl::GoalPro<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        go(m);
+    } else {
+        throw mpirl::InvalidArgument("unknown method '" + name + "'");
+    }
+}
+
+void write_run_summary(const RunState& r) {
+    Json j;
+    j["method"] = r.method;
+    j["seed"] = r.seed;
+    j["final_success"] = r.final_success;
+    j["final_return"] = r.history.empty() ? 0.0 : r.history.back().mean_return;
+    j["env_steps"] = r.history.empty() ? 0 : r.history.back().env_steps;
+    j["wall_seconds"] = r.wall;
+    j["env_steps_per_second"] = r.wall > 0 && !r.history.empty() ? double(r.history.back().env_steps) / r.wall : 0.0;
+    j["peak_rss_mib_process"] = mpirl::peak_rss_mib();
+    write_text(r.dir / "summary.json", j.dump(2) + "\n");
+}
+
+bool read_run_summary(RunState& r) {
+    const fs::path p = r.dir / "summary.json";
+    if (!fs::exists(p) || !fs::exists(r.dir / "curve.csv")) return false;
+    try {
+        std::ifstream in(p);
+        const Json j = Json::parse(in);
+        r.final_success = j.at("final_success").get<double>();
+        r.wall = j.at("wall_seconds").get<double>();
+        const auto table = mpirl::read_csv(r.dir / "curve.csv");
+        const auto cs = table.column("env_steps"), cr = table.column("success_rate"), ct = table.column("return"),
+                   cw = table.column("wall_s");
+        r.history.clear();
+        for (const auto& row : table.rows)
+            r.history.push_back({static_cast<Index>(row[cs]), row[cr], row[ct], row[cw]});
+        return !r.history.empty();
+    } catch (const std::exception&) {
+        return false;  // unreadable summary: run it again (from its checkpoint)
+    }
+}
+
+// ------------------------------------------------------------ sweep outputs
+
+struct MethodStats {
+    std::vector<double> x, mean, std;
+    double final_mean = 0, final_std = 0;
+    int runs = 0;
+};
+
+MethodStats stats_of(const std::vector<const RunState*>& runs) {
+    MethodStats st;
+    st.runs = static_cast<int>(runs.size());
+    if (runs.empty()) return st;
+    std::size_t n = runs.front()->history.size();
+    for (const auto* r : runs) n = std::min(n, r->history.size());
+    for (std::size_t k = 0; k < n; ++k) {
+        double m = 0, v = 0;
+        for (const auto* r : runs) m += r->history[k].success_rate / double(runs.size());
+        for (const auto* r : runs) v += std::pow(r->history[k].success_rate - m, 2) / double(runs.size());
+        st.x.push_back(double(runs.front()->history[k].env_steps));
+        st.mean.push_back(m);
+        st.std.push_back(std::sqrt(v));
+    }
+    double m = 0, v = 0;
+    for (const auto* r : runs) m += r->final_success / double(runs.size());
+    for (const auto* r : runs) v += std::pow(r->final_success - m, 2) / double(runs.size());
+    st.final_mean = m;
+    st.final_std = std::sqrt(v);
+    return st;
+}
+
+bool have_gnuplot() { return std::system("command -v gnuplot > /dev/null 2>&1") == 0; }
+
+void gnuplot_pngs(const fs::path& out, const std::map<std::string, MethodStats>& stats, const std::string& title) {
+    std::ostringstream gp;
+    gp << "set terminal pngcairo size 900,560 noenhanced\nset datafile separator ','\n";
+    gp << "set output '" << (out / "curves.png").string() << "'\n";
+    gp << "set title '" << title << "'\nset xlabel 'environment steps'\nset ylabel 'success rate'\n";
+    gp << "set yrange [0:1]\nset key outside right\nset style fill transparent solid 0.2 noborder\n";
+    gp << "plot ";
+    bool first = true;
+    int idx = 1;
+    for (const auto& [name, st] : stats) {
+        std::ostringstream d;
+        for (std::size_t k = 0; k < st.x.size(); ++k) d << st.x[k] << ',' << st.mean[k] << ',' << st.std[k] << '\n';
+        write_text(out / ("curve_" + name + ".dat"), d.str());
+        const std::string f = (out / ("curve_" + name + ".dat")).string();
+        if (!first) gp << ", ";
+        gp << "'" << f << "' using 1:($2-$3):($2+$3) with filledcurves lc " << idx << " notitle, '" << f
+           << "' using 1:2 with lines lw 2 lc " << idx << " title '" << name << "'";
+        first = false;
+        ++idx;
+    }
+    gp << "\nset output '" << (out / "final.png").string() << "'\nset style fill solid 0.7\nset boxwidth 0.6\n";
+    gp << "set xtics rotate by -30\nunset xlabel\nset ylabel 'final success rate'\n";
+    std::ostringstream bars;
+    for (const auto& [name, st] : stats) bars << name << ',' << st.final_mean << ',' << st.final_std << '\n';
+    write_text(out / "final.dat", bars.str());
+    gp << "plot '" << (out / "final.dat").string()
+       << "' using 0:2:xtic(1) with boxes notitle, '' using 0:2:3 with yerrorbars lc black pt 0 notitle\n";
+    write_text(out / "plots.gp", gp.str());
+    const std::string cmd = "gnuplot '" + (out / "plots.gp").string() + "' 2> '" + (out / "gnuplot.log").string() + "'";
+    if (std::system(cmd.c_str()) != 0)
+        std::fprintf(stderr, "run_experiment: gnuplot failed (see %s); the SVG plots are written\n",
+                     (out / "gnuplot.log").string().c_str());
+}
+
+void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<RunState>>& runs, double sweep_wall) {
+    const fs::path out(s.out);
+    std::map<std::string, MethodStats> stats;
+    for (const auto& m : s.methods) {
+        std::vector<const RunState*> mine;
+        for (const auto& r : runs)
+            if (r->method == m && r->status == 2) mine.push_back(r.get());
+        if (!mine.empty()) stats[m] = stats_of(mine);
+    }
+    const std::string title = s.env + (s.env == "maze2d" ? " " + s.layout : "") + ": success rate (mean +- std over seeds)";
+    std::ostringstream md;
+    md << "| method | final success (mean +- std) | seeds |\n|---|---:|---:|\n";
+    for (const auto& m : s.methods) {
+        auto it = stats.find(m);
+        if (it == stats.end()) continue;
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "| %s | %.1f%% +- %.1f%% | %d |\n", m.c_str(), 100 * it->second.final_mean,
+                      100 * it->second.final_std, it->second.runs);
+        md << buf;
+    }
+    md << "\nSweep wall time: " << mpirl::format_duration(sweep_wall) << " (this invocation).\n";
+    write_text(out / "summary.md", md.str());
+
+    mpirl::LinePlot plot;
+    plot.title = title;
+    plot.x_label = "environment steps";
+    plot.y_label = "success rate";
+    plot.y_min = 0.0;
+    plot.y_max = 1.0;
+    mpirl::BarChart bars;
+    bars.title = s.env + ": final success rate";
+    bars.y_label = "success rate";
+    bars.y_max = 1.0;
+    bars.series_names = {"final success rate"};
+    for (const auto& m : s.methods) {
+        auto it = stats.find(m);
+        if (it == stats.end()) continue;
+        mpirl::PlotSeries ser;
+        ser.name = m;
+        ser.x = it->second.x;
+        ser.y = it->second.mean;
+        ser.band = it->second.std;
+        if (ser.x.size() == 1) {  // an offline method (BC): its converged success as a flat line
+            ser.x.push_back(double(s.steps));
+            ser.y.push_back(ser.y.front());
+            ser.band.push_back(ser.band.front());
+        }
+        ser.dashed = m == "bc";
+        plot.series.push_back(ser);
+        bars.groups.push_back({m, {it->second.final_mean}, {it->second.final_std}});
+    }
+    mpirl::write_svg(out / "curves.svg", plot);
+    mpirl::write_svg(out / "final.svg", bars);
+    if (have_gnuplot()) gnuplot_pngs(out, stats, title);
+}
+
+std::vector<Index> parse_index_list(const std::string& text, const char* what) {
+    std::vector<Index> out;
+    std::stringstream ss(text);
+    std::string item;
+    while (std::getline(ss, item, ',')) {
+        if (item.empty()) continue;
+        std::size_t used = 0;
+        long v = 0;
+        try {
+            v = std::stol(item, &used);
+        } catch (const std::exception&) {
+            used = 0;
+        }
+        if (used != item.size()) throw mpirl::InvalidArgument(std::string(what) + ": '" + item + "' is not an integer");
+        out.push_back(v);
+    }
+    return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) try {
+    Settings s;
+    std::string methods_text, pool_text;
+    CLI::App app{"Run a sweep of IRL methods x seeds on one environment (paper section 6)"};
+    app.set_config("--config", "", "read options from a config file (INI/TOML, keys as the long flags)");
+    app.add_option("--env", s.env, "environment: maze2d or block-stacking")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"maze2d", "block-stacking"}));
+    app.add_option("--layout", s.layout, "Maze2D layout: umaze, medium or large")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"umaze", "medium", "large"}));
+    app.add_option("--horizon", s.horizon, "episode length (default: the environment's, Maze2D 1500, Block Stacking 500)")
+        ->check(CLI::PositiveNumber);
+    app.add_option("--target", s.target, "target task (default: the environment's, Maze2D 0, Block Stacking 12)");
+    app.add_option("--target-demos", s.target_demos, "target-task demos (default: Maze2D 2, Block Stacking 25)")
+        ->check(CLI::PositiveNumber);
+    app.add_option("--pool-tasks", pool_text, "comma-separated multi-task pool (default: the environment's)");
+    app.add_flag("--no-pool", s.no_pool, "no multi-task pool at all");
+    app.add_option("--pool-demos", s.pool_demos, "demos per pool task")->capture_default_str()->check(CLI::PositiveNumber);
+    app.add_option("--methods", methods_text,
+                   "comma-separated: mpirl, mpirl-disc-only, mpirl-prox-only, bc, gail, dvd, sqil, goalpro "
+                   "(default mpirl,bc,gail,dvd,sqil,goalpro)");
+    app.add_option("--seeds", s.seeds, "seeds per method")->capture_default_str()->check(CLI::Range(1, 1000));
+    app.add_option("--first-seed", s.first_seed, "first seed")->capture_default_str()->check(CLI::NonNegativeNumber);
+    app.add_option("--steps", s.steps, "environment steps per run")->capture_default_str()->check(CLI::PositiveNumber);
+    app.add_option("--eval-interval", s.eval_interval, "env steps between evaluations")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    app.add_option("--eval-episodes", s.eval_episodes, "episodes per evaluation")->capture_default_str()->check(CLI::PositiveNumber);
+    app.add_option("--checkpoint-interval", s.checkpoint_interval, "env steps between checkpoints")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    app.add_option("--lambda", s.lambda, "MPIRL's proximity weight")->capture_default_str()->check(CLI::NonNegativeNumber);
+    app.add_option("--sqil-utd", s.sqil_utd, "SQIL's SAC gradient steps per env step")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    app.add_option("--jobs", s.jobs, "runs in parallel (default: the number of cores)")->check(CLI::NonNegativeNumber);
+    app.add_option("--out", s.out, "output folder")->capture_default_str();
+    app.add_option("--kill-after-steps", s.kill_after_steps, "testing aid: exit abruptly once a run passes this step")
+        ->group("");
+    CLI11_PARSE(app, argc, argv);
+    if (!methods_text.empty()) {
+        s.methods.clear();
+        std::stringstream ss(methods_text);
+        std::string m;
+        while (std::getline(ss, m, ','))
+            if (!m.empty()) s.methods.push_back(m);
+    }
+    for (const auto& m : s.methods)
+        if (std::find(kMethods.begin(), kMethods.end(), m) == kMethods.end())
+            throw mpirl::InvalidArgument("--methods: unknown method '" + m + "' (known: mpirl, mpirl-disc-only, "
+                                         "mpirl-prox-only, bc, gail, dvd, sqil, goalpro)");
+    if (s.methods.empty()) throw mpirl::InvalidArgument("--methods: no method given");
+    s.pool_tasks = parse_index_list(pool_text, "--pool-tasks");
+    if (s.no_pool && !s.pool_tasks.empty()) throw mpirl::InvalidArgument("--no-pool and --pool-tasks exclude each other");
+    if (s.jobs == 0) s.jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+
+    const fs::path out(s.out);
+    fs::create_directories(out);
+    // The config echo; a resumed sweep must be the same sweep.
+    const Json cfg = settings_json(s);
+    const fs::path cfg_path = out / "config.json";
+    if (fs::exists(cfg_path)) {
+        std::ifstream in(cfg_path);
+        Json old;
+        try {
+            old = Json::parse(in);
+        } catch (const std::exception&) {
+        }
+        Json a = old, b = cfg;
+        for (Json* j : {&a, &b}) {
+            j->erase("methods");
+            j->erase("seeds");
+        }
+        if (!old.is_null() && a != b)
+            throw mpirl::InvalidArgument("'" + s.out + "' holds a sweep with other settings (" + cfg_path.string() +
+                                         "); use another --out");
+    }
+    write_text(cfg_path, cfg.dump(2) + "\n");
+
+    std::vector<std::unique_ptr<RunState>> runs;
+    for (const auto& m : s.methods)
+        for (int k = 0; k < s.seeds; ++k) {
+            auto r = std::make_unique<RunState>();
+            r->method = m;
+            r->seed = s.first_seed + k;
+            r->dir = out / m / ("seed" + std::to_string(r->seed));
+            fs::create_directories(r->dir);
+            if (read_run_summary(*r)) {
+                r->status = 2;
+                r->steps = r->history.back().env_steps;
+                r->latest = r->final_success;
+            }
+            Json rc = cfg;
+            rc["method"] = m;
+            rc["seed"] = r->seed;
+            write_text(r->dir / "config.json", rc.dump(2) + "\n");
+            runs.push_back(std::move(r));
+        }
+    Index already = 0;
+    for (const auto& r : runs) already += r->status == 2;
+    std::printf("%s: %zu runs (%ld finished before), %d in parallel, %ld env steps each -> %s\n", s.env.c_str(),
+                runs.size(), static_cast<long>(already), s.jobs, static_cast<long>(s.steps), s.out.c_str());
+
+    const auto t0 = std::chrono::steady_clock::now();
+    std::atomic<std::size_t> next{0};
+    std::mutex err_mutex;
+    auto worker = [&] {
+        for (;;) {
+            const std::size_t i = next++;
+            if (i >= runs.size()) return;
+            RunState& r = *runs[i];
+            if (r.status == 2) continue;
+            r.status = 1;
+            try {
+                if (s.env == "maze2d")
+                    run_one<MazeFamily>(s, r);
+                else
+                    run_one<BlockFamily>(s, r);
+                write_run_summary(r);
+                r.status = 2;
+            } catch (const std::exception& e) {
+                std::lock_guard<std::mutex> lock(err_mutex);
+                r.error = e.what();
+                r.status = 3;
+            }
+        }
+    };
+    std::vector<std::thread> pool;
+    for (int k = 0; k < s.jobs; ++k) pool.emplace_back(worker);
+
+    // Progress for the whole sweep.
+    const Index total = static_cast<Index>(runs.size()) * s.steps;
+    const Index start_steps = [&] {
+        Index sum = 0;
+        for (const auto& r : runs) sum += r->steps;
+        return sum;
+    }();
+    auto line = [&](bool final_line) {
+        Index done_steps = 0, done_runs = 0, failed = 0;
+        std::string active;
+        for (const auto& r : runs) {
+            done_steps += std::min<Index>(r->steps, s.steps);
+            done_runs += r->status == 2;
+            failed += r->status == 3;
+            if (r->status == 1) {
+                char buf[96];
+                std::snprintf(buf, sizeof buf, " | %s/s%d %s %.0f%%", r->method.c_str(), r->seed,
+                              mpirl::format_count(double(r->steps)).c_str(), 100.0 * std::max(0.0, r->latest.load()));
+                active += buf;
+            }
+        }
+        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const double rate = el > 0 ? double(done_steps - start_steps) / el : 0.0;
+        const double eta = rate > 0 ? double(total - done_steps) / rate : -1.0;
+        std::fprintf(stderr, "%sruns %ld/%zu done%s | %s steps/s | elapsed %s | ETA %s%s", final_line ? "\r" : "\r",
+                     static_cast<long>(done_runs), runs.size(),
+                     failed ? (" (" + std::to_string(failed) + " failed)").c_str() : "",
+                     mpirl::format_count(rate).c_str(), mpirl::format_duration(el).c_str(),
+                     mpirl::format_duration(eta).c_str(), active.c_str());
+        std::fprintf(stderr, final_line ? "\n" : "\033[K");
+        std::fflush(stderr);
+    };
+    for (;;) {
+        bool all = true;
+        for (const auto& r : runs) all = all && r->status >= 2;
+        if (all) break;
+        line(false);
+        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    }
+    for (auto& th : pool) th.join();
+    line(true);
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+    int failed = 0;
+    for (const auto& r : runs)
+        if (r->status == 3) {
+            ++failed;
+            std::fprintf(stderr, "run %s seed %d failed: %s\n", r->method.c_str(), r->seed, r->error.c_str());
+        }
+    write_sweep_outputs(s, runs, wall);
+    std::printf("%s", [&] {
+        std::ifstream in(out / "summary.md");
+        std::stringstream b;
+        b << in.rdbuf();
+        return b.str();
+    }().c_str());
+    std::printf("wrote %s/{summary.md,curves.svg,final.svg%s} and per-run curve.csv, summary.json, config.json\n",
+                s.out.c_str(), have_gnuplot() ? ",curves.png,final.png" : "");
+    std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::format_duration(wall).c_str(), mpirl::peak_rss_mib());
+    return failed == 0 ? 0 : 2;
+} catch (const std::exception& e) {
+    std::fprintf(stderr, "run_experiment: %s\n", e.what());
+    return 1;
+}
