@@ -47,6 +47,7 @@ struct Args {
     std::string out = "maze2d_mpirl_out";
     bool resume = false;
     bool verbose = false;
+    bool anneal = false;
 };
 
 mpirl::MultiTaskDataset<S> make_demos(Env env, const Args& a) {
@@ -111,6 +112,7 @@ int main(int argc, char** argv) try {
     app.add_option("--seed", a.seed, "seed of demos, networks and rollouts")->capture_default_str();
     app.add_option("--out", a.out, "output folder")->capture_default_str();
     app.add_flag("--resume", a.resume, "continue from the checkpoint in --out if there is one");
+    app.add_flag("--lr-anneal", a.anneal, "anneal PPO's learning rate linearly to 0 over --steps");
     app.add_flag("--verbose", a.verbose, "print the method's diagnostics after every iteration");
     CLI11_PARSE(app, argc, argv);
 
@@ -137,6 +139,7 @@ int main(int argc, char** argv) try {
     cfg.proximity_data.gamma = 1.0 / static_cast<double>(env.options().horizon);
     mpirl::rl::PpoConfig ppo;
     ppo.init_log_std = a.init_log_std;
+    if (a.anneal) ppo.lr_anneal_steps = a.steps;
     Method m(env, std::move(demos), a.target, cfg, ppo, a.seed);
     if (a.resume && m.resume_if_present(cfg.train.checkpoint_path))
         std::printf("resumed from %s at %ld env steps\n", cfg.train.checkpoint_path.string().c_str(),

@@ -71,6 +71,10 @@ struct Settings {
     Index checkpoint_interval = 50000;
     double lambda = 1.0;
     double sqil_utd = 1.0;
+    double ppo_lr = 3e-4;
+    double ppo_ent = 0.0;
+    Index disc_updates = 5;
+    std::string shaping = "additive";
     int jobs = 0;
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -94,6 +98,10 @@ Json settings_json(const Settings& s) {
     j["checkpoint_interval"] = s.checkpoint_interval;
     j["lambda"] = s.lambda;
     j["sqil_utd"] = s.sqil_utd;
+    j["ppo_lr"] = s.ppo_lr;
+    j["ppo_ent"] = s.ppo_ent;
+    j["disc_updates"] = s.disc_updates;
+    j["shaping"] = s.shaping;
     return j;
 }
 
@@ -242,6 +250,9 @@ void run_one(const Settings& s, RunState& run) {
         run.wall = m.wall_seconds();
         write_curve(curve, run.history);
     };
+    mpirl::rl::PpoConfig ppo;  // one PPO configuration for every PPO-based method
+    ppo.learning_rate = s.ppo_lr;
+    ppo.ent_coef = s.ppo_ent;
     const std::string& name = run.method;
     if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
         mpirl::irl::MpirlConfig c;
@@ -250,22 +261,26 @@ void run_one(const Settings& s, RunState& run) {
         c.reward.use_proximity = name != "mpirl-disc-only";
         c.reward.use_discriminator = name != "mpirl-prox-only";
         c.proximity_data.gamma = gamma;
-        mpirl::irl::Mpirl<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        c.disc_updates = s.disc_updates;
+        c.reward.shaping = s.shaping == "potential" ? mpirl::ProximityShaping::PotentialDifference
+                                                    : mpirl::ProximityShaping::Additive;
+        mpirl::irl::Mpirl<Env> m(env, std::move(demos), target, c, ppo, seed);
         go(m);
     } else if (name == "bc") {
         mpirl::irl::BcConfig c;
         c.train = t;
-        mpirl::irl::Bc<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        mpirl::irl::Bc<Env> m(env, std::move(demos), target, c, ppo, seed);
         go(m);
     } else if (name == "gail") {
         mpirl::irl::GailConfig c;
         c.train = t;
-        mpirl::irl::Gail<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        c.disc_updates = s.disc_updates;
+        mpirl::irl::Gail<Env> m(env, std::move(demos), target, c, ppo, seed);
         go(m);
     } else if (name == "dvd") {
         mpirl::irl::DvdConfig c;
         c.train = t;
-        mpirl::irl::Dvd<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        mpirl::irl::Dvd<Env> m(env, std::move(demos), target, c, ppo, seed);
         go(m);
     } else if (name == "sqil") {
         mpirl::irl::SqilConfig c;
@@ -277,7 +292,8 @@ void run_one(const Settings& s, RunState& run) {
     } else if (name == "goalpro") {
         mpirl::irl::GoalProConfig c;
         c.train = t;
-        mpirl::irl::GoalPro<Env> m(env, std::move(demos), target, c, mpirl::rl::PpoConfig{}, seed);
+        c.delta = std::exp(-1.0 / static_cast<double>(Family::horizon(env)));
+        mpirl::irl::GoalPro<Env> m(env, std::move(demos), target, c, ppo, seed);
         go(m);
     } else {
         throw mpirl::InvalidArgument("unknown method '" + name + "'");
@@ -349,7 +365,8 @@ MethodStats stats_of(const std::vector<const RunState*>& runs) {
 
 bool have_gnuplot() { return std::system("command -v gnuplot > /dev/null 2>&1") == 0; }
 
-void gnuplot_pngs(const fs::path& out, const std::map<std::string, MethodStats>& stats, const std::string& title) {
+void gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
+                  const std::map<std::string, MethodStats>& stats, const std::string& title) {
     std::ostringstream gp;
     gp << "set terminal pngcairo size 900,560 noenhanced\nset datafile separator ','\n";
     gp << "set output '" << (out / "curves.png").string() << "'\n";
@@ -358,21 +375,25 @@ void gnuplot_pngs(const fs::path& out, const std::map<std::string, MethodStats>&
     gp << "plot ";
     bool first = true;
     int idx = 1;
-    for (const auto& [name, st] : stats) {
+    for (const auto& name : methods) {
+        if (!stats.count(name)) continue;
+        const MethodStats& st = stats.at(name);
         std::ostringstream d;
         for (std::size_t k = 0; k < st.x.size(); ++k) d << st.x[k] << ',' << st.mean[k] << ',' << st.std[k] << '\n';
         write_text(out / ("curve_" + name + ".dat"), d.str());
         const std::string f = (out / ("curve_" + name + ".dat")).string();
         if (!first) gp << ", ";
         gp << "'" << f << "' using 1:($2-$3):($2+$3) with filledcurves lc " << idx << " notitle, '" << f
-           << "' using 1:2 with lines lw 2 lc " << idx << " title '" << name << "'";
+           << "' using 1:2 with lines lw 2 " << (name == "bc" ? "dt 2 " : "") << "lc " << idx << " title '" << name
+           << "'";
         first = false;
         ++idx;
     }
     gp << "\nset output '" << (out / "final.png").string() << "'\nset style fill solid 0.7\nset boxwidth 0.6\n";
     gp << "set xtics rotate by -30\nunset xlabel\nset ylabel 'final success rate'\n";
     std::ostringstream bars;
-    for (const auto& [name, st] : stats) bars << name << ',' << st.final_mean << ',' << st.final_std << '\n';
+    for (const auto& name : methods)
+        if (stats.count(name)) bars << name << ',' << stats.at(name).final_mean << ',' << stats.at(name).final_std << '\n';
     write_text(out / "final.dat", bars.str());
     gp << "plot '" << (out / "final.dat").string()
        << "' using 0:2:xtic(1) with boxes notitle, '' using 0:2:3 with yerrorbars lc black pt 0 notitle\n";
@@ -390,7 +411,14 @@ void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<Ru
         std::vector<const RunState*> mine;
         for (const auto& r : runs)
             if (r->method == m && r->status == 2) mine.push_back(r.get());
-        if (!mine.empty()) stats[m] = stats_of(mine);
+        if (mine.empty()) continue;
+        MethodStats st = stats_of(mine);
+        if (st.x.size() == 1) {  // an offline method (BC): its converged success as a flat line
+            st.x.push_back(double(s.steps));
+            st.mean.push_back(st.mean.front());
+            st.std.push_back(st.std.front());
+        }
+        stats[m] = st;
     }
     const std::string title = s.env + (s.env == "maze2d" ? " " + s.layout : "") + ": success rate (mean +- std over seeds)";
     std::ostringstream md;
@@ -402,6 +430,21 @@ void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<Ru
         std::snprintf(buf, sizeof buf, "| %s | %.1f%% +- %.1f%% | %d |\n", m.c_str(), 100 * it->second.final_mean,
                       100 * it->second.final_std, it->second.runs);
         md << buf;
+    }
+    if (stats.count("mpirl") && stats.size() > 1) {
+        std::string best;
+        double best_v = -1;
+        for (const auto& [m, st] : stats)
+            if (m.rfind("mpirl", 0) != 0 && st.final_mean > best_v) {
+                best_v = st.final_mean;
+                best = m;
+            }
+        if (!best.empty()) {
+            char buf[200];
+            std::snprintf(buf, sizeof buf, "\nMPIRL minus the next best method (%s): %+.1f points of final success.\n",
+                          best.c_str(), 100 * (stats.at("mpirl").final_mean - best_v));
+            md << buf;
+        }
     }
     md << "\nSweep wall time: " << mpirl::format_duration(sweep_wall) << " (this invocation).\n";
     write_text(out / "summary.md", md.str());
@@ -425,18 +468,13 @@ void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<Ru
         ser.x = it->second.x;
         ser.y = it->second.mean;
         ser.band = it->second.std;
-        if (ser.x.size() == 1) {  // an offline method (BC): its converged success as a flat line
-            ser.x.push_back(double(s.steps));
-            ser.y.push_back(ser.y.front());
-            ser.band.push_back(ser.band.front());
-        }
         ser.dashed = m == "bc";
         plot.series.push_back(ser);
         bars.groups.push_back({m, {it->second.final_mean}, {it->second.final_std}});
     }
     mpirl::write_svg(out / "curves.svg", plot);
     mpirl::write_svg(out / "final.svg", bars);
-    if (have_gnuplot()) gnuplot_pngs(out, stats, title);
+    if (have_gnuplot()) gnuplot_pngs(out, s.methods, stats, title);
 }
 
 std::vector<Index> parse_index_list(const std::string& text, const char* what) {
@@ -496,6 +534,19 @@ int main(int argc, char** argv) try {
     app.add_option("--sqil-utd", s.sqil_utd, "SQIL's SAC gradient steps per env step")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
+    app.add_option("--ppo-lr", s.ppo_lr, "PPO's learning rate (every PPO-based method)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    app.add_option("--ppo-ent", s.ppo_ent, "PPO's entropy coefficient (every PPO-based method)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    app.add_option("--disc-updates", s.disc_updates, "discriminator steps per iteration (MPIRL and GAIL)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    app.add_option("--prox-shaping", s.shaping, "MPIRL's proximity term: additive (lambda P(s), the paper) or "
+                                                "potential (lambda (P(s') - P(s)))")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"additive", "potential"}));
     app.add_option("--jobs", s.jobs, "runs in parallel (default: the number of cores)")->check(CLI::NonNegativeNumber);
     app.add_option("--out", s.out, "output folder")->capture_default_str();
     app.add_option("--kill-after-steps", s.kill_after_steps, "testing aid: exit abruptly once a run passes this step")

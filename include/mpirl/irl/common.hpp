@@ -361,7 +361,11 @@ public:
             w.write_f64(p + ".wall", history_[k].wall_seconds);
         }
         w.write_rng("rng", rng_);
-        vec_.save(w, "vec_env");
+        if constexpr (rl::SaveableEnvironment<Env>)
+            vec_.save(w, "vec_env");
+        else
+            throw StateError(std::string(Derived::name) +
+                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
         self().save_state(w);
         w.save(path, kMethodStateMagic, kMethodStateVersion);
     }
@@ -392,7 +396,11 @@ public:
             history_.push_back(e);
         }
         r.read_rng("rng", rng_);
-        vec_.load(r, "vec_env");
+        if constexpr (rl::SaveableEnvironment<Env>)
+            vec_.load(r, "vec_env");
+        else
+            throw StateError(std::string(Derived::name) +
+                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
         self().load_state(r);
         r.expect_end();
     }
@@ -412,6 +420,9 @@ protected:
           rng_(seed) {
         next_eval_ = opt_.eval_interval;
         next_checkpoint_ = opt_.checkpoint_interval;
+        if (!rl::SaveableEnvironment<Env> && !opt_.checkpoint_path.empty())
+            throw InvalidArgument(std::string(who) +
+                                  ": checkpoint_path is set but the environment has no save/load (rl::SaveableEnvironment)");
     }
 
     EvalPoint evaluate_now(double wall) {
