@@ -477,6 +477,23 @@ void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<Ru
     if (have_gnuplot()) gnuplot_pngs(out, s.methods, stats, title);
 }
 
+/// CLI11 validators with plain messages ("--steps: must be > 0, got '-5'").
+CLI::Validator number_at_least(double lo, bool strict) {
+    return CLI::Validator(
+        [lo, strict](std::string& in) -> std::string {
+            try {
+                std::size_t used = 0;
+                const double v = std::stod(in, &used);
+                if (used == in.size() && std::isfinite(v) && (strict ? v > lo : v >= lo)) return {};
+            } catch (const std::exception&) {
+            }
+            char buf[64];
+            std::snprintf(buf, sizeof buf, "must be a number %s %g, got '", strict ? ">" : ">=", lo);
+            return buf + in + "'";
+        },
+        strict ? "> " + std::to_string(static_cast<long>(lo)) : ">= " + std::to_string(static_cast<long>(lo)));
+}
+
 std::vector<Index> parse_index_list(const std::string& text, const char* what) {
     std::vector<Index> out;
     std::stringstream ss(text);
@@ -510,44 +527,44 @@ int main(int argc, char** argv) try {
         ->capture_default_str()
         ->check(CLI::IsMember({"umaze", "medium", "large"}));
     app.add_option("--horizon", s.horizon, "episode length (default: the environment's, Maze2D 1500, Block Stacking 500)")
-        ->check(CLI::PositiveNumber);
+        ->check(number_at_least(0, true));
     app.add_option("--target", s.target, "target task (default: the environment's, Maze2D 0, Block Stacking 12)");
     app.add_option("--target-demos", s.target_demos, "target-task demos (default: Maze2D 2, Block Stacking 25)")
-        ->check(CLI::PositiveNumber);
+        ->check(number_at_least(0, true));
     app.add_option("--pool-tasks", pool_text, "comma-separated multi-task pool (default: the environment's)");
     app.add_flag("--no-pool", s.no_pool, "no multi-task pool at all");
-    app.add_option("--pool-demos", s.pool_demos, "demos per pool task")->capture_default_str()->check(CLI::PositiveNumber);
+    app.add_option("--pool-demos", s.pool_demos, "demos per pool task")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--methods", methods_text,
                    "comma-separated: mpirl, mpirl-disc-only, mpirl-prox-only, bc, gail, dvd, sqil, goalpro "
                    "(default mpirl,bc,gail,dvd,sqil,goalpro)");
     app.add_option("--seeds", s.seeds, "seeds per method")->capture_default_str()->check(CLI::Range(1, 1000));
-    app.add_option("--first-seed", s.first_seed, "first seed")->capture_default_str()->check(CLI::NonNegativeNumber);
-    app.add_option("--steps", s.steps, "environment steps per run")->capture_default_str()->check(CLI::PositiveNumber);
+    app.add_option("--first-seed", s.first_seed, "first seed")->capture_default_str()->check(number_at_least(0, false));
+    app.add_option("--steps", s.steps, "environment steps per run")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--eval-interval", s.eval_interval, "env steps between evaluations")
         ->capture_default_str()
-        ->check(CLI::PositiveNumber);
-    app.add_option("--eval-episodes", s.eval_episodes, "episodes per evaluation")->capture_default_str()->check(CLI::PositiveNumber);
+        ->check(number_at_least(0, true));
+    app.add_option("--eval-episodes", s.eval_episodes, "episodes per evaluation")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--checkpoint-interval", s.checkpoint_interval, "env steps between checkpoints")
         ->capture_default_str()
-        ->check(CLI::PositiveNumber);
-    app.add_option("--lambda", s.lambda, "MPIRL's proximity weight")->capture_default_str()->check(CLI::NonNegativeNumber);
+        ->check(number_at_least(0, true));
+    app.add_option("--lambda", s.lambda, "MPIRL's proximity weight")->capture_default_str()->check(number_at_least(0, false));
     app.add_option("--sqil-utd", s.sqil_utd, "SQIL's SAC gradient steps per env step")
         ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+        ->check(number_at_least(0, true));
     app.add_option("--ppo-lr", s.ppo_lr, "PPO's learning rate (every PPO-based method)")
         ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+        ->check(number_at_least(0, true));
     app.add_option("--ppo-ent", s.ppo_ent, "PPO's entropy coefficient (every PPO-based method)")
         ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
+        ->check(number_at_least(0, false));
     app.add_option("--disc-updates", s.disc_updates, "discriminator steps per iteration (MPIRL and GAIL)")
         ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
+        ->check(number_at_least(0, false));
     app.add_option("--prox-shaping", s.shaping, "MPIRL's proximity term: additive (lambda P(s), the paper) or "
                                                 "potential (lambda (P(s') - P(s)))")
         ->capture_default_str()
         ->check(CLI::IsMember({"additive", "potential"}));
-    app.add_option("--jobs", s.jobs, "runs in parallel (default: the number of cores)")->check(CLI::NonNegativeNumber);
+    app.add_option("--jobs", s.jobs, "runs in parallel (default: the number of cores)")->check(number_at_least(0, false));
     app.add_option("--out", s.out, "output folder")->capture_default_str();
     app.add_option("--kill-after-steps", s.kill_after_steps, "testing aid: exit abruptly once a run passes this step")
         ->group("");
