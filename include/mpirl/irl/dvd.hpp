@@ -40,9 +40,9 @@ struct DvdConfig {
     /// the cloned policy collapses within the first rollouts).
     bool freeze_normalizer_on_demos = true;
     rl::BcOptions bc;                ///< epochs, minibatch, lr of BC
-    Index disc_steps = 200;          ///< offline D gradient steps (ALGORITHM.md: 200), then D is frozen
+    Index disc_steps = 200;          ///< offline D gradient steps (docs/algorithms.md: 200), then D is frozen
     /// Pairs per offline D step over all tasks (positives + negatives,
-    /// ALGORITHM.md: 128): positives_per_task = max(1, disc_batch / (2 K))
+    /// docs/algorithms.md: 128): positives_per_task = max(1, disc_batch / (2 K))
     /// for K tasks in D U D_multi. 0: keep discriminator.positives_per_task.
     Index disc_batch = 128;
     Index value_warmup_epochs = 10;  ///< PPO: fit the critic on the first rollout before its first update

@@ -2,7 +2,7 @@
 // GAIL (Ho & Ermon 2016) as the few-shot baseline of the paper: a
 // single-task discriminator D(s, a) (no demo input) with the target demos as
 // positives and, as negatives, recent policy pairs and the multi-task pool's
-// pairs (extra non-expert data, ALGORITHM.md); PPO by default on a reward
+// pairs (extra non-expert data, docs/algorithms.md); PPO by default on a reward
 // from D's logit. Stage 1 behaviour-clones the actor on the target demos
 // (and optionally pretrains D offline on D vs D_multi); stage 2 repeats:
 // roll out, label with D and update the policy, update D.
@@ -33,7 +33,7 @@ struct GailConfig {
     /// The reward from D's logit z. Default -log(1 - D) = softplus(z) > 0:
     /// the usual GAIL choice, a positive reward that grows as D calls a pair
     /// expert. Positive rewards bias the policy towards long episodes, which
-    /// is harmless here: episodes run to a fixed horizon (ALGORITHM.md), so
+    /// is harmless here: episodes run to a fixed horizon (docs/algorithms.md), so
     /// there is no survival bonus to exploit.
     GailRewardForm reward_form = GailRewardForm::NegLogOneMinusD;
 

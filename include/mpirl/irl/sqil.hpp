@@ -3,7 +3,7 @@
 // (here SAC) on batches mixed from three replay buffers with constant
 // rewards, 1 for transitions of the target demos D and 0 for the policy's
 // own replay and for the multi-task pool D_multi; each batch is 50% D, 40%
-// replay and 10% D_multi (ALGORITHM.md). No reward model is learned and no
+// replay and 10% D_multi (docs/algorithms.md). No reward model is learned and no
 // behaviour cloning precedes the online stage. Each iteration collects
 // rollout_steps environment steps and then takes the gradient steps the
 // agent's utd_ratio grants for the steps beyond its learning_starts.

@@ -217,7 +217,7 @@ public:
         return st;
     }
 
-    /// One update drawn from demo data as ALGORITHM.md prescribes: for each
+    /// One update drawn from demo data as docs/algorithms.md prescribes: for each
     /// task i of `demos`, a demo tau ~ D_i, positives (s, a) ~ D_i and as many
     /// negatives: from the policy pairs (a `policy_negative_fraction` share,
     /// when given; policy samples are negatives for every task) and from the
@@ -325,7 +325,7 @@ private:
 
 /// How the target-task reward D(s, a) is conditioned on the target demos.
 enum class DemoConditioning {
-    SampleOne,  ///< one target demo drawn uniformly per labelled batch (ALGORITHM.md default)
+    SampleOne,  ///< one target demo drawn uniformly per labelled batch (the default, docs/algorithms.md)
     MeanOfAll,  ///< the mean of D over all target demos
 };
 

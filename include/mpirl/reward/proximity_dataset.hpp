@@ -32,7 +32,7 @@ enum class RelabelMode : std::uint8_t {
 };
 
 /// Options of the proximity dataset and its relabelling. Defaults follow
-/// ALGORITHM.md; `gamma` is per step and must be set from the horizon.
+/// docs/algorithms.md; `gamma` is per step and must be set from the horizon.
 struct ProximityOptions {
     /// Per-step decrement of the proximity label (paper's gamma). The default
     /// 1/H with H = 1500 (Maze2D) makes the label reach -1 at one horizon.
