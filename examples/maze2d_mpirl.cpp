@@ -19,6 +19,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <exception>
@@ -194,6 +195,12 @@ int main(int argc, char** argv) try {
     write_heatmaps(m, out, "");
 
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const auto& h = m.history();
+    const auto best = *std::max_element(h.begin(), h.end(), [](const auto& x, const auto& y) {
+        return x.success_rate < y.success_rate;
+    });
+    std::printf("success after stage 1 (BC + P pretraining) %.0f%%, best %.0f%% at %ld env steps\n",
+                100.0 * h.front().success_rate, 100.0 * best.success_rate, static_cast<long>(best.env_steps));
     std::printf("final success rate %.0f%% (%ld episodes at %ld env steps)\n", 100.0 * final_point.success_rate,
                 static_cast<long>(a.eval_episodes), static_cast<long>(final_point.env_steps));
     std::printf("wrote %s/{learning_curve.csv,learning_curve.svg,heatmap_D.png,heatmap_P.png}\n", a.out.c_str());
