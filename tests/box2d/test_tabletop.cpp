@@ -7,6 +7,7 @@
 #include <mpirl/envs/box2d/tabletop_expert.hpp>
 #include <mpirl/envs/box2d/tabletop_render.hpp>
 
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -624,4 +625,119 @@ TEST_CASE("Tabletop: the table factor shifts objects, goals, effector start and 
         REQUIRE(a.success() == b.success());
         REQUIRE(b.observation()(3) - a.observation()(3) == Approx(0.07).margin(1e-3));
     }
+}
+
+namespace {
+
+/// Runs `steps` expert steps from a reset (a mid-episode state to copy or save).
+void run_partway(TabletopEnv& env, Rng& rng, int steps) {
+    TabletopExpert expert;
+    env.reset(rng);
+    for (int t = 0; t < steps && !env.episode_over(); ++t) env.step(expert.act(env));
+}
+
+/// Steps two environments with the same actions; true if every observation,
+/// flag and state hash agrees to the end of the episode.
+bool same_future(TabletopEnv& a, TabletopEnv& b) {
+    TabletopExpert expert;
+    while (!a.episode_over()) {
+        if (b.episode_over()) return false;
+        const Vector<double> act = expert.act(a);
+        const StepResult<double> ra = a.step(act), rb = b.step(act);
+        if (ra.obs != rb.obs || ra.success != rb.success || ra.truncated != rb.truncated ||
+            a.state_hash() != b.state_hash())
+            return false;
+    }
+    return b.episode_over() && a.episode_success() == b.episode_success();
+}
+
+std::filesystem::path temp_archive(const char* tag) {
+    return std::filesystem::temp_directory_path() /
+           (std::string("mpirl_tabletop_") + tag + "_" +
+            std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()) + ".bin");
+}
+
+}  // namespace
+
+TEST_CASE("Tabletop: a copy replays the episode into the same state and continues identically", "[box2d][tabletop]") {
+    for (const char* name : {"door-unlock", "pick-place", "button-press-wall"}) {
+        INFO(name);
+        TabletopOptions o = all_factors();
+        o.horizon = 120;
+        TabletopEnv env(name, o);
+        Rng rng(5);
+        run_partway(env, rng, 47);
+        TabletopEnv copy(env);
+        REQUIRE(copy.state_hash() == env.state_hash());
+        REQUIRE(copy.observation() == env.observation());
+        REQUIRE(copy.elapsed_steps() == 47);
+        REQUIRE(copy.holding() == env.holding());
+        REQUIRE(same_future(env, copy));
+
+        // Copy assignment, and the next episodes draw the same factor values.
+        TabletopEnv other("reach", o);
+        other = env;
+        Rng r1(8), r2(8);
+        REQUIRE(env.reset(r1) == other.reset(r2));
+        REQUIRE(env.factor_values().object_dx == other.factor_values().object_dx);
+        REQUIRE(same_future(env, other));
+    }
+    // A copy before the first reset is a fresh environment.
+    TabletopEnv fresh("reach");
+    TabletopEnv c(fresh);
+    CHECK_THROWS_AS(c.step(action(0, 0, 0)), StateError);
+}
+
+TEST_CASE("Tabletop: save and load mid-episode continue bit-identically", "[box2d][tabletop]") {
+    TabletopOptions o = all_factors();
+    o.horizon = 100;
+    TabletopEnv env("door-lock", o);
+    Rng rng(13);
+    run_partway(env, rng, 3);
+    run_partway(env, rng, 61);  // second episode: the sampling state has advanced
+    const auto path = temp_archive("save");
+    ArchiveWriter w;
+    env.save(w, "env");
+    w.save(path, "MPIRLENV", 1);
+
+    TabletopEnv restored("door-lock", o);
+    ArchiveReader r(path, "MPIRLENV", 1, 1);
+    restored.load(r, "env");
+    CHECK(restored.state_hash() == env.state_hash());
+    CHECK(restored.elapsed_steps() == 61);
+    REQUIRE(same_future(env, restored));
+    Rng r1(2), r2(2);
+    CHECK(env.reset(r1) == restored.reset(r2));  // the factor schedule continues the same way
+
+    // An environment with other options refuses the checkpoint and stays as it was.
+    TabletopOptions longer = o;
+    longer.horizon = 200;
+    TabletopEnv wrong_horizon("door-lock", longer);
+    ArchiveReader r3(path, "MPIRLENV", 1, 1);
+    CHECK_THROWS_WITH(wrong_horizon.load(r3, "env"), Catch::Contains("horizon"));
+    TabletopEnv wrong_task("door-open", o);
+    ArchiveReader r4(path, "MPIRLENV", 1, 1);
+    CHECK_THROWS_WITH(wrong_task.load(r4, "env"), Catch::Contains("tasks"));
+    TabletopOptions heavier = o;
+    heavier.substeps = 3;  // other physics: the replay ends in another state
+    TabletopEnv wrong_physics("door-lock", heavier);
+    Rng r5(1);
+    wrong_physics.reset(r5);
+    const std::uint64_t before = wrong_physics.state_hash();
+    ArchiveReader r6(path, "MPIRLENV", 1, 1);
+    CHECK_THROWS_WITH(wrong_physics.load(r6, "env"), Catch::Contains("state_hash"));
+    CHECK(wrong_physics.state_hash() == before);
+    std::filesystem::remove(path);
+}
+
+TEST_CASE("Tabletop: a scene edited by hand cannot be copied or saved until the next reset", "[box2d][tabletop]") {
+    TabletopEnv env("push");
+    Rng rng(3);
+    env.reset(rng);
+    env.mutable_scene();
+    CHECK_THROWS_AS(TabletopEnv(env), StateError);
+    ArchiveWriter w;
+    CHECK_THROWS_AS(env.save(w, "env"), StateError);
+    env.reset(rng);
+    CHECK_NOTHROW(TabletopEnv(env));
 }

@@ -13,6 +13,16 @@
 // grasp_range (1 cm) of the effector, a pin joint at the effector centre holds
 // that body (it may still turn about the pin) until the grip opens. A held object passes over
 // low walls (the 2-D stand-in for lifting).
+//
+// Copies and checkpoints. A b2World cannot be copied, but it is deterministic:
+// the same bodies built in the same order and stepped with the same inputs
+// give bit-identical states. So the environment records the actions of the
+// current episode, and a copy (or a load) rebuilds the episode's world from
+// its factor values and replays them. This makes TabletopEnv copyable (the
+// IRL methods keep one copy per vectorised environment) and checkpointable
+// mid-episode (save/load: a few kilobytes, the replay costs about 2 us per
+// elapsed step). A scene edited through mutable_scene() cannot be replayed:
+// copying or saving it throws StateError.
 #pragma once
 
 #include <box2d/box2d.h>
@@ -29,6 +39,7 @@
 #include "mpirl/core/environment.hpp"
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/envs/box2d/tabletop_factors.hpp"
 #include "mpirl/envs/box2d/tabletop_scene.hpp"
@@ -92,7 +103,29 @@ public:
         else
             for (const auto& name : opt_.tasks) tasks_.push_back(task_id(name));
         sampling_ = detail::tabletop::FactorSampling(opt_.factors, opt_.split);
+        actions_.reserve(static_cast<std::size_t>(std::min<Index>(opt_.horizon, 100'000)) * kActDim);
     }
+
+    /// A copy in the same state: rebuilds the episode's world and replays its
+    /// actions (see the file comment). StateError if `other`'s scene was
+    /// edited by hand.
+    TabletopEnv(const TabletopEnv& other)
+        : opt_(other.opt_), tasks_(other.tasks_), task_(other.task_), sampling_(other.sampling_) {
+        if (other.edited_)
+            throw StateError("TabletopEnv: a scene edited through mutable_scene() cannot be copied (its episode "
+                             "cannot be replayed)");
+        actions_.reserve(other.actions_.capacity());
+        if (other.t_ >= 0) replay(other.values_, other.actions_);
+    }
+    TabletopEnv& operator=(const TabletopEnv& other) {
+        if (this != &other) {
+            TabletopEnv copy(other);
+            *this = std::move(copy);
+        }
+        return *this;
+    }
+    TabletopEnv(TabletopEnv&&) noexcept = default;
+    TabletopEnv& operator=(TabletopEnv&&) noexcept = default;
 
     /// A single-task environment.
     explicit TabletopEnv(std::string_view task, TabletopOptions options = {})
@@ -152,16 +185,7 @@ public:
     /// replay of one seed is bit-identical) and returns the first observation.
     Vector<double> reset(Rng& rng) {
         values_ = sampling_.next(rng);
-        const auto id = tasks_[static_cast<std::size_t>(task_)];
-        scene_ = detail::tabletop::build_scene(id, values_, sampling_.distractor_ranges(),
-                                               opt_.factors.distractors.max_tries);
-        grip_ = 0.0;
-        t_ = 0;
-        done_ = false;
-        latched_ = detail::tabletop::success(scene_);
-        start_distance_ = task_distance();
-        write_frame(cur_);
-        prev_ = cur_;
+        start_episode();
         Vector<double> obs(kObsDim);
         write_observation(obs);
         return obs;
@@ -220,8 +244,80 @@ public:
     const detail::tabletop::Scene& scene() const { return scene_; }
     /// The scene for tools and tests that put it in a chosen state (moving
     /// bodies by hand). A replay stays bit-identical only if the same edits
-    /// are made at the same steps.
-    detail::tabletop::Scene& mutable_scene() { return scene_; }
+    /// are made at the same steps. Until the next reset, the environment
+    /// cannot be copied or saved (StateError): the edits are not recorded.
+    detail::tabletop::Scene& mutable_scene() {
+        edited_ = true;
+        return scene_;
+    }
+
+    /// The episode under `prefix` for checkpoints: the task, the factor
+    /// sampling state, the episode's factor values and its actions so far,
+    /// and a hash of the physical state that load checks after replaying.
+    /// The options are not saved: load into an environment built with the
+    /// same TabletopOptions (a mismatch is caught by the horizon, task-list
+    /// and state-hash checks). StateError if the scene was edited by hand.
+    void save(ArchiveWriter& w, std::string_view prefix) const {
+        if (edited_)
+            throw StateError("TabletopEnv::save: a scene edited through mutable_scene() cannot be saved (its episode "
+                             "cannot be replayed)");
+        const std::string b(prefix);
+        w.write_i64(b + ".horizon", opt_.horizon);
+        w.write_string(b + ".tasks", join(task_names()));
+        w.write_i64(b + ".task", task_);
+        sampling_.save(w, b + ".sampling");
+        const FactorValues& v = values_;
+        const double values[] = {v.object_dx, v.object_dy, v.object_dtheta, v.goal_dx,   v.goal_dy,
+                                 v.table_dx,  v.table_dy,  v.arm_dx,        v.arm_dy,    v.size_scale,
+                                 v.mass_scale, v.friction_scale};
+        w.write_span(b + ".values", values, std::size(values));
+        w.write_bool(b + ".distractors_on", v.distractors_on);
+        w.write_u64(b + ".distractor_seed", v.distractor_seed);
+        w.write_i64(b + ".t", t_);
+        w.write_span(b + ".actions", actions_.data(), actions_.size());
+        w.write_u64(b + ".state_hash", t_ >= 0 ? state_hash() : 0);
+    }
+    /// Restores what save wrote (FormatError naming the field on a mismatch;
+    /// the environment is unchanged when load throws).
+    void load(ArchiveReader& r, std::string_view prefix) {
+        const std::string b(prefix);
+        if (r.read_i64(b + ".horizon") != opt_.horizon) r.fail(b + ".horizon", "differs from this environment's");
+        if (r.read_string(b + ".tasks") != join(task_names())) r.fail(b + ".tasks", "differ from this environment's");
+        const auto task = r.read_i64(b + ".task");
+        if (task < 0 || task >= num_tasks()) r.fail(b + ".task", "is outside this environment's task range");
+        detail::tabletop::FactorSampling sampling = sampling_;
+        sampling.load(r, b + ".sampling");
+        double values[12];
+        r.read_span(b + ".values", values, std::size(values));
+        for (double x : values)
+            if (!std::isfinite(x)) r.fail(b + ".values", "holds a non-finite value");
+        FactorValues v;
+        v.object_dx = values[0], v.object_dy = values[1], v.object_dtheta = values[2];
+        v.goal_dx = values[3], v.goal_dy = values[4], v.table_dx = values[5], v.table_dy = values[6];
+        v.arm_dx = values[7], v.arm_dy = values[8];
+        v.size_scale = values[9], v.mass_scale = values[10], v.friction_scale = values[11];
+        v.distractors_on = r.read_bool(b + ".distractors_on");
+        v.distractor_seed = r.read_u64(b + ".distractor_seed");
+        const auto t = r.read_i64(b + ".t");
+        if (t < -1 || t > opt_.horizon) r.fail(b + ".t", "is outside [-1, horizon]");
+        std::vector<double> actions(t > 0 ? static_cast<std::size_t>(t) * kActDim : 0);
+        r.read_span(b + ".actions", actions.data(), actions.size());
+        const auto hash = r.read_u64(b + ".state_hash");
+
+        TabletopEnv next(opt_);
+        next.task_ = static_cast<Index>(task);
+        next.sampling_ = std::move(sampling);
+        if (t >= 0) {
+            try {
+                next.replay(v, actions);
+            } catch (const Error& e) {
+                r.fail(b + ".actions", std::string("do not replay in this environment: ") + e.what());
+            }
+            if (next.state_hash() != hash)
+                r.fail(b + ".state_hash", "does not match the replayed episode (other options or another build?)");
+        }
+        *this = std::move(next);
+    }
 
     /// The task id behind a name; InvalidArgument listing the valid names.
     static detail::tabletop::TaskId task_id(std::string_view name) {
@@ -244,6 +340,34 @@ private:
         std::string s;
         for (std::size_t k = 0; k < names.size(); ++k) s += (k ? ", " : "") + names[k];
         return s;
+    }
+
+    /// Builds the episode's world from values_ (the rest of reset).
+    void start_episode() {
+        const auto id = tasks_[static_cast<std::size_t>(task_)];
+        scene_ = detail::tabletop::build_scene(id, values_, sampling_.distractor_ranges(),
+                                               opt_.factors.distractors.max_tries);
+        grip_ = 0.0;
+        t_ = 0;
+        done_ = false;
+        edited_ = false;
+        actions_.clear();
+        latched_ = detail::tabletop::success(scene_);
+        start_distance_ = task_distance();
+        write_frame(cur_);
+        prev_ = cur_;
+    }
+
+    /// Rebuilds an episode from its factor values and replays its actions.
+    void replay(const FactorValues& values, const std::vector<double>& actions) {
+        values_ = values;
+        start_episode();
+        Vector<double> a(kActDim);
+        StepResult<double> r;
+        for (std::size_t k = 0; k + kActDim <= actions.size(); k += kActDim) {
+            for (Index j = 0; j < kActDim; ++j) a(j) = actions[k + static_cast<std::size_t>(j)];
+            advance(a, r);
+        }
     }
 
     double task_distance() const {
@@ -294,6 +418,7 @@ private:
         check_action(action, kActDim, "TabletopEnv");
         if (t_ < 0) throw StateError("TabletopEnv::step: call reset() before the first step");
         if (done_) throw StateError("TabletopEnv::step: the episode is over; call reset()");
+        for (Index j = 0; j < kActDim; ++j) actions_.push_back(action(j));
         namespace tt = detail::tabletop;
         auto& sc = scene_;
         const double ax = std::clamp(action(0), -1.0, 1.0), ay = std::clamp(action(1), -1.0, 1.0);
@@ -381,6 +506,8 @@ private:
     double grip_ = 0.0;
     Index t_ = -1;
     bool done_ = false;
+    bool edited_ = false;               // mutable_scene() was called this episode
+    std::vector<double> actions_;       // this episode's actions, kActDim per step (for copies and load)
     bool latched_ = false;
     double start_distance_ = 1.0;
 };

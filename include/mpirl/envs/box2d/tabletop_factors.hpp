@@ -16,10 +16,13 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
 
 namespace mpirl::envs {
 
@@ -255,6 +258,22 @@ struct FactorSampler {
         ++draws;
         return current;
     }
+
+    /// The resampling state (the value sets follow from the configuration).
+    void save(ArchiveWriter& w, const std::string& b) const {
+        w.write_span(b + ".current", current.data(), N);
+        w.write_i64(b + ".draws", draws);
+    }
+    void load(ArchiveReader& r, const std::string& b) {
+        std::array<double, N> c{};
+        r.read_span(b + ".current", c.data(), N);
+        for (double v : c)
+            if (!std::isfinite(v)) r.fail(b + ".current", "holds a non-finite value");
+        const auto d = r.read_i64(b + ".draws");
+        if (d < 0) r.fail(b + ".draws", "is negative");
+        current = c;
+        draws = d;
+    }
 };
 
 /// Draws FactorValues at each reset, in a fixed order so one Rng seed gives
@@ -321,6 +340,37 @@ public:
 
     const FactorConfig& config() const { return cfg_; }
     Split split() const { return split_; }
+
+    /// The resampling state of every factor under `prefix` (the configuration
+    /// and value sets are not saved: load into a sampling built from the same
+    /// FactorConfig and split). load changes nothing when it throws.
+    void save(ArchiveWriter& w, std::string_view prefix) const {
+        const std::string b(prefix);
+        object_.save(w, b + ".object");
+        goal_.save(w, b + ".goal");
+        table_.save(w, b + ".table");
+        arm_.save(w, b + ".arm");
+        size_.save(w, b + ".size");
+        mass_.save(w, b + ".mass");
+        friction_.save(w, b + ".friction");
+        w.write_u64(b + ".layout_seed", layout_seed_);
+        w.write_i64(b + ".layout_draws", layout_draws_);
+    }
+    void load(ArchiveReader& r, std::string_view prefix) {
+        const std::string b(prefix);
+        FactorSampling next = *this;
+        next.object_.load(r, b + ".object");
+        next.goal_.load(r, b + ".goal");
+        next.table_.load(r, b + ".table");
+        next.arm_.load(r, b + ".arm");
+        next.size_.load(r, b + ".size");
+        next.mass_.load(r, b + ".mass");
+        next.friction_.load(r, b + ".friction");
+        next.layout_seed_ = r.read_u64(b + ".layout_seed");
+        next.layout_draws_ = r.read_i64(b + ".layout_draws");
+        if (next.layout_draws_ < 0) r.fail(b + ".layout_draws", "is negative");
+        *this = std::move(next);
+    }
     const DistractorFactor::Ranges& distractor_ranges() const {
         return split_ == Split::Train ? cfg_.distractors.train : cfg_.distractors.eval;
     }
