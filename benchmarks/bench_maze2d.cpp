@@ -7,6 +7,7 @@
 
 #include <mpirl/envs/maze2d.hpp>
 #include <mpirl/envs/maze2d_expert.hpp>
+#include <mpirl/rl/vec_env.hpp>
 
 #include <atomic>
 #include <cstddef>
@@ -168,6 +169,32 @@ void BM_Maze2D_Array(benchmark::State& state) {
     state.SetItemsProcessed(static_cast<long long>(state.iterations()) * static_cast<long long>(n));
 }
 BENCHMARK(BM_Maze2D_Array)->Arg(1)->Arg(16)->Arg(64)->Arg(256);
+
+// The library's vectorised environment: 16 Maze2D in lockstep, uniform
+// random actions (drawn once), auto-reset at the horizon; with record = 1 it
+// also keeps whole episodes, handed over by take_episodes() as a rollout
+// collector does.
+void BM_Maze2D_VecEnv16(benchmark::State& state) {
+    mpirl::rl::VecEnvOptions opt;
+    opt.threads = static_cast<int>(state.range(0));
+    opt.record_episodes = state.range(1) != 0;
+    mpirl::rl::VecEnv<Maze2D> vec(Maze2D{}, 16, opt);
+    Rng rng(1);
+    vec.reset(rng);
+    std::vector<mpirl::MatrixD> actions(64, mpirl::MatrixD(2, 16));
+    for (auto& a : actions) rng.fill_uniform(a, -1.0, 1.0);
+    std::size_t k = 0;
+    for (auto _ : state) {
+        const auto& r = vec.step(actions[k++ & 63]);
+        benchmark::DoNotOptimize(r.obs.data());
+        if (opt.record_episodes) {
+            auto eps = vec.take_episodes();
+            benchmark::DoNotOptimize(eps.data());
+        }
+    }
+    state.SetItemsProcessed(static_cast<long long>(state.iterations()) * 16);
+}
+BENCHMARK(BM_Maze2D_VecEnv16)->ArgNames({"threads", "record"})->Args({1, 0})->Args({2, 0})->Args({1, 1});
 
 }  // namespace
 
