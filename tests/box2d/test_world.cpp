@@ -4,6 +4,7 @@
 
 #include <mpirl/envs/box2d/world.hpp>
 
+#include <algorithm>
 #include <type_traits>
 #include <utility>
 
@@ -104,6 +105,28 @@ TEST_CASE("World table friction stops a sliding body and a weld carries it", "[b
     carrier->SetLinearVelocity(b2Vec2(0.0f, 1.0f));
     for (int i = 0; i < 60; ++i) w.step(1.0f / 60.0f);
     REQUIRE(puck->GetPosition().y == Approx(carrier->GetPosition().y).margin(0.05));
+}
+
+TEST_CASE("World table friction keeps a body colliding with walls on the ground body", "[box2d][world]") {
+    // Box2D skips contacts between two bodies joined with collideConnected
+    // false; the friction joint joins a free body to the ground, which also
+    // carries the static walls, so the joint must not switch those contacts off.
+    World w;
+    World::add_box(w.ground(), 0.2f, 2.0f, FixtureParams{}, b2Vec2(2.0f, 0.0f));  // a wall, face at x = 1.8
+    b2Body* puck = w.add_body(b2_dynamicBody, b2Vec2(0.0f, 0.0f));
+    World::add_circle(puck, 0.3f);
+    w.add_table_friction(puck, 0.1f, 0.01f);
+    puck->SetLinearVelocity(b2Vec2(3.0f, 0.0f));
+    bool touched = false;
+    float furthest = 0.0f;
+    for (int i = 0; i < 120; ++i) {
+        w.step(1.0f / 60.0f);
+        touched = touched || World::touching(puck, w.ground());
+        furthest = std::max(furthest, puck->GetPosition().x);
+    }
+    REQUIRE(touched);
+    REQUIRE(furthest < 1.8f - 0.3f + 0.02f);  // stopped at the wall's face, not inside it
+    REQUIRE(puck->GetPosition().x < 1.5f);
 }
 
 TEST_CASE("World contact and overlap queries", "[box2d][world]") {

@@ -159,12 +159,15 @@ public:
 
     /// Top-down friction against the table: a friction joint between `body`
     /// and the ground resists sliding (N) and spinning (N m) up to the limits.
+    /// The body keeps colliding with the fixtures of the ground body (walls
+    /// attached to it): Box2D would otherwise skip every contact between two
+    /// bodies a joint connects.
     b2FrictionJoint* add_table_friction(b2Body* body, float max_force, float max_torque) {
         b2FrictionJointDef def;
         def.Initialize(ground(), body, body->GetWorldCenter());
         def.maxForce = max_force;
         def.maxTorque = max_torque;
-        def.collideConnected = false;
+        def.collideConnected = true;
         return static_cast<b2FrictionJoint*>(checked()->CreateJoint(&def));
     }
 
