@@ -121,7 +121,8 @@ public:
     std::size_t index(MazeCell c) const {
         return static_cast<std::size_t>(c.row) * static_cast<std::size_t>(cols_) + static_cast<std::size_t>(c.col);
     }
-    /// Free cells in row-major order (D4RL's sorted reset locations).
+    /// Free cells in row-major order, 'G' cells included (D4RL starts on the same
+    /// cells: its sorted empty cells, then the goal cell).
     const std::vector<MazeCell>& free_cells() const { return free_; }
     /// Cells marked 'G' in the text.
     const std::vector<MazeCell>& marked_goals() const { return marked_goals_; }
