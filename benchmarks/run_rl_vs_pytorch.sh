@@ -16,7 +16,11 @@
 #
 # PyTorch runs twice: in the environment as it is, and at its best, with
 # OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE unset and glibc's allocator told to
-# keep memory. Only these commands change the environment.
+# keep memory. Each torch thread count t runs in a process of its own with
+# OPENBLAS_NUM_THREADS=t and OMP_NUM_THREADS=t (torch.set_num_threads does
+# not reach OpenBLAS's own pool, which otherwise runs products on both
+# cores), as run_nn_vs_pytorch.sh does. Only these commands change the
+# environment.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -43,12 +47,15 @@ load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
 echo "running mpirl ($bench) ..." >&2
 "$bench" --benchmark_min_time=2 --benchmark_repetitions="$reps" --benchmark_report_aggregates_only=true \
   --benchmark_format=json > "$out/mpirl.json"
-echo "running PyTorch, environment as it is ..." >&2
-"$python" "$here/pytorch/bench_ppo_update.py" --min-time "$pt_min_time" --threads "${pt_threads[@]}" \
-  > "$out/torch_default.json"
-echo "running PyTorch at its best ..." >&2
-"${best_env[@]}" "$python" "$here/pytorch/bench_ppo_update.py" --min-time "$pt_min_time" --threads "${pt_threads[@]}" \
-  > "$out/torch_best.json"
+for t in "${pt_threads[@]}"; do
+  pin=(OPENBLAS_NUM_THREADS="$t" OMP_NUM_THREADS="$t")
+  echo "running PyTorch on $t thread(s), environment as it is ..." >&2
+  env "${pin[@]}" "$python" "$here/pytorch/bench_ppo_update.py" --min-time "$pt_min_time" --threads "$t" \
+    > "$out/torch_default_t$t.json"
+  echo "running PyTorch on $t thread(s) at its best ..." >&2
+  "${best_env[@]}" "${pin[@]}" "$python" "$here/pytorch/bench_ppo_update.py" --min-time "$pt_min_time" --threads "$t" \
+    > "$out/torch_best_t$t.json"
+done
 load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
 
 "$python" - "$out" "$load_before" "$load_after" <<'PY'
@@ -57,18 +64,24 @@ import json, os, platform, subprocess, sys
 out, load_before, load_after = sys.argv[1:4]
 scale = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}
 
-def load(name):
-    with open(os.path.join(out, name)) as f:
-        doc = json.load(f)
-    rows = {}
-    for b in doc["benchmarks"]:
-        if b.get("aggregate_name", "median") == "median":
-            rows[b.get("run_name", b["name"])] = b
-    return doc.get("context", {}), rows
+def load(*names):
+    """Context of the first file and the median rows of all, by name."""
+    ctx, rows = None, {}
+    for name in names:
+        with open(os.path.join(out, name)) as f:
+            doc = json.load(f)
+        ctx = doc.get("context", {}) if ctx is None else ctx
+        for b in doc["benchmarks"]:
+            if b.get("aggregate_name", "median") == "median":
+                rows[b.get("run_name", b["name"])] = b
+    return ctx, rows
+
+def torch_files(kind):
+    return sorted(n for n in os.listdir(out) if n.startswith(f"torch_{kind}_t") and n.endswith(".json"))
 
 _, ours = load("mpirl.json")
-pctx, pt_def = load("torch_default.json")
-_, pt_best = load("torch_best.json")
+pctx, pt_def = load(*torch_files("default"))
+_, pt_best = load(*torch_files("best"))
 
 def ms(row, field="real_time"):
     return row[field] * scale[row["time_unit"]]
