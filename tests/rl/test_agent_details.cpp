@@ -325,3 +325,37 @@ TEST_CASE("SAC: warm-up actions are uniform random whatever the actor, and no gr
     REQUIRE(pa.env_actions != pb.env_actions);
     REQUIRE(a.train(pa, reward, ra).gradient_steps == 20);
 }
+
+TEST_CASE("SAC: replay stores terminations as terminal and truncations as bootstrapping", "[rl][sac]") {
+    PointGoalOptions o;
+    o.horizon = 6;
+    o.goal_radius = 0.4;  // random actions often end an episode at the goal...
+    o.terminate_on_success = true;
+    const PointGoal<float> env(o);
+    SacConfig c = tiny_sac();
+    c.learning_starts = 1000;  // uniform random actions throughout
+    Rng rng(8);
+    Sac<float> sac(4, 2, c, rng);
+    VecEnv<PointGoal<float>> vec(env, 2);
+    const rl::Rollout<float> r = sac.collect(vec, 600, rng);
+    Index terminated = 0, truncated = 0;
+    for (Index i = 0; i < r.size(); ++i) {
+        terminated += r.terminated[static_cast<std::size_t>(i)];
+        truncated += r.truncated[static_cast<std::size_t>(i)];
+    }
+    INFO(terminated << " terminations, " << truncated << " truncations");
+    REQUIRE(terminated >= 10);  // ...and others run out of time
+    REQUIRE(truncated >= 10);
+    // terminal = 1 exactly where s' is at the goal (a termination), 0 elsewhere,
+    // in particular at truncations
+    const rl::ReplaySample<float> s = sac.replay_buffer().sample(2000, rng);
+    Index ones = 0;
+    for (Index j = 0; j < s.size(); ++j) {
+        const auto next = s.batch.next_obs.col(j);
+        const bool at_goal = (next.head(2) - next.tail(2)).norm() < 0.4f;
+        REQUIRE(s.terminal(j) == (at_goal ? 1.0f : 0.0f));
+        ones += at_goal;
+    }
+    REQUIRE(ones > 0);
+    REQUIRE(ones < s.size());
+}
