@@ -1,12 +1,16 @@
 // Box2D Block Stacking: agreement with the analytic env's tasks and layouts,
 // the success test clause by clause, grasping and stacking physics, the
-// expert's success rates, bit-identical replays, bad input, rendering.
+// expert's success rates, bit-identical replays, copies and checkpoints, bad
+// input, rendering.
 #include <catch2/catch.hpp>
 
+#include <mpirl/core/serialize.hpp>
 #include <mpirl/envs/box2d/stacking.hpp>
 #include <mpirl/envs/box2d/stacking_expert.hpp>
+#include <mpirl/rl/vec_env.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -15,6 +19,7 @@
 #include <limits>
 #include <set>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 using mpirl::Index;
@@ -584,4 +589,132 @@ TEST_CASE("Box2D stacking: rendering draws the blocks in their colours and write
     in.close();
     std::filesystem::remove(path);
     CHECK_THROWS_AS(env.save_png(std::filesystem::path("no_such_folder_x") / "a.png"), mpirl::IoError);
+}
+
+namespace {
+
+// A noisy expert episode run for `steps` steps from a reset (a mid-episode
+// state to copy or save); the expert's state stays with the caller.
+void run_partway(Env& env, Box2DStackingExpert& expert, Rng& rng, Index steps) {
+    VectorD obs = env.reset(rng);
+    expert.reset(env, rng);
+    for (Index t = 0; t < steps; ++t) obs = env.step(expert.act(obs, rng)).obs;
+}
+
+// Steps both environments with one stream of actions to the end of the
+// episode; true if every observation, flag and state hash agrees.
+bool same_future(Env& a, Env& b, std::uint64_t seed) {
+    Rng actions(seed);
+    while (!a.episode_over()) {
+        if (b.episode_over()) return false;
+        VectorD act(3);
+        actions.fill_uniform(act, -1.0, 1.0);
+        const auto ra = a.step(act), rb = b.step(act);
+        if (ra.obs != rb.obs || ra.success != rb.success || ra.reward != rb.reward || ra.truncated != rb.truncated ||
+            a.state_hash() != b.state_hash())
+            return false;
+    }
+    return b.episode_over();
+}
+
+std::filesystem::path temp_archive(const char* tag) {
+    return std::filesystem::temp_directory_path() /
+           (std::string("mpirl_box2d_stacking_") + tag + "_" +
+            std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()) + ".bin");
+}
+
+}  // namespace
+
+static_assert(std::is_copy_constructible_v<Box2DBlockStacking>);
+static_assert(mpirl::rl::SaveableEnvironment<Box2DBlockStacking>);
+
+TEST_CASE("Box2D stacking: a copy replays the episode into the same state and continues identically",
+          "[box2d][stacking]") {
+    Box2DStackingOptions o;
+    o.horizon = 200;
+    Env env(o, BlockStacking::multi_tasks[0]);
+    Box2DStackingExpertOptions eo;
+    eo.noise_std = 0.1;
+    Box2DStackingExpert expert(eo);
+    Rng rng(21);
+    run_partway(env, expert, rng, 57);  // lowering the held block onto the place block
+    REQUIRE(env.state().held >= 0);
+    Env copy(env);
+    REQUIRE(copy.state_hash() == env.state_hash());
+    REQUIRE(copy.observation() == env.observation());
+    REQUIRE(copy.state().t == 57);
+    REQUIRE(copy.task() == env.task());
+    REQUIRE(same_future(env, copy, 4));
+
+    // Copy assignment; and copies of a reset_to scene and of an ended episode.
+    Env other;
+    env.reset_to(stacked_layout(env.task()));
+    for (int t = 0; t < 5; ++t) env.step(action(0.3, -0.2, squeeze));
+    other = env;
+    REQUIRE(other.state_hash() == env.state_hash());
+    REQUIRE(same_future(env, other, 5));
+    REQUIRE(other.episode_over());
+    Env ended(other);
+    REQUIRE(ended.episode_over());
+    CHECK_THROWS_AS(ended.step(action(0, 0, open)), mpirl::StateError);
+
+    // A copy before the first reset is a fresh environment; rl::VecEnv makes copies.
+    Env fresh;
+    Env c(fresh);
+    CHECK_THROWS_AS(c.step(action(0, 0, open)), mpirl::StateError);
+    mpirl::rl::VecEnv<Env> vec(env, 3);
+    CHECK(vec.num_envs() == 3);
+}
+
+TEST_CASE("Box2D stacking: save and load mid-episode continue bit-identically", "[box2d][stacking]") {
+    Box2DStackingOptions o;
+    o.horizon = 150;
+    const Index task = BlockStacking::target_task;
+    Env env(o, task);
+    Box2DStackingExpert expert;
+    Rng rng(31);
+    run_partway(env, expert, rng, 32);  // carrying the block
+    REQUIRE(env.state().held >= 0);
+    const auto path = temp_archive("save");
+    mpirl::ArchiveWriter w;
+    env.save(w, "env");
+    w.save(path, "MPIRLENV", 1);
+
+    Env restored(o, 0);  // another task: load restores it
+    mpirl::ArchiveReader r(path, "MPIRLENV", 1, 1);
+    restored.load(r, "env");
+    CHECK(restored.task() == task);
+    CHECK(restored.state_hash() == env.state_hash());
+    CHECK(restored.state().t == 32);
+    REQUIRE(same_future(env, restored, 6));
+
+    // Other options refuse the checkpoint and leave the environment as it was.
+    Box2DStackingOptions longer = o;
+    longer.horizon = 300;
+    Env wrong_horizon(longer, task);
+    mpirl::ArchiveReader r2(path, "MPIRLENV", 1, 1);
+    CHECK_THROWS_WITH(wrong_horizon.load(r2, "env"), Catch::Contains("horizon"));
+    Box2DStackingOptions finer = o;
+    finer.substeps = 10;  // other physics: the replay ends in another state
+    Env wrong_physics(finer, task);
+    Rng r5(1);
+    wrong_physics.reset(r5);
+    const std::uint64_t before = wrong_physics.state_hash();
+    mpirl::ArchiveReader r3(path, "MPIRLENV", 1, 1);
+    CHECK_THROWS_AS(wrong_physics.load(r3, "env"), mpirl::FormatError);
+    mpirl::ArchiveReader r4(path, "MPIRLENV", 1, 1);
+    CHECK_THROWS_WITH(wrong_physics.load(r4, "env"), Catch::Contains("state_hash"));
+    CHECK(wrong_physics.state_hash() == before);
+    std::filesystem::remove(path);
+
+    // An environment never reset saves and loads as such.
+    Env unused(o, 7);
+    mpirl::ArchiveWriter w2;
+    unused.save(w2, "env");
+    w2.save(path, "MPIRLENV", 1);
+    mpirl::ArchiveReader r6(path, "MPIRLENV", 1, 1);
+    env.load(r6, "env");
+    CHECK(env.task() == 7);
+    CHECK_THROWS_AS(env.step(action(0, 0, open)), mpirl::StateError);
+    std::filesystem::remove(path);
 }

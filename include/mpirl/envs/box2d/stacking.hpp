@@ -14,6 +14,14 @@
 // also shrunk by the skin so that collision surfaces sit at the nominal
 // sizes: a block resting on another has dz = 0.08 to within 0.5 mm. The API
 // speaks task metres, kilograms and Newtons only.
+//
+// Copies and checkpoints. A b2World cannot be copied, but it is deterministic:
+// the same bodies built in the same order and stepped with the same inputs
+// give bit-identical states. So the environment keeps the configuration its
+// episode started from and the actions taken since, and a copy (or a load)
+// rebuilds that world and replays them (about 20 us per elapsed step). This
+// makes Box2DBlockStacking copyable (rl::VecEnv and the IRL methods keep one
+// copy per vectorised environment) and checkpointable mid-episode.
 #pragma once
 
 #include <box2d/b2_distance.h>
@@ -26,12 +34,15 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
+#include <vector>
 
 #include "mpirl/core/environment.hpp"
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/image.hpp"
 #include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/envs/block_stacking.hpp"
 #include "mpirl/envs/box2d/world.hpp"
@@ -160,7 +171,9 @@ inline bool interpenetrate(const b2Body* a, const b2Body* b, float tolerance) {
 /// Determinism: reset builds a fresh Box2D world, so one seed and one action
 /// sequence give bit-identical observations on one build. reset draws the
 /// layout exactly as BlockStacking::reset does, so one seed gives both
-/// environments the same layout.
+/// environments the same layout. A copy, and load, rebuild the episode's
+/// world and replay its actions (see the file comment): the copy is in the
+/// same state, bit for bit, and continues identically.
 class Box2DBlockStacking {
 public:
     using Scalar = double;
@@ -187,7 +200,25 @@ public:
     explicit Box2DBlockStacking(Options options = {}, Index task = BlockStacking::target_task) : opt_(options) {
         validate(opt_);
         set_task(task);
+        actions_.reserve(static_cast<std::size_t>(std::min<Index>(opt_.horizon, 100'000)) * action_size);
     }
+
+    /// A copy in the same state: rebuilds the episode's world and replays its
+    /// actions (about 20 us per elapsed step).
+    Box2DBlockStacking(const Box2DBlockStacking& other) : opt_(other.opt_), task_(other.task_) {
+        actions_.reserve(other.actions_.capacity());
+        if (other.built()) replay(other.start_, other.actions_, other.done_);
+    }
+    Box2DBlockStacking& operator=(const Box2DBlockStacking& other) {
+        if (this != &other) {
+            Box2DBlockStacking copy(other);
+            *this = std::move(copy);
+        }
+        return *this;
+    }
+    Box2DBlockStacking(Box2DBlockStacking&&) noexcept = default;
+    Box2DBlockStacking& operator=(Box2DBlockStacking&&) noexcept = default;
+    ~Box2DBlockStacking() = default;
 
     Index obs_dim() const { return observation_size; }
     Index act_dim() const { return action_size; }
@@ -272,31 +303,7 @@ public:
         check_action(action, action_size, "Box2DBlockStacking");
         if (!built()) throw StateError("Box2DBlockStacking::step: call reset() (or reset_to) before the first step");
         if (episode_over()) throw StateError("Box2DBlockStacking::step: the episode is over; call reset()");
-
-        const double k = opt_.length_scale;
-        const double ay = std::clamp(static_cast<double>(action(0)), -1.0, 1.0);
-        const double az = std::clamp(static_cast<double>(action(1)), -1.0, 1.0);
-        grip_command_ = BlockStacking::map_grip(std::clamp(static_cast<double>(action(2)), -1.0, 1.0), grip_command_);
-        const double half_target = 0.5 * BlockStacking::target_opening(grip_command_) * k;
-
-        const b2Vec2 start = palm_->GetPosition();
-        const double ty = std::clamp(start.x / k + ay * opt_.max_step, -palm_y_limit, palm_y_limit) * k;
-        const double tz = std::clamp(start.y / k + az * opt_.max_step, palm_z_min, palm_z_max) * k;
-        const double h = opt_.control_dt / opt_.substeps;
-        const double finger_vmax = 0.5 * opt_.finger_speed * k;
-        for (int j = 1; j <= opt_.substeps; ++j) {
-            // Moving the target across the substeps gives the palm a steady
-            // velocity instead of a jump at every control step.
-            const double f = static_cast<double>(j) / opt_.substeps;
-            arm_->SetLinearOffset(b2Vec2(static_cast<float>(start.x + f * (ty - start.x)),
-                                         static_cast<float>(start.y + f * (tz - start.y))));
-            for (b2PrismaticJoint* joint : {left_joint_, right_joint_}) {
-                const double err = half_target - joint->GetJointTranslation();
-                joint->SetMotorSpeed(static_cast<float>(std::clamp(err / (2.0 * h), -finger_vmax, finger_vmax)));
-            }
-            world_->step(static_cast<float>(h), opt_.velocity_iterations, opt_.position_iterations);
-        }
-        ++t_;
+        simulate(static_cast<double>(action(0)), static_cast<double>(action(1)), static_cast<double>(action(2)));
 
         StepResult<double> r;
         const State s = state();
@@ -384,6 +391,80 @@ public:
     std::uint64_t state_hash() const {
         if (!built()) throw StateError("Box2DBlockStacking::state_hash: call reset() first");
         return world_->state_hash();
+    }
+
+    /// The episode under `prefix` for checkpoints: the task, the
+    /// configuration the episode's world was built from (by reset or
+    /// reset_to), the actions since, whether it ended, and a hash of the
+    /// physical state that load checks after replaying. The options are not
+    /// saved: load into an environment built with the same
+    /// Box2DStackingOptions (a mismatch is caught by the horizon and
+    /// state-hash checks).
+    void save(ArchiveWriter& w, std::string_view prefix) const {
+        const std::string b(prefix);
+        w.write_i64(b + ".horizon", opt_.horizon);
+        w.write_i64(b + ".task", task_);
+        w.write_bool(b + ".started", built());
+        if (!built()) return;
+        const State& s = start_;
+        const double gripper[] = {s.gripper_y, s.gripper_z, s.velocity_y, s.velocity_z, s.opening};
+        w.write_span(b + ".start.gripper", gripper, std::size(gripper));
+        w.write_i64(b + ".start.grip_command", s.grip_command);
+        w.write_span(b + ".start.block_y", s.block_y.data(), s.block_y.size());
+        w.write_span(b + ".start.block_z", s.block_z.data(), s.block_z.size());
+        w.write_span(b + ".start.block_angle", s.block_angle.data(), s.block_angle.size());
+        w.write_i64(b + ".start.t", s.t);
+        w.write_i64(b + ".t", t_);
+        w.write_span(b + ".actions", actions_.data(), actions_.size());
+        w.write_bool(b + ".done", done_);
+        w.write_u64(b + ".state_hash", state_hash());
+    }
+
+    /// Restores what save wrote: rebuilds the world and replays the actions
+    /// (FormatError naming the field on a mismatch; the environment is
+    /// unchanged when load throws).
+    void load(ArchiveReader& r, std::string_view prefix) {
+        const std::string b(prefix);
+        if (r.read_i64(b + ".horizon") != opt_.horizon) r.fail(b + ".horizon", "differs from this environment's");
+        const auto task = r.read_i64(b + ".task");
+        if (task < 0 || task >= BlockStacking::num_task_pairs) r.fail(b + ".task", "is outside [0, 20)");
+        Box2DBlockStacking next(opt_, static_cast<Index>(task));
+        if (r.read_bool(b + ".started")) {
+            State s;
+            double gripper[5];
+            r.read_span(b + ".start.gripper", gripper, std::size(gripper));
+            s.gripper_y = gripper[0];
+            s.gripper_z = gripper[1];
+            s.velocity_y = gripper[2];
+            s.velocity_z = gripper[3];
+            s.opening = gripper[4];
+            const auto grip = r.read_i64(b + ".start.grip_command");
+            if (grip < -1 || grip > 1) r.fail(b + ".start.grip_command", "must be -1, 0 or 1");
+            s.grip_command = static_cast<int>(grip);
+            r.read_span(b + ".start.block_y", s.block_y.data(), s.block_y.size());
+            r.read_span(b + ".start.block_z", s.block_z.data(), s.block_z.size());
+            r.read_span(b + ".start.block_angle", s.block_angle.data(), s.block_angle.size());
+            const auto t0 = r.read_i64(b + ".start.t");
+            if (t0 < 0 || t0 >= opt_.horizon) r.fail(b + ".start.t", "is outside [0, horizon)");
+            s.t = static_cast<Index>(t0);
+            const auto t = r.read_i64(b + ".t");
+            if (t < t0 || t > opt_.horizon) r.fail(b + ".t", "is outside [start.t, horizon]");
+            std::vector<double> actions(static_cast<std::size_t>(t - t0) * action_size);
+            r.read_span(b + ".actions", actions.data(), actions.size());
+            for (double a : actions)
+                if (!std::isfinite(a)) r.fail(b + ".actions", "holds a non-finite value");
+            const bool done = r.read_bool(b + ".done");
+            const auto hash = r.read_u64(b + ".state_hash");
+            try {
+                check_state(s);
+                next.replay(s, actions, done);
+            } catch (const Error& e) {
+                r.fail(b + ".start", std::string("does not replay in this environment: ") + e.what());
+            }
+            if (next.state_hash() != hash)
+                r.fail(b + ".state_hash", "does not match the replayed episode (other options or another build?)");
+        }
+        *this = std::move(next);
     }
 
     /// Side view of the scene: table, walls, blocks in BlockStacking's
@@ -518,12 +599,56 @@ private:
         return 0.0;
     }
 
+    // One control step of the physics from a checked action (recorded for
+    // copies and checkpoints).
+    void simulate(double a0, double a1, double a2) {
+        actions_.push_back(a0);
+        actions_.push_back(a1);
+        actions_.push_back(a2);
+        const double k = opt_.length_scale;
+        const double ay = std::clamp(a0, -1.0, 1.0);
+        const double az = std::clamp(a1, -1.0, 1.0);
+        grip_command_ = BlockStacking::map_grip(std::clamp(a2, -1.0, 1.0), grip_command_);
+        const double half_target = 0.5 * BlockStacking::target_opening(grip_command_) * k;
+
+        const b2Vec2 start = palm_->GetPosition();
+        const double ty = std::clamp(start.x / k + ay * opt_.max_step, -palm_y_limit, palm_y_limit) * k;
+        const double tz = std::clamp(start.y / k + az * opt_.max_step, palm_z_min, palm_z_max) * k;
+        const double h = opt_.control_dt / opt_.substeps;
+        const double finger_vmax = 0.5 * opt_.finger_speed * k;
+        for (int j = 1; j <= opt_.substeps; ++j) {
+            // Moving the target across the substeps gives the palm a steady
+            // velocity instead of a jump at every control step.
+            const double f = static_cast<double>(j) / opt_.substeps;
+            arm_->SetLinearOffset(b2Vec2(static_cast<float>(start.x + f * (ty - start.x)),
+                                         static_cast<float>(start.y + f * (tz - start.y))));
+            for (b2PrismaticJoint* joint : {left_joint_, right_joint_}) {
+                const double err = half_target - joint->GetJointTranslation();
+                joint->SetMotorSpeed(static_cast<float>(std::clamp(err / (2.0 * h), -finger_vmax, finger_vmax)));
+            }
+            world_->step(static_cast<float>(h), opt_.velocity_iterations, opt_.position_iterations);
+        }
+        ++t_;
+    }
+
+    // Rebuilds the world from `start` and replays `actions`; the episode ends
+    // as `done` says (a success that ended it under another task setting
+    // would not be recomputed the same way).
+    void replay(const State& start, const std::vector<double>& actions, bool done) {
+        build(start);
+        for (std::size_t k = 0; k + action_size <= actions.size(); k += action_size)
+            simulate(actions[k], actions[k + 1], actions[k + 2]);
+        done_ = done;
+    }
+
     void build(const State& s) {
         const double k = opt_.length_scale;
         const auto m = [k](double x) { return static_cast<float>(x * k); };
         const float skin = b2_polygonRadius;
         world_.emplace(b2Vec2(0.0f, static_cast<float>(-opt_.gravity * k)));
         mpirl::detail::World& w = *world_;
+        start_ = s;
+        actions_.clear();
         t_ = s.t;
         done_ = false;
         grip_command_ = s.grip_command;
@@ -622,6 +747,8 @@ private:
     bool done_ = false;
     int grip_command_ = 1;
     std::optional<mpirl::detail::World> world_;
+    State start_{};                 // the configuration this episode's world was built from
+    std::vector<double> actions_;   // the actions since, action_size per step
     std::array<b2Body*, num_block_colors> blocks_{};
     b2Body* palm_ = nullptr;
     b2Body* left_ = nullptr;
