@@ -1,5 +1,6 @@
 # Each examples/*.cpp is one program. Programs that need an optional
-# dependency say so in their first line: "// needs: box2d" or "// needs: hdf5".
+# dependency say so in their first line: "// needs: box2d" or "// needs: hdf5";
+# "// optional: box2d" builds the program either way.
 file(GLOB example_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 foreach(src IN LISTS example_sources)
   get_filename_component(name ${src} NAME_WE)
@@ -18,5 +19,10 @@ foreach(src IN LISTS example_sources)
     list(APPEND libs mpirl::hdf5)
   endif()
   add_executable(${name} ${src})
+  # "// optional: box2d": built either way, with the Box2D parts when available.
+  if(first_line MATCHES "optional:.*box2d" AND MPIRL_WITH_BOX2D)
+    list(APPEND libs mpirl::box2d_envs)
+    target_compile_definitions(${name} PRIVATE MPIRL_EXAMPLE_HAS_BOX2D=1)
+  endif()
   target_link_libraries(${name} PRIVATE ${libs} mpirl_dev_flags)
 endforeach()

@@ -1,3 +1,4 @@
+// optional: box2d (the tabletop family)
 // The experiment runner: a sweep of methods x seeds on one environment and
 // target task, run in parallel (one run per core, each single-threaded, so
 // results equal running them one by one), with a progress display for the
@@ -12,7 +13,12 @@
 //
 //   run_experiment --env maze2d --methods mpirl,bc,gail,dvd,sqil,goalpro --seeds 4
 //                  --steps 500000 --out results/fig4_maze2d
+//   run_experiment --env tabletop --target door-open --methods mpirl,bc --out results/fig4_door_open
 //   run_experiment --config sweep.ini       (CLI11 config file with the same keys)
+//
+// Environments: maze2d (LARGE by default; tasks 0-3 are the goal balls),
+// block-stacking (tasks by index or name, e.g. purple_on_blue) and, in builds
+// with Box2D, tabletop (tasks by index or name, e.g. button-press-wall).
 #include <mpirl/data/collect.hpp>
 #include <mpirl/envs/block_stacking.hpp>
 #include <mpirl/envs/block_stacking_expert.hpp>
@@ -23,6 +29,10 @@
 #include <mpirl/eval/plot.hpp>
 #include <mpirl/eval/progress.hpp>
 #include <mpirl/irl/irl.hpp>
+#if MPIRL_EXAMPLE_HAS_BOX2D
+#include <mpirl/envs/box2d/tabletop.hpp>
+#include <mpirl/envs/box2d/tabletop_expert.hpp>
+#endif
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -56,10 +66,10 @@ const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-pr
 struct Settings {
     std::string env = "maze2d";
     std::string layout = "large";
-    Index horizon = 0;  // 0: the environment's (Maze2D 1500, Block Stacking 500)
-    Index target = -1;  // -1: the environment's default target task
+    Index horizon = 0;       // 0: the environment's (Maze2D 1500, Block Stacking 500, tabletop 500)
+    std::string target;      // index or name; empty: the environment's default target task
     Index target_demos = -1;
-    std::vector<Index> pool_tasks;  // empty: the environment's default pool
+    std::vector<std::string> pool_tasks;  // indices or names; empty: the environment's default pool
     bool no_pool = false;
     Index pool_demos = 200;
     std::vector<std::string> methods = {"mpirl", "bc", "gail", "dvd", "sqil", "goalpro"};
@@ -73,6 +83,7 @@ struct Settings {
     double sqil_utd = 1.0;
     double ppo_lr = 3e-4;
     double ppo_ent = 0.0;
+    double ppo_log_std = 0.0;
     Index disc_updates = 5;
     std::string shaping = "additive";
     int jobs = 0;
@@ -100,6 +111,7 @@ Json settings_json(const Settings& s) {
     j["sqil_utd"] = s.sqil_utd;
     j["ppo_lr"] = s.ppo_lr;
     j["ppo_ent"] = s.ppo_ent;
+    j["ppo_init_log_std"] = s.ppo_log_std;
     j["disc_updates"] = s.disc_updates;
     j["shaping"] = s.shaping;
     return j;
@@ -122,6 +134,30 @@ void write_text(const fs::path& path, const std::string& text) {
 
 // ------------------------------------------------------------ environments
 
+/// A task given by index or by name (names as the environment spells them).
+template <class NameOf>
+Index resolve_task(const std::string& text, Index num_tasks, NameOf name_of, const char* what) {
+    std::size_t used = 0;
+    long v = -1;
+    try {
+        v = std::stol(text, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    if (!text.empty() && used == text.size()) {
+        if (v < 0 || v >= num_tasks)
+            throw mpirl::InvalidArgument(std::string(what) + ": task " + text + " outside [0, " +
+                                         std::to_string(num_tasks) + ")");
+        return static_cast<Index>(v);
+    }
+    std::string names;
+    for (Index t = 0; t < num_tasks; ++t) {
+        if (name_of(t) == text) return t;
+        names += (t ? ", " : "") + name_of(t);
+    }
+    throw mpirl::InvalidArgument(std::string(what) + ": unknown task '" + text + "' (tasks: " + names + ")");
+}
+
 /// What the runner needs of an environment family: the environment, its
 /// default task split and an expert that records demos.
 struct MazeFamily {
@@ -131,14 +167,15 @@ struct MazeFamily {
         if (s.horizon > 0) o.horizon = s.horizon;
         return Env(o);
     }
-    static Index default_target() { return 0; }
+    static Index default_target(const Env&) { return 0; }
+    static std::string task_name(const Env&, Index t) { return std::to_string(t); }
     static std::vector<Index> default_pool(const Env& env, Index target) {
         std::vector<Index> p;
         for (Index t = 0; t < env.num_tasks(); ++t)
             if (t != target) p.push_back(t);
         return p;
     }
-    static Index default_target_demos() { return 2; }
+    static Index default_target_demos(const Env&, Index) { return 2; }
     static Index horizon(const Env& env) { return env.options().horizon; }
     static mpirl::TaskDataset<S> demos(Env env, Index task, Index n, mpirl::Rng& rng) {
         env.set_task(task);
@@ -156,22 +193,83 @@ struct BlockFamily {
         if (s.horizon > 0) o.horizon = s.horizon;
         return Env(Inner(o));
     }
-    static Index default_target() { return Inner::target_task; }
+    static Index default_target(const Env&) { return Inner::target_task; }
+    static std::string task_name(const Env&, Index t) { return Inner::task_name(t); }
     static std::vector<Index> default_pool(const Env&, Index) {
         return {Inner::multi_tasks.begin(), Inner::multi_tasks.end()};
     }
-    static Index default_target_demos() { return 25; }
+    static Index default_target_demos(const Env&, Index) { return 25; }
     static Index horizon(const Env& env) { return env.inner().options().horizon; }
     static mpirl::TaskDataset<S> demos(const Env& env, Index task, Index n, mpirl::Rng& rng) {
         Inner inner = env.inner();
         inner.set_task(task);
-        mpirl::envs::BlockStackingExpert expert;
-        auto act = [&expert](const Inner& e, const mpirl::VectorD&, mpirl::Rng& r) { return expert.act(e, r); };
+        // The expert keeps per-episode state; collect() calls reset() after each env.reset.
+        struct Act {
+            mpirl::envs::BlockStackingExpert expert;
+            void reset(const Inner& e, mpirl::Rng& r) { expert.reset(e, r); }
+            mpirl::VectorD operator()(const Inner& e, const mpirl::VectorD&, mpirl::Rng& r) { return expert.act(e, r); }
+        } act;
         mpirl::TaskDataset<S> out;
         for (const auto& d : mpirl::collect(inner, act, n, rng).demos) out.add(d.template cast<S>());
         return out;
     }
 };
+
+#if MPIRL_EXAMPLE_HAS_BOX2D
+/// The Box2D tabletop suite standing in for FactorWorld: every task of the
+/// suite in one environment (tasks indexed in suite order), the factors the
+/// paper varies (object, goal, table and arm positions, distractors), the
+/// scripted experts for demos.
+struct TabletopFamily {
+    using Inner = mpirl::envs::TabletopEnv;
+    using Env = mpirl::envs::ScalarCast<Inner, S>;
+    static mpirl::envs::TabletopOptions options(const Settings& s) {
+        mpirl::envs::TabletopOptions o;
+        o.factors.object_pose.enabled = true;
+        o.factors.goal_position.enabled = true;
+        o.factors.table_position.enabled = true;
+        o.factors.arm_start.enabled = true;
+        o.factors.distractors.enabled = true;
+        if (s.horizon > 0) o.horizon = s.horizon;
+        return o;
+    }
+    static Env make(const Settings& s) { return Env(Inner(options(s))); }
+    static Index index_of(const Env& env, const std::string& name) {
+        for (Index t = 0; t < env.num_tasks(); ++t)
+            if (env.inner().task_name(t) == name) return t;
+        throw mpirl::InvalidArgument("tabletop: no task '" + name + "'");
+    }
+    static Index default_target(const Env& env) { return index_of(env, "button-press-wall"); }
+    static std::string task_name(const Env& env, Index t) { return env.inner().task_name(t); }
+    static std::vector<Index> default_pool(const Env& env, Index) {
+        std::vector<Index> p;
+        for (const auto& n : Inner::paper_pool_tasks()) p.push_back(index_of(env, n));
+        return p;
+    }
+    /// Target demos per task. The paper uses 2 to 25 per FactorWorld task
+    /// without listing them; these follow how hard each task is for BC here.
+    static Index default_target_demos(const Env& env, Index target) {
+        const std::string n = env.inner().task_name(target);
+        if (n == "plate-slide-back" || n == "drawer-open") return 2;
+        if (n == "door-open" || n == "door-unlock") return 5;
+        if (n == "door-lock" || n == "button-press-wall") return 10;
+        if (n == "lever-pull") return 25;
+        return 10;
+    }
+    static Index horizon(const Env& env) { return env.inner().options().horizon; }
+    static mpirl::TaskDataset<S> demos(const Env& env, Index task, Index n, mpirl::Rng& rng) {
+        Inner inner = env.inner();
+        inner.set_task(task);
+        struct Act {
+            mpirl::envs::TabletopExpert expert;
+            mpirl::VectorD operator()(const Inner& e, const mpirl::VectorD&, mpirl::Rng&) { return expert.act(e); }
+        } act;
+        mpirl::TaskDataset<S> out;
+        for (const auto& d : mpirl::collect(inner, act, n, rng).demos) out.add(d.template cast<S>());
+        return out;
+    }
+};
+#endif
 
 // ------------------------------------------------------------ one run
 
@@ -196,21 +294,41 @@ void write_curve(const fs::path& path, const std::vector<mpirl::irl::EvalPoint>&
     write_text(path, o.str());
 }
 
+/// The sweep's tasks resolved against the environment (InvalidArgument
+/// naming the flag on a bad value; main checks them before any run starts).
+struct Tasks {
+    Index target = 0;
+    Index target_demos = 0;
+    std::vector<Index> pool;
+    std::string describe;  // "target (n demos), pool: a, b, c" for the log
+};
+
+template <class Family>
+Tasks resolve_tasks(const Settings& s, const typename Family::Env& env) {
+    auto name_of = [&env](Index t) { return Family::task_name(env, t); };
+    Tasks k;
+    k.target = s.target.empty() ? Family::default_target(env)
+                                : resolve_task(s.target, env.num_tasks(), name_of, "--target");
+    k.target_demos = s.target_demos > 0 ? s.target_demos : Family::default_target_demos(env, k.target);
+    for (const auto& p : s.pool_tasks) k.pool.push_back(resolve_task(p, env.num_tasks(), name_of, "--pool-tasks"));
+    if (!s.no_pool && k.pool.empty()) k.pool = Family::default_pool(env, k.target);
+    if (std::find(k.pool.begin(), k.pool.end(), k.target) != k.pool.end())
+        throw mpirl::InvalidArgument("--pool-tasks must not contain the target task " + std::to_string(k.target));
+    k.describe = name_of(k.target) + " (" + std::to_string(k.target_demos) + " demos), pool:";
+    for (std::size_t i = 0; i < k.pool.size(); ++i) k.describe += (i ? ", " : " ") + name_of(k.pool[i]);
+    if (k.pool.empty()) k.describe += " none";
+    k.describe += " (" + std::to_string(s.pool_demos) + " demos each)";
+    return k;
+}
+
 template <class Family>
 void run_one(const Settings& s, RunState& run) {
     using Env = typename Family::Env;
     Env env = Family::make(s);
-    const Index target = s.target >= 0 ? s.target : Family::default_target();
-    const Index n_target = s.target_demos > 0 ? s.target_demos : Family::default_target_demos();
-    std::vector<Index> pool = s.no_pool ? std::vector<Index>{} : s.pool_tasks;
-    if (!s.no_pool && pool.empty()) pool = Family::default_pool(env, target);
-    if (std::find(pool.begin(), pool.end(), target) != pool.end())
-        throw mpirl::InvalidArgument("--pool-tasks must not contain the target task " + std::to_string(target));
-    if constexpr (mpirl::MultiTaskEnvironment<Env>)
-        for (Index t : pool)
-            if (t < 0 || t >= env.num_tasks())
-                throw mpirl::InvalidArgument("pool task " + std::to_string(t) + " outside [0, " +
-                                             std::to_string(env.num_tasks()) + ")");
+    const Tasks tasks = resolve_tasks<Family>(s, env);
+    const Index target = tasks.target;
+    const Index n_target = tasks.target_demos;
+    const std::vector<Index>& pool = tasks.pool;
     // The demos depend on the seed only: every method of a seed sees the same ones.
     const auto seed = static_cast<std::uint64_t>(run.seed);
     mpirl::MultiTaskDataset<S> demos;
@@ -253,6 +371,7 @@ void run_one(const Settings& s, RunState& run) {
     mpirl::rl::PpoConfig ppo;  // one PPO configuration for every PPO-based method
     ppo.learning_rate = s.ppo_lr;
     ppo.ent_coef = s.ppo_ent;
+    ppo.init_log_std = s.ppo_log_std;
     const std::string& name = run.method;
     if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
         mpirl::irl::MpirlConfig c;
@@ -494,22 +613,12 @@ CLI::Validator number_at_least(double lo, bool strict) {
         strict ? "> " + std::to_string(static_cast<long>(lo)) : ">= " + std::to_string(static_cast<long>(lo)));
 }
 
-std::vector<Index> parse_index_list(const std::string& text, const char* what) {
-    std::vector<Index> out;
+std::vector<std::string> split_list(const std::string& text) {
+    std::vector<std::string> out;
     std::stringstream ss(text);
     std::string item;
-    while (std::getline(ss, item, ',')) {
-        if (item.empty()) continue;
-        std::size_t used = 0;
-        long v = 0;
-        try {
-            v = std::stol(item, &used);
-        } catch (const std::exception&) {
-            used = 0;
-        }
-        if (used != item.size()) throw mpirl::InvalidArgument(std::string(what) + ": '" + item + "' is not an integer");
-        out.push_back(v);
-    }
+    while (std::getline(ss, item, ','))
+        if (!item.empty()) out.push_back(item);
     return out;
 }
 
@@ -520,18 +629,23 @@ int main(int argc, char** argv) try {
     std::string methods_text, pool_text;
     CLI::App app{"Run a sweep of IRL methods x seeds on one environment (paper section 6)"};
     app.set_config("--config", "", "read options from a config file (INI/TOML, keys as the long flags)");
-    app.add_option("--env", s.env, "environment: maze2d or block-stacking")
+    app.add_option("--env", s.env, "environment: maze2d, block-stacking or tabletop (builds with Box2D)")
         ->capture_default_str()
-        ->check(CLI::IsMember({"maze2d", "block-stacking"}));
+        ->check(CLI::IsMember({"maze2d", "block-stacking", "tabletop"}));
     app.add_option("--layout", s.layout, "Maze2D layout: umaze, medium or large")
         ->capture_default_str()
         ->check(CLI::IsMember({"umaze", "medium", "large"}));
     app.add_option("--horizon", s.horizon, "episode length (default: the environment's, Maze2D 1500, Block Stacking 500)")
         ->check(number_at_least(0, true));
-    app.add_option("--target", s.target, "target task (default: the environment's, Maze2D 0, Block Stacking 12)");
-    app.add_option("--target-demos", s.target_demos, "target-task demos (default: Maze2D 2, Block Stacking 25)")
+    app.add_option("--target", s.target,
+                   "target task, index or name (default: Maze2D 0, Block Stacking purple_on_blue, tabletop "
+                   "button-press-wall)");
+    app.add_option("--target-demos", s.target_demos,
+                   "target-task demos (default: Maze2D 2, Block Stacking 25, tabletop 2 to 25 by task)")
         ->check(number_at_least(0, true));
-    app.add_option("--pool-tasks", pool_text, "comma-separated multi-task pool (default: the environment's)");
+    app.add_option("--pool-tasks", pool_text, "comma-separated multi-task pool, indices or names (default: the "
+                                              "environment's: Maze2D the other balls, Block Stacking the paper's "
+                                              "three, tabletop the paper's ten)");
     app.add_flag("--no-pool", s.no_pool, "no multi-task pool at all");
     app.add_option("--pool-demos", s.pool_demos, "demos per pool task")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--methods", methods_text,
@@ -557,6 +671,9 @@ int main(int argc, char** argv) try {
     app.add_option("--ppo-ent", s.ppo_ent, "PPO's entropy coefficient (every PPO-based method)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
+    app.add_option("--ppo-init-log-std", s.ppo_log_std,
+                   "PPO's initial log standard deviation after BC (0: sigma 1; every PPO-based method)")
+        ->capture_default_str();
     app.add_option("--disc-updates", s.disc_updates, "discriminator steps per iteration (MPIRL and GAIL)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
@@ -581,9 +698,19 @@ int main(int argc, char** argv) try {
             throw mpirl::InvalidArgument("--methods: unknown method '" + m + "' (known: mpirl, mpirl-disc-only, "
                                          "mpirl-prox-only, bc, gail, dvd, sqil, goalpro)");
     if (s.methods.empty()) throw mpirl::InvalidArgument("--methods: no method given");
-    s.pool_tasks = parse_index_list(pool_text, "--pool-tasks");
+    s.pool_tasks = split_list(pool_text);
     if (s.no_pool && !s.pool_tasks.empty()) throw mpirl::InvalidArgument("--no-pool and --pool-tasks exclude each other");
     if (s.jobs == 0) s.jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    // Bad tasks are reported before anything is written or run.
+    const std::string task_line = [&] {
+        if (s.env == "maze2d") return resolve_tasks<MazeFamily>(s, MazeFamily::make(s)).describe;
+        if (s.env == "block-stacking") return resolve_tasks<BlockFamily>(s, BlockFamily::make(s)).describe;
+#if MPIRL_EXAMPLE_HAS_BOX2D
+        return resolve_tasks<TabletopFamily>(s, TabletopFamily::make(s)).describe;
+#else
+        throw mpirl::InvalidArgument("--env tabletop: this build has no Box2D (configure with MPIRL_WITH_BOX2D=ON)");
+#endif
+    }();
 
     const fs::path out(s.out);
     fs::create_directories(out);
@@ -631,6 +758,7 @@ int main(int argc, char** argv) try {
     for (const auto& r : runs) already += r->status == 2;
     std::printf("%s: %zu runs (%ld finished before), %d in parallel, %ld env steps each -> %s\n", s.env.c_str(),
                 runs.size(), static_cast<long>(already), s.jobs, static_cast<long>(s.steps), s.out.c_str());
+    std::printf("target %s\n", task_line.c_str());
 
     const auto t0 = std::chrono::steady_clock::now();
     std::atomic<std::size_t> next{0};
@@ -645,8 +773,12 @@ int main(int argc, char** argv) try {
             try {
                 if (s.env == "maze2d")
                     run_one<MazeFamily>(s, r);
-                else
+                else if (s.env == "block-stacking")
                     run_one<BlockFamily>(s, r);
+#if MPIRL_EXAMPLE_HAS_BOX2D
+                else
+                    run_one<TabletopFamily>(s, r);
+#endif
                 write_run_summary(r);
                 r.status = 2;
             } catch (const std::exception& e) {

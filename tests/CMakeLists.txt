@@ -160,6 +160,33 @@ if(MPIRL_BUILD_EXAMPLES)
   set_tests_properties("runner: tiny sweep runs" PROPERTIES FIXTURES_REQUIRED runner_clean FIXTURES_SETUP runner_sweep LABELS runner)
   set_tests_properties("runner: tiny sweep wrote every output" PROPERTIES FIXTURES_REQUIRED runner_sweep LABELS runner)
 
+  # Every environment family runs end to end (tasks by name, a tiny budget).
+  set(families "block-stacking|purple_on_blue|green_on_white,black_on_blue")
+  if(MPIRL_WITH_BOX2D)
+    list(APPEND families "tabletop|door-open|reach,drawer-close")
+  endif()
+  foreach(fam IN LISTS families)
+    string(REPLACE "|" ";" parts "${fam}")
+    list(GET parts 0 env)
+    list(GET parts 1 target)
+    list(GET parts 2 pool)
+    set(dir ${CMAKE_CURRENT_BINARY_DIR}/runner_${env})
+    add_test(NAME "runner: ${env} sweep" COMMAND ${CMAKE_COMMAND} -E rm -rf ${dir})
+    add_test(NAME "runner: ${env} sweep runs" COMMAND ${runner} --env ${env} --target ${target} --pool-tasks ${pool}
+             --horizon 60 --target-demos 2 --pool-demos 3 --eval-episodes 2 --jobs 2 --methods bc,gail --seeds 1
+             --steps 2000 --eval-interval 1000 --checkpoint-interval 1000 --out ${dir})
+    add_test(NAME "runner: ${env} sweep wrote every output" COMMAND ${CMAKE_COMMAND} -DOUT=${dir} "-DMETHODS=bc;gail"
+             "-DSEEDS=0" -DPNG=${want_png} -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/check_sweep.cmake)
+    set_tests_properties("runner: ${env} sweep" PROPERTIES FIXTURES_SETUP runner_${env}_clean LABELS runner)
+    set_tests_properties("runner: ${env} sweep runs" PROPERTIES FIXTURES_REQUIRED runner_${env}_clean
+                         FIXTURES_SETUP runner_${env} PASS_REGULAR_EXPRESSION "target ${target} \\(2 demos\\)" LABELS runner)
+    set_tests_properties("runner: ${env} sweep wrote every output" PROPERTIES FIXTURES_REQUIRED runner_${env} LABELS runner)
+  endforeach()
+  add_test(NAME "runner: unknown task name is named" COMMAND ${runner} --env block-stacking --target purple_on_moon
+           --out ${CMAKE_CURRENT_BINARY_DIR}/runner_bad)
+  set_tests_properties("runner: unknown task name is named" PROPERTIES
+    PASS_REGULAR_EXPRESSION "unknown task 'purple_on_moon'" LABELS runner)
+
   add_test(NAME "runner: resume after a kill reproduces the uninterrupted sweep"
            COMMAND ${CMAKE_COMMAND} -DRUNNER=${runner} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/runner_resume -DKILL=4000
            "-DARGS=--layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --jobs 1 --methods mpirl --seeds 1 --steps 6000 --eval-interval 2000 --checkpoint-interval 2000"
