@@ -3,17 +3,21 @@
 // determinism.
 #include <catch2/catch.hpp>
 
+#include <mpirl/core/serialize.hpp>
 #include <mpirl/envs/maze2d.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <filesystem>
 #include <numbers>
 #include <set>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include <unistd.h>
 
 using mpirl::Rng;
 using mpirl::envs::Maze2D;
@@ -493,4 +497,81 @@ TEST_CASE("Maze2D: the float version follows the double one", "[envs][maze2d]") 
     const auto sf = f.step(uf);
     const auto sd = d.step(uf.cast<double>());
     REQUIRE(sf.obs.cast<double>().isApprox(sd.obs, 1e-6));
+}
+
+TEST_CASE("Maze2D: save and load restore the episode exactly, and refuse a checkpoint of another setup",
+          "[envs][maze2d]") {
+    namespace fs = std::filesystem;
+    // One file per process: ctest runs test cases as parallel processes.
+    const fs::path path = fs::temp_directory_path() / ("mpirl_maze2d_ckpt_" + std::to_string(::getpid()) + ".bin");
+    const auto save = [&](const Maze2D& env) {
+        mpirl::ArchiveWriter w;
+        env.save(w, "env");
+        w.save(path, "MPIRLENV", 1);
+    };
+    const auto load = [&](Maze2D& env) {
+        mpirl::ArchiveReader r(path, "MPIRLENV", 1, 1);
+        env.load(r, "env");
+    };
+
+    // Mid-episode, pressed against a wall (so the contact count is saved too).
+    Maze2D env;  // LARGE_MAZE
+    env.set_task(2);
+    Rng rng(8);
+    env.reset(rng);
+    for (int t = 0; t < 120; ++t) env.step(act(1.0, 0.7));
+    REQUIRE(env.last_contacts() > 0);
+    save(env);
+    Maze2D copy;
+    load(copy);
+    CHECK(copy.state() == env.state());
+    CHECK(copy.task() == 2);
+    CHECK(copy.elapsed_steps() == 120);
+    CHECK(copy.last_contacts() == env.last_contacts());
+    Rng actions(4);
+    for (int t = 0; t < 50; ++t) {
+        const Eigen::VectorXd u = act(actions.uniform(-1, 1), actions.uniform(-1, 1));
+        const auto a = env.step(u);
+        const auto b = copy.step(u);
+        REQUIRE(a.obs == b.obs);
+        REQUIRE(a.reward == b.reward);
+        REQUIRE(a.success == b.success);
+    }
+
+    // An ended episode stays ended; a never-reset env still wants a reset.
+    Maze2DOptions short_run;
+    short_run.horizon = 10;
+    Maze2D ended(short_run);
+    ended.reset(rng);
+    while (!ended.episode_over()) ended.step(act(0.0, 0.0));
+    save(ended);
+    Maze2D restored(short_run);
+    restored.reset(rng);
+    load(restored);
+    CHECK(restored.episode_over());
+    CHECK_THROWS_AS(restored.step(act(0.0, 0.0)), mpirl::StateError);
+    save(Maze2D{});
+    Maze2D never_reset(short_run);
+    load(never_reset);
+    CHECK(never_reset.elapsed_steps() == -1);
+    CHECK_THROWS_WITH(never_reset.step(act(0.0, 0.0)), Catch::Contains("call reset()"));
+
+    // Refused, naming the field: a task this maze does not have, a clock past
+    // its horizon, a ball inside one of its walls.
+    env.set_task(3);
+    env.set_state({Vec2(1.0, 6.0), Vec2::Zero()});  // a free cell of LARGE_MAZE, outside the U maze
+    save(env);
+    Maze2DOptions two_balls;
+    two_balls.goals = {{7, 1}, {2, 8}};
+    Maze2D two(two_balls);
+    CHECK_THROWS_AS(load(two), mpirl::FormatError);
+    CHECK_THROWS_WITH(load(two), Catch::Contains("env.task"));
+    Maze2DOptions brief;
+    brief.horizon = 100;
+    Maze2D shorter(brief);
+    CHECK_THROWS_WITH(load(shorter), Catch::Contains("env.t'") && Catch::Contains("horizon"));
+    Maze2D umaze(Maze2DOptions::preset("umaze"));
+    CHECK_THROWS_AS(load(umaze), mpirl::FormatError);
+    CHECK_THROWS_WITH(load(umaze), Catch::Contains("env.state") && Catch::Contains("into a wall"));
+    fs::remove(path);
 }

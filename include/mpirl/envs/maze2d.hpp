@@ -697,7 +697,9 @@ public:
     }
 
     /// The episode state (ball, task, clock) under `prefix`, so a run can be
-    /// checkpointed mid-episode; the layout and options are not saved.
+    /// checkpointed mid-episode; the layout and options are not saved. load
+    /// throws FormatError naming the field for a task, clock or ball
+    /// position that this maze cannot have (a checkpoint of another setup).
     void save(ArchiveWriter& w, std::string_view prefix) const {
         const std::string b(prefix);
         const Eigen::Vector4d st(state_.position.x(), state_.position.y(), state_.velocity.x(), state_.velocity.y());
@@ -717,6 +719,12 @@ public:
         if (t < -1 || t > opt_.horizon) r.fail(b + ".t", "is outside [-1, horizon]");
         const bool done = r.read_bool(b + ".done");
         const auto contacts = r.read_i64(b + ".contacts");
+        if (contacts < 0) r.fail(b + ".contacts", "is negative");
+        const Eigen::Vector2d pos(st(0), st(1));
+        // Before the first reset (t = -1) the ball has no place yet.
+        if (t >= 0 && layout_.wall_distance(pos) < opt_.physics.radius - 1e-9)
+            r.fail(b + ".state", "puts the ball at (" + std::to_string(pos.x()) + ", " + std::to_string(pos.y()) +
+                                     ") into a wall of this maze (a checkpoint of another layout?)");
         state_.position = Eigen::Vector2d(st(0), st(1));
         state_.velocity = Eigen::Vector2d(st(2), st(3));
         task_ = static_cast<Index>(task);
