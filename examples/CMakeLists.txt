@@ -1,18 +1,20 @@
 # Each examples/*.cpp is one program. Programs that need an optional
-# dependency say so in their first line: "// needs: box2d" or "// needs: hdf5";
-# "// optional: box2d" builds the program either way.
+# dependency say so in their first line: "// needs: box2d" or "// needs: hdf5"
+# (or "// needs: hdf5, box2d"); "// optional: box2d" builds the program either
+# way, and both combine as "// needs: hdf5; optional: box2d". The needs list
+# ends at the first ';', so "optional: box2d" after it is not a need.
 file(GLOB example_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 foreach(src IN LISTS example_sources)
   get_filename_component(name ${src} NAME_WE)
   file(STRINGS ${src} first_line LIMIT_COUNT 1)
   set(libs mpirl::mpirl)
-  if(first_line MATCHES "needs:.*box2d")
+  if(first_line MATCHES "needs:[^;]*box2d")
     if(NOT MPIRL_WITH_BOX2D)
       continue()
     endif()
     list(APPEND libs mpirl::box2d_envs)
   endif()
-  if(first_line MATCHES "needs:.*hdf5")
+  if(first_line MATCHES "needs:[^;]*hdf5")
     if(NOT MPIRL_WITH_HDF5)
       continue()
     endif()

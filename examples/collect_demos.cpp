@@ -1,4 +1,4 @@
-// needs: hdf5, box2d
+// needs: hdf5; optional: box2d
 // Records scripted-expert demonstrations and writes them to a demo file in
 // Minari's HDF5 layout; prints the experts' success rate per task.
 //
@@ -7,7 +7,8 @@
 //
 // --env      maze2d (with --layout umaze|medium|large), block_stacking (the
 //            analytic env), box2d_stacking (its Box2D version) or tabletop
-//            (the Box2D manipulation suite standing in for FactorWorld)
+//            (the Box2D manipulation suite standing in for FactorWorld); the
+//            last two need a build with Box2D (MPIRL_WITH_BOX2D)
 // --tasks    "all", "paper" (the paper's target and multi-task tasks), or a
 //            comma-separated list of task indices or names (purple_on_blue,
 //            door-open)
@@ -19,12 +20,14 @@
 #include <mpirl/data/hdf5.hpp>
 #include <mpirl/envs/block_stacking.hpp>
 #include <mpirl/envs/block_stacking_expert.hpp>
+#include <mpirl/envs/maze2d.hpp>
+#include <mpirl/envs/maze2d_expert.hpp>
+#if MPIRL_EXAMPLE_HAS_BOX2D
 #include <mpirl/envs/box2d/stacking.hpp>
 #include <mpirl/envs/box2d/stacking_expert.hpp>
 #include <mpirl/envs/box2d/tabletop.hpp>
 #include <mpirl/envs/box2d/tabletop_expert.hpp>
-#include <mpirl/envs/maze2d.hpp>
-#include <mpirl/envs/maze2d_expert.hpp>
+#endif
 
 #include <CLI/CLI.hpp>
 
@@ -181,7 +184,8 @@ int run(Env& env, Expert& expert, const Args& args, const std::vector<Index>& ta
 int main(int argc, char** argv) try {
     Args args;
     CLI::App app{"Record scripted-expert demonstrations to a Minari-layout HDF5 file"};
-    app.add_option("--env", args.env, "maze2d, block_stacking, box2d_stacking or tabletop")
+    app.add_option("--env", args.env,
+                   "maze2d, block_stacking, box2d_stacking or tabletop (the last two need a build with Box2D)")
         ->check(CLI::IsMember({"maze2d", "block_stacking", "box2d_stacking", "tabletop"}))
         ->capture_default_str();
     app.add_option("--layout", args.layout, "Maze2D layout: umaze, medium or large")->capture_default_str();
@@ -198,6 +202,16 @@ int main(int argc, char** argv) try {
     app.add_flag("--successful-only", args.successful_only, "keep only successful episodes (up to 10x count runs)");
     app.add_flag("--float64", args.float64, "store arrays as float64 instead of float32");
     CLI11_PARSE(app, argc, argv);
+
+#if !MPIRL_EXAMPLE_HAS_BOX2D
+    if (args.env == "box2d_stacking" || args.env == "tabletop") {
+        std::fprintf(stderr,
+                     "error: --env %s needs Box2D, and this collect_demos was built without it "
+                     "(configure with -DMPIRL_WITH_BOX2D=ON and Box2D 2.4 installed)\n",
+                     args.env.c_str());
+        return 1;
+    }
+#endif
 
     // Refuse before spending minutes collecting; save_demos checks again.
     if (!args.overwrite && std::filesystem::exists(args.out)) {
@@ -225,6 +239,7 @@ int main(int argc, char** argv) try {
         for (Index t = 0; t < env.num_tasks(); ++t) all.push_back(t);
         return run(env, expert, args, parse_tasks(args.tasks, env.num_tasks(), all, name), name);
     }
+#if MPIRL_EXAMPLE_HAS_BOX2D
     if (args.env == "tabletop") {
         TabletopEnv env;  // every task of the suite, indexed in suite order
         TabletopExpertOptions eo;
@@ -240,6 +255,7 @@ int main(int argc, char** argv) try {
                 if (env.task_name(t) == n) paper.push_back(t);
         return run(env, expert, args, parse_tasks(args.tasks, env.num_tasks(), paper, name), name);
     }
+#endif
     const std::vector<Index> paper{BlockStacking::target_task, BlockStacking::multi_tasks[0],
                                    BlockStacking::multi_tasks[1], BlockStacking::multi_tasks[2]};
     const auto name = [](Index t) { return BlockStacking::task_name(t); };
@@ -251,11 +267,15 @@ int main(int argc, char** argv) try {
         ResetAndActOnEnv<BlockStackingExpert> expert{BlockStackingExpert(eo)};
         return run(env, expert, args, tasks, name);
     }
+#if MPIRL_EXAMPLE_HAS_BOX2D
     Box2DBlockStacking env;
     Box2DStackingExpertOptions eo;
     eo.noise_std = args.noise;
     ResetAndActOnEnv<Box2DStackingExpert> expert{Box2DStackingExpert(eo)};
     return run(env, expert, args, tasks, name);
+#else
+    throw mpirl::InvalidArgument("unknown --env '" + args.env + "'");  // rejected above
+#endif
 } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;

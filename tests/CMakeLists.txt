@@ -192,4 +192,36 @@ if(MPIRL_BUILD_EXAMPLES)
            "-DARGS=--layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --jobs 1 --methods mpirl --seeds 1 --steps 6000 --eval-interval 2000 --checkpoint-interval 2000"
            -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/resume.cmake)
   set_tests_properties("runner: resume after a kill reproduces the uninterrupted sweep" PROPERTIES LABELS runner)
+
+  # collect_demos (examples/collect_demos.cpp): writes a demo file, refuses to
+  # replace it without --overwrite, replaces it with --overwrite. It is built
+  # when HDF5 is (examples/ is configured after tests/, so if(TARGET) cannot
+  # see it here).
+  if(MPIRL_WITH_HDF5)
+    set(collect $<TARGET_FILE:collect_demos>)
+    set(collect_file ${CMAKE_CURRENT_BINARY_DIR}/collect_demos.hdf5)
+    set(collect_args --env block_stacking --tasks paper --count 2 --out ${collect_file})
+    set(collect_wrote "expert success rate: 100\\.0% over 8 episodes.wrote 8 demos \\(4000 steps")
+    add_test(NAME "collect_demos: clean" COMMAND ${CMAKE_COMMAND} -E rm -f ${collect_file})
+    add_test(NAME "collect_demos: writes a demo file" COMMAND ${collect} ${collect_args})
+    add_test(NAME "collect_demos: refuses an existing file" COMMAND ${collect} ${collect_args})
+    add_test(NAME "collect_demos: refusal exits non-zero" COMMAND ${collect} ${collect_args})
+    add_test(NAME "collect_demos: replaces the file with --overwrite" COMMAND ${collect} ${collect_args} --overwrite)
+    set_tests_properties("collect_demos: clean" PROPERTIES FIXTURES_SETUP collect_clean LABELS examples)
+    set_tests_properties("collect_demos: writes a demo file" PROPERTIES FIXTURES_REQUIRED collect_clean
+                         FIXTURES_SETUP collect_file PASS_REGULAR_EXPRESSION "${collect_wrote}" LABELS examples)
+    set_tests_properties("collect_demos: refuses an existing file" PROPERTIES FIXTURES_REQUIRED collect_file
+                         PASS_REGULAR_EXPRESSION "collect_demos\\.hdf5' exists. pass --overwrite to replace it" LABELS examples)
+    set_tests_properties("collect_demos: refusal exits non-zero" PROPERTIES FIXTURES_REQUIRED collect_file
+                         WILL_FAIL ON LABELS examples)
+    set_tests_properties("collect_demos: replaces the file with --overwrite" PROPERTIES FIXTURES_REQUIRED collect_file
+                         DEPENDS "collect_demos: refuses an existing file;collect_demos: refusal exits non-zero"
+                         PASS_REGULAR_EXPRESSION "${collect_wrote}" LABELS examples)
+    if(NOT MPIRL_WITH_BOX2D)
+      add_test(NAME "collect_demos: Box2D envs are refused without Box2D" COMMAND ${collect} --env tabletop
+               --out ${CMAKE_CURRENT_BINARY_DIR}/collect_demos_tabletop.hdf5)
+      set_tests_properties("collect_demos: Box2D envs are refused without Box2D" PROPERTIES
+        PASS_REGULAR_EXPRESSION "--env tabletop needs Box2D" LABELS examples)
+    endif()
+  endif()
 endif()
