@@ -72,10 +72,12 @@ struct Settings {
     std::vector<std::string> pool_tasks;  // indices or names; empty: the environment's default pool
     bool no_pool = false;
     Index pool_demos = 200;
+    Index pool_count = 0;  // > 0: only the first pool_count tasks of the pool
     std::vector<std::string> methods = {"mpirl", "bc", "gail", "dvd", "sqil", "goalpro"};
     int seeds = 4;
     int first_seed = 0;
     Index steps = 500000;
+    Index sqil_steps = 0;  // > 0: SQIL's own budget (it converges sooner and costs more per step)
     Index eval_interval = 25000;
     Index eval_episodes = 10;
     Index checkpoint_interval = 50000;
@@ -100,10 +102,12 @@ Json settings_json(const Settings& s) {
     j["target_demos"] = s.target_demos;
     j["pool_tasks"] = s.pool_tasks;
     j["pool_demos"] = s.pool_demos;
+    j["pool_count"] = s.pool_count;
     j["methods"] = s.methods;
     j["seeds"] = s.seeds;
     j["first_seed"] = s.first_seed;
     j["steps"] = s.steps;
+    j["sqil_steps"] = s.sqil_steps;
     j["eval_interval"] = s.eval_interval;
     j["eval_episodes"] = s.eval_episodes;
     j["checkpoint_interval"] = s.checkpoint_interval;
@@ -273,6 +277,11 @@ struct TabletopFamily {
 
 // ------------------------------------------------------------ one run
 
+/// The env-step budget of one method's runs.
+Index steps_of(const Settings& s, const std::string& method) {
+    return method == "sqil" && s.sqil_steps > 0 ? s.sqil_steps : s.steps;
+}
+
 struct RunState {
     std::string method;
     int seed = 0;
@@ -312,6 +321,12 @@ Tasks resolve_tasks(const Settings& s, const typename Family::Env& env) {
     k.target_demos = s.target_demos > 0 ? s.target_demos : Family::default_target_demos(env, k.target);
     for (const auto& p : s.pool_tasks) k.pool.push_back(resolve_task(p, env.num_tasks(), name_of, "--pool-tasks"));
     if (!s.no_pool && k.pool.empty()) k.pool = Family::default_pool(env, k.target);
+    if (s.pool_count > 0) {
+        if (s.pool_count > static_cast<Index>(k.pool.size()))
+            throw mpirl::InvalidArgument("pool count " + std::to_string(s.pool_count) + " exceeds the pool's " +
+                                         std::to_string(k.pool.size()) + " tasks");
+        k.pool.resize(static_cast<std::size_t>(s.pool_count));
+    }
     if (std::find(k.pool.begin(), k.pool.end(), k.target) != k.pool.end())
         throw mpirl::InvalidArgument("--pool-tasks must not contain the target task " + std::to_string(k.target));
     k.describe = name_of(k.target) + " (" + std::to_string(k.target_demos) + " demos), pool:";
@@ -341,7 +356,7 @@ void run_one(const Settings& s, RunState& run) {
         }
     }
     mpirl::irl::TrainOptions t;
-    t.total_steps = s.steps;
+    t.total_steps = steps_of(s, run.method);
     t.eval_interval = s.eval_interval;
     t.eval_episodes = s.eval_episodes;
     t.eval_seed = 0x5eed'e7a1ULL + 7919ULL * seed;
@@ -485,7 +500,7 @@ MethodStats stats_of(const std::vector<const RunState*>& runs) {
 bool have_gnuplot() { return std::system("command -v gnuplot > /dev/null 2>&1") == 0; }
 
 void gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
-                  const std::map<std::string, MethodStats>& stats, const std::string& title) {
+                  const std::map<std::string, MethodStats>& stats, const std::string& title, bool sqil_dashed) {
     std::ostringstream gp;
     gp << "set terminal pngcairo size 900,560 noenhanced\nset datafile separator ','\n";
     gp << "set output '" << (out / "curves.png").string() << "'\n";
@@ -503,7 +518,7 @@ void gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
         const std::string f = (out / ("curve_" + name + ".dat")).string();
         if (!first) gp << ", ";
         gp << "'" << f << "' using 1:($2-$3):($2+$3) with filledcurves lc " << idx << " notitle, '" << f
-           << "' using 1:2 with lines lw 2 " << (name == "bc" ? "dt 2 " : "") << "lc " << idx << " title '" << name
+           << "' using 1:2 with lines lw 2 " << (name == "bc" || (name == "sqil" && sqil_dashed) ? "dt 2 " : "") << "lc " << idx << " title '" << name
            << "'";
         first = false;
         ++idx;
@@ -523,7 +538,8 @@ void gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
                      (out / "gnuplot.log").string().c_str());
 }
 
-void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<RunState>>& runs, double sweep_wall) {
+std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<RunState>>& runs,
+                                                      double sweep_wall) {
     const fs::path out(s.out);
     std::map<std::string, MethodStats> stats;
     for (const auto& m : s.methods) {
@@ -532,10 +548,12 @@ void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<Ru
             if (r->method == m && r->status == 2) mine.push_back(r.get());
         if (mine.empty()) continue;
         MethodStats st = stats_of(mine);
-        if (st.x.size() == 1) {  // an offline method (BC): its converged success as a flat line
+        // An offline method (BC), or SQIL on its own shorter budget: its
+        // converged success continues as a flat (dashed) line, as in the paper.
+        if (!st.x.empty() && st.x.back() < double(s.steps)) {
             st.x.push_back(double(s.steps));
-            st.mean.push_back(st.mean.front());
-            st.std.push_back(st.std.front());
+            st.mean.push_back(st.mean.back());
+            st.std.push_back(st.std.back());
         }
         stats[m] = st;
     }
@@ -587,13 +605,14 @@ void write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<Ru
         ser.x = it->second.x;
         ser.y = it->second.mean;
         ser.band = it->second.std;
-        ser.dashed = m == "bc";
+        ser.dashed = m == "bc" || (m == "sqil" && s.sqil_steps > 0 && s.sqil_steps < s.steps);
         plot.series.push_back(ser);
         bars.groups.push_back({m, {it->second.final_mean}, {it->second.final_std}});
     }
     mpirl::write_svg(out / "curves.svg", plot);
     mpirl::write_svg(out / "final.svg", bars);
-    if (have_gnuplot()) gnuplot_pngs(out, s.methods, stats, title);
+    if (have_gnuplot()) gnuplot_pngs(out, s.methods, stats, title, s.sqil_steps > 0 && s.sqil_steps < s.steps);
+    return stats;
 }
 
 /// CLI11 validators with plain messages ("--steps: must be > 0, got '-5'").
@@ -624,9 +643,363 @@ std::vector<std::string> split_list(const std::string& text) {
 
 }  // namespace
 
+/// The sweep's tasks in words; InvalidArgument on a bad task, pool or count.
+std::string describe_tasks(const Settings& s) {
+    if (s.env == "maze2d") return resolve_tasks<MazeFamily>(s, MazeFamily::make(s)).describe;
+    if (s.env == "block-stacking") return resolve_tasks<BlockFamily>(s, BlockFamily::make(s)).describe;
+#if MPIRL_EXAMPLE_HAS_BOX2D
+    return resolve_tasks<TabletopFamily>(s, TabletopFamily::make(s)).describe;
+#else
+    throw mpirl::InvalidArgument("--env tabletop: this build has no Box2D (configure with MPIRL_WITH_BOX2D=ON)");
+#endif
+}
+
+/// True if a config echo on disk describes the same sweep (or run) as `now`:
+/// the method list and seed count may grow, SQIL's own budget is checked
+/// per run, and keys a newer runner added count as equal at their defaults.
+bool same_sweep(Json old, Json now) {
+    const Json defaults = settings_json(Settings{});
+    for (const char* k : {"methods", "seeds", "sqil_steps"}) {
+        old.erase(k);
+        now.erase(k);
+    }
+    std::vector<std::string> added;
+    for (auto it = now.begin(); it != now.end(); ++it)
+        if (!old.contains(it.key()) && defaults.contains(it.key()) && it.value() == defaults[it.key()])
+            added.push_back(it.key());
+    for (const auto& k : added) now.erase(k);
+    return old == now;
+}
+
+// ------------------------------------------------------------ analyses (--vary)
+
+/// One value of the varied setting: its label and the settings it gives.
+struct Variant {
+    std::string label;
+    Settings s;
+};
+
+const std::vector<std::string> kVaryKeys = {"target-demos", "pool-count", "pool-tasks", "lambda"};
+
+/// Parses --vary KEY=V1,V2,... (pool-tasks: task lists separated by '/')
+/// and --vary-labels; each variant's sweep goes to <out>/<key>-<label>.
+std::vector<Variant> variants_of(const Settings& base, const std::string& vary, const std::string& labels_text) {
+    if (vary.empty()) {
+        if (!labels_text.empty()) throw mpirl::InvalidArgument("--vary-labels needs --vary");
+        return {};
+    }
+    const auto eq = vary.find('=');
+    const std::string key = vary.substr(0, eq);
+    if (eq == std::string::npos || std::find(kVaryKeys.begin(), kVaryKeys.end(), key) == kVaryKeys.end())
+        throw mpirl::InvalidArgument("--vary: expected KEY=V1,V2,... with KEY one of target-demos, pool-count, "
+                                     "pool-tasks, lambda; got '" + vary + "'");
+    std::vector<std::string> values;
+    {
+        std::stringstream ss(vary.substr(eq + 1));
+        std::string item;
+        while (std::getline(ss, item, key == "pool-tasks" ? '/' : ','))
+            if (!item.empty()) values.push_back(item);
+    }
+    if (values.empty()) throw mpirl::InvalidArgument("--vary " + key + ": no values");
+    std::vector<std::string> labels = split_list(labels_text);
+    if (!labels.empty() && labels.size() != values.size())
+        throw mpirl::InvalidArgument("--vary-labels: " + std::to_string(labels.size()) + " labels for " +
+                                     std::to_string(values.size()) + " values");
+    std::vector<Variant> out;
+    for (std::size_t i = 0; i < values.size(); ++i) {
+        Variant v{labels.empty() ? values[i] : labels[i], base};
+        const std::string& x = values[i];
+        auto number = [&](double lo, bool integer) {
+            std::size_t used = 0;
+            double d = 0;
+            try {
+                d = std::stod(x, &used);
+            } catch (const std::exception&) {
+                used = 0;
+            }
+            if (used != x.size() || !std::isfinite(d) || d < lo || (integer && d != std::floor(d)))
+                throw mpirl::InvalidArgument("--vary " + key + ": '" + x + "' is not " +
+                                             (integer ? "an integer" : "a number") + " >= " +
+                                             std::to_string(static_cast<long>(lo)));
+            return d;
+        };
+        if (key == "target-demos") v.s.target_demos = static_cast<Index>(number(1, true));
+        if (key == "pool-count") v.s.pool_count = static_cast<Index>(number(1, true));
+        if (key == "lambda") v.s.lambda = number(0, false);
+        if (key == "pool-tasks") {
+            if (base.no_pool) throw mpirl::InvalidArgument("--vary pool-tasks and --no-pool exclude each other");
+            v.s.pool_tasks = split_list(x);
+        }
+        if (v.label.find_first_of("/\\\\ ") != std::string::npos)
+            throw mpirl::InvalidArgument("--vary-labels: '" + v.label + "' must not contain '/', '\\\\' or spaces");
+        v.s.out = (fs::path(base.out) / (key + "-" + v.label)).string();
+        out.push_back(std::move(v));
+    }
+    return out;
+}
+
+/// One sweep (methods x seeds) into s.out; fills *stats_out with the
+/// per-method results when given. Returns the exit status.
+int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) {
+    // Bad tasks are reported before anything is written or run.
+    const std::string task_line = describe_tasks(s);
+
+    const fs::path out(s.out);
+    fs::create_directories(out);
+    // The config echo; a resumed sweep must be the same sweep.
+    const Json cfg = settings_json(s);
+    const fs::path cfg_path = out / "config.json";
+    if (fs::exists(cfg_path)) {
+        std::ifstream in(cfg_path);
+        Json old;
+        try {
+            old = Json::parse(in);
+        } catch (const std::exception&) {
+        }
+        if (!old.is_null() && !same_sweep(old, cfg))
+            throw mpirl::InvalidArgument("'" + s.out + "' holds a sweep with other settings (" + cfg_path.string() +
+                                         "); use another --out");
+    }
+    write_text(cfg_path, cfg.dump(2) + "\n");
+
+    std::vector<std::unique_ptr<RunState>> runs;
+    for (const auto& m : s.methods)
+        for (int k = 0; k < s.seeds; ++k) {
+            auto r = std::make_unique<RunState>();
+            r->method = m;
+            r->seed = s.first_seed + k;
+            r->dir = out / m / ("seed" + std::to_string(r->seed));
+            fs::create_directories(r->dir);
+            if (read_run_summary(*r)) {
+                r->status = 2;
+                r->steps = r->history.back().env_steps;
+                r->latest = r->final_success;
+            }
+            Json rc = cfg;
+            rc["method"] = m;
+            rc["seed"] = r->seed;
+            rc["steps"] = steps_of(s, m);
+            if (r->status == 2 && fs::exists(r->dir / "config.json")) {
+                Json old;
+                try {
+                    std::ifstream in(r->dir / "config.json");
+                    old = Json::parse(in);
+                } catch (const std::exception&) {
+                }
+                if (!old.is_null() && !same_sweep(old, rc))
+                    throw mpirl::InvalidArgument("'" + r->dir.string() + "' holds a finished run with other settings; "
+                                                 "use another --out");
+            }
+            write_text(r->dir / "config.json", rc.dump(2) + "\n");
+            runs.push_back(std::move(r));
+        }
+    Index already = 0;
+    for (const auto& r : runs) already += r->status == 2;
+    std::printf("%s: %zu runs (%ld finished before), %d in parallel, %ld env steps each -> %s\n", s.env.c_str(),
+                runs.size(), static_cast<long>(already), s.jobs, static_cast<long>(s.steps), s.out.c_str());
+    std::printf("target %s\n", task_line.c_str());
+
+    const auto t0 = std::chrono::steady_clock::now();
+    std::atomic<std::size_t> next{0};
+    std::mutex err_mutex;
+    auto worker = [&] {
+        for (;;) {
+            const std::size_t i = next++;
+            if (i >= runs.size()) return;
+            RunState& r = *runs[i];
+            if (r.status == 2) continue;
+            r.status = 1;
+            try {
+                if (s.env == "maze2d")
+                    run_one<MazeFamily>(s, r);
+                else if (s.env == "block-stacking")
+                    run_one<BlockFamily>(s, r);
+#if MPIRL_EXAMPLE_HAS_BOX2D
+                else
+                    run_one<TabletopFamily>(s, r);
+#endif
+                write_run_summary(r);
+                r.status = 2;
+            } catch (const std::exception& e) {
+                std::lock_guard<std::mutex> lock(err_mutex);
+                r.error = e.what();
+                r.status = 3;
+            }
+        }
+    };
+    std::vector<std::thread> pool;
+    for (int k = 0; k < s.jobs; ++k) pool.emplace_back(worker);
+
+    // Progress for the whole sweep.
+    Index total = 0;
+    for (const auto& r : runs) total += steps_of(s, r->method);
+    const Index start_steps = [&] {
+        Index sum = 0;
+        for (const auto& r : runs) sum += r->steps;
+        return sum;
+    }();
+    auto line = [&](bool final_line) {
+        Index done_steps = 0, done_runs = 0, failed = 0;
+        std::string active;
+        for (const auto& r : runs) {
+            done_steps += std::min<Index>(r->steps, steps_of(s, r->method));
+            done_runs += r->status == 2;
+            failed += r->status == 3;
+            if (r->status == 1) {
+                char buf[96];
+                std::snprintf(buf, sizeof buf, " | %s/s%d %s %.0f%%", r->method.c_str(), r->seed,
+                              mpirl::format_count(double(r->steps)).c_str(), 100.0 * std::max(0.0, r->latest.load()));
+                active += buf;
+            }
+        }
+        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const double rate = el > 0 ? double(done_steps - start_steps) / el : 0.0;
+        const double eta = rate > 0 ? double(total - done_steps) / rate : -1.0;
+        std::fprintf(stderr, "%sruns %ld/%zu done%s | %s steps/s | elapsed %s | ETA %s%s", final_line ? "\r" : "\r",
+                     static_cast<long>(done_runs), runs.size(),
+                     failed ? (" (" + std::to_string(failed) + " failed)").c_str() : "",
+                     mpirl::format_count(rate).c_str(), mpirl::format_duration(el).c_str(),
+                     mpirl::format_duration(eta).c_str(), active.c_str());
+        std::fprintf(stderr, final_line ? "\n" : "\033[K");
+        std::fflush(stderr);
+    };
+    for (;;) {
+        bool all = true;
+        for (const auto& r : runs) all = all && r->status >= 2;
+        if (all) break;
+        line(false);
+        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    }
+    for (auto& th : pool) th.join();
+    line(true);
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+    int failed = 0;
+    for (const auto& r : runs)
+        if (r->status == 3) {
+            ++failed;
+            std::fprintf(stderr, "run %s seed %d failed: %s\n", r->method.c_str(), r->seed, r->error.c_str());
+        }
+    const auto stats = write_sweep_outputs(s, runs, wall);
+    if (stats_out) *stats_out = stats;
+    std::printf("%s", [&] {
+        std::ifstream in(out / "summary.md");
+        std::stringstream b;
+        b << in.rdbuf();
+        return b.str();
+    }().c_str());
+    std::printf("wrote %s/{summary.md,curves.svg,final.svg%s} and per-run curve.csv, summary.json, config.json\n",
+                s.out.c_str(), have_gnuplot() ? ",curves.png,final.png" : "");
+    std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::format_duration(wall).c_str(), mpirl::peak_rss_mib());
+    return failed == 0 ? 0 : 2;
+}
+
+
+/// The sweeps of an analysis (--vary), one after the other, then a table and a
+/// grouped bar chart of the final success per value and method (Figure 5).
+int run_analysis(const Settings& base, const std::string& vary, const std::vector<Variant>& variants) {
+    for (const auto& v : variants) describe_tasks(v.s);  // every value is checked before the first sweep
+    const fs::path out(base.out);
+    fs::create_directories(out);
+    Json cfg = settings_json(base);
+    cfg["vary"] = vary;
+    {
+        Json labels = Json::array();
+        for (const auto& v : variants) labels.push_back(v.label);
+        cfg["vary_labels"] = labels;
+    }
+    const fs::path cfg_path = out / "config.json";
+    if (fs::exists(cfg_path)) {
+        Json old;
+        try {
+            std::ifstream in(cfg_path);
+            old = Json::parse(in);
+        } catch (const std::exception&) {
+        }
+        if (!old.is_null() && !same_sweep(old, cfg))
+            throw mpirl::InvalidArgument("'" + base.out + "' holds an analysis with other settings (" +
+                                         cfg_path.string() + "); use another --out");
+    }
+    write_text(cfg_path, cfg.dump(2) + "\n");
+    const auto t0 = std::chrono::steady_clock::now();
+    int status = 0;
+    std::vector<std::map<std::string, MethodStats>> results;
+    for (const auto& v : variants) {
+        std::printf("\n== %s: %s ==\n", vary.substr(0, vary.find('=')).c_str(), v.label.c_str());
+        std::map<std::string, MethodStats> st;
+        status = std::max(status, run_sweep(v.s, &st));
+        results.push_back(std::move(st));
+    }
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const std::string key = vary.substr(0, vary.find('='));
+
+    std::ostringstream md;
+    md << "| " << key;
+    for (const auto& m : base.methods) md << " | " << m;
+    md << " |\n|---";
+    for (std::size_t k = 0; k < base.methods.size(); ++k) md << "|---:";
+    md << "|\n";
+    mpirl::BarChart bars;
+    bars.title = base.env + ": final success rate by " + key;
+    bars.y_label = "final success rate";
+    bars.y_max = 1.0;
+    bars.series_names = base.methods;
+    std::ostringstream dat;
+    for (std::size_t i = 0; i < variants.size(); ++i) {
+        md << "| " << variants[i].label;
+        mpirl::BarGroup g;
+        g.label = variants[i].label;
+        dat << variants[i].label;
+        for (const auto& m : base.methods) {
+            auto it = results[i].find(m);
+            const double mean = it == results[i].end() ? 0.0 : it->second.final_mean;
+            const double sd = it == results[i].end() ? 0.0 : it->second.final_std;
+            char buf[64];
+            if (it == results[i].end())
+                std::snprintf(buf, sizeof buf, "n/a");
+            else
+                std::snprintf(buf, sizeof buf, "%.1f%% +- %.1f%%", 100 * mean, 100 * sd);
+            md << " | " << buf;
+            g.values.push_back(mean);
+            g.errors.push_back(sd);
+            dat << ',' << mean << ',' << sd;
+        }
+        md << " |\n";
+        dat << '\n';
+        bars.groups.push_back(std::move(g));
+    }
+    md << "\nSeeds per cell: " << base.seeds << ". Wall time: " << mpirl::format_duration(wall)
+       << " (this invocation).\n";
+    write_text(out / "analysis.md", md.str());
+    mpirl::write_svg(out / "analysis.svg", bars);
+    if (have_gnuplot()) {
+        write_text(out / "analysis.dat", dat.str());
+        std::ostringstream gp;
+        gp << "set terminal pngcairo size 900,520 noenhanced\nset datafile separator ','\n";
+        gp << "set output '" << (out / "analysis.png").string() << "'\n";
+        gp << "set title '" << bars.title << "'\nset ylabel 'final success rate'\nset xlabel '" << key << "'\n";
+        gp << "set yrange [0:1]\nset style data histogram\nset style histogram errorbars gap 1 lw 1\n";
+        gp << "set style fill solid 0.7 border -1\nset key outside right\nplot ";
+        for (std::size_t k = 0; k < base.methods.size(); ++k)
+            gp << (k ? ", " : "") << "'" << (out / "analysis.dat").string() << "' using " << 2 + 2 * k << ':'
+               << 3 + 2 * k << (k == 0 ? ":xtic(1)" : "") << " title '" << base.methods[k] << "'";
+        gp << "\n";
+        write_text(out / "analysis.gp", gp.str());
+        const std::string cmd =
+            "gnuplot '" + (out / "analysis.gp").string() + "' 2> '" + (out / "gnuplot.log").string() + "'";
+        if (std::system(cmd.c_str()) != 0)
+            std::fprintf(stderr, "run_experiment: gnuplot failed (see %s); the SVG chart is written\n",
+                         (out / "gnuplot.log").string().c_str());
+    }
+    std::printf("\n%s", md.str().c_str());
+    std::printf("wrote %s/{analysis.md,analysis.svg%s} and one sweep folder per value\n", base.out.c_str(),
+                have_gnuplot() ? ",analysis.png" : "");
+    return status;
+}
+
 int main(int argc, char** argv) try {
     Settings s;
-    std::string methods_text, pool_text;
+    std::string methods_text, pool_text, vary_text, vary_labels_text;
     CLI::App app{"Run a sweep of IRL methods x seeds on one environment (paper section 6)"};
     app.set_config("--config", "", "read options from a config file (INI/TOML, keys as the long flags)");
     app.add_option("--env", s.env, "environment: maze2d, block-stacking or tabletop (builds with Box2D)")
@@ -681,6 +1054,15 @@ int main(int argc, char** argv) try {
                                                 "potential (lambda (P(s') - P(s)))")
         ->capture_default_str()
         ->check(CLI::IsMember({"additive", "potential"}));
+    app.add_option("--sqil-steps", s.sqil_steps, "SQIL's own env-step budget (default: --steps); its curve then "
+                                                 "continues flat, dashed")
+        ->check(number_at_least(0, true));
+    app.add_option("--pool-count", s.pool_count, "use only the first N tasks of the pool")
+        ->check(number_at_least(0, true));
+    app.add_option("--vary", vary_text,
+                   "an analysis: one sweep per value, then a bar chart (Figure 5). KEY=V1,V2,... with KEY "
+                   "target-demos, pool-count, lambda, or pool-tasks (task lists separated by '/')");
+    app.add_option("--vary-labels", vary_labels_text, "comma-separated names of the --vary values (folders, axis)");
     app.add_option("--jobs", s.jobs, "runs in parallel (default: the number of cores)")->check(number_at_least(0, false));
     app.add_option("--out", s.out, "output folder")->capture_default_str();
     app.add_option("--kill-after-steps", s.kill_after_steps, "testing aid: exit abruptly once a run passes this step")
@@ -701,156 +1083,9 @@ int main(int argc, char** argv) try {
     s.pool_tasks = split_list(pool_text);
     if (s.no_pool && !s.pool_tasks.empty()) throw mpirl::InvalidArgument("--no-pool and --pool-tasks exclude each other");
     if (s.jobs == 0) s.jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    // Bad tasks are reported before anything is written or run.
-    const std::string task_line = [&] {
-        if (s.env == "maze2d") return resolve_tasks<MazeFamily>(s, MazeFamily::make(s)).describe;
-        if (s.env == "block-stacking") return resolve_tasks<BlockFamily>(s, BlockFamily::make(s)).describe;
-#if MPIRL_EXAMPLE_HAS_BOX2D
-        return resolve_tasks<TabletopFamily>(s, TabletopFamily::make(s)).describe;
-#else
-        throw mpirl::InvalidArgument("--env tabletop: this build has no Box2D (configure with MPIRL_WITH_BOX2D=ON)");
-#endif
-    }();
-
-    const fs::path out(s.out);
-    fs::create_directories(out);
-    // The config echo; a resumed sweep must be the same sweep.
-    const Json cfg = settings_json(s);
-    const fs::path cfg_path = out / "config.json";
-    if (fs::exists(cfg_path)) {
-        std::ifstream in(cfg_path);
-        Json old;
-        try {
-            old = Json::parse(in);
-        } catch (const std::exception&) {
-        }
-        Json a = old, b = cfg;
-        for (Json* j : {&a, &b}) {
-            j->erase("methods");
-            j->erase("seeds");
-        }
-        if (!old.is_null() && a != b)
-            throw mpirl::InvalidArgument("'" + s.out + "' holds a sweep with other settings (" + cfg_path.string() +
-                                         "); use another --out");
-    }
-    write_text(cfg_path, cfg.dump(2) + "\n");
-
-    std::vector<std::unique_ptr<RunState>> runs;
-    for (const auto& m : s.methods)
-        for (int k = 0; k < s.seeds; ++k) {
-            auto r = std::make_unique<RunState>();
-            r->method = m;
-            r->seed = s.first_seed + k;
-            r->dir = out / m / ("seed" + std::to_string(r->seed));
-            fs::create_directories(r->dir);
-            if (read_run_summary(*r)) {
-                r->status = 2;
-                r->steps = r->history.back().env_steps;
-                r->latest = r->final_success;
-            }
-            Json rc = cfg;
-            rc["method"] = m;
-            rc["seed"] = r->seed;
-            write_text(r->dir / "config.json", rc.dump(2) + "\n");
-            runs.push_back(std::move(r));
-        }
-    Index already = 0;
-    for (const auto& r : runs) already += r->status == 2;
-    std::printf("%s: %zu runs (%ld finished before), %d in parallel, %ld env steps each -> %s\n", s.env.c_str(),
-                runs.size(), static_cast<long>(already), s.jobs, static_cast<long>(s.steps), s.out.c_str());
-    std::printf("target %s\n", task_line.c_str());
-
-    const auto t0 = std::chrono::steady_clock::now();
-    std::atomic<std::size_t> next{0};
-    std::mutex err_mutex;
-    auto worker = [&] {
-        for (;;) {
-            const std::size_t i = next++;
-            if (i >= runs.size()) return;
-            RunState& r = *runs[i];
-            if (r.status == 2) continue;
-            r.status = 1;
-            try {
-                if (s.env == "maze2d")
-                    run_one<MazeFamily>(s, r);
-                else if (s.env == "block-stacking")
-                    run_one<BlockFamily>(s, r);
-#if MPIRL_EXAMPLE_HAS_BOX2D
-                else
-                    run_one<TabletopFamily>(s, r);
-#endif
-                write_run_summary(r);
-                r.status = 2;
-            } catch (const std::exception& e) {
-                std::lock_guard<std::mutex> lock(err_mutex);
-                r.error = e.what();
-                r.status = 3;
-            }
-        }
-    };
-    std::vector<std::thread> pool;
-    for (int k = 0; k < s.jobs; ++k) pool.emplace_back(worker);
-
-    // Progress for the whole sweep.
-    const Index total = static_cast<Index>(runs.size()) * s.steps;
-    const Index start_steps = [&] {
-        Index sum = 0;
-        for (const auto& r : runs) sum += r->steps;
-        return sum;
-    }();
-    auto line = [&](bool final_line) {
-        Index done_steps = 0, done_runs = 0, failed = 0;
-        std::string active;
-        for (const auto& r : runs) {
-            done_steps += std::min<Index>(r->steps, s.steps);
-            done_runs += r->status == 2;
-            failed += r->status == 3;
-            if (r->status == 1) {
-                char buf[96];
-                std::snprintf(buf, sizeof buf, " | %s/s%d %s %.0f%%", r->method.c_str(), r->seed,
-                              mpirl::format_count(double(r->steps)).c_str(), 100.0 * std::max(0.0, r->latest.load()));
-                active += buf;
-            }
-        }
-        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        const double rate = el > 0 ? double(done_steps - start_steps) / el : 0.0;
-        const double eta = rate > 0 ? double(total - done_steps) / rate : -1.0;
-        std::fprintf(stderr, "%sruns %ld/%zu done%s | %s steps/s | elapsed %s | ETA %s%s", final_line ? "\r" : "\r",
-                     static_cast<long>(done_runs), runs.size(),
-                     failed ? (" (" + std::to_string(failed) + " failed)").c_str() : "",
-                     mpirl::format_count(rate).c_str(), mpirl::format_duration(el).c_str(),
-                     mpirl::format_duration(eta).c_str(), active.c_str());
-        std::fprintf(stderr, final_line ? "\n" : "\033[K");
-        std::fflush(stderr);
-    };
-    for (;;) {
-        bool all = true;
-        for (const auto& r : runs) all = all && r->status >= 2;
-        if (all) break;
-        line(false);
-        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
-    }
-    for (auto& th : pool) th.join();
-    line(true);
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-
-    int failed = 0;
-    for (const auto& r : runs)
-        if (r->status == 3) {
-            ++failed;
-            std::fprintf(stderr, "run %s seed %d failed: %s\n", r->method.c_str(), r->seed, r->error.c_str());
-        }
-    write_sweep_outputs(s, runs, wall);
-    std::printf("%s", [&] {
-        std::ifstream in(out / "summary.md");
-        std::stringstream b;
-        b << in.rdbuf();
-        return b.str();
-    }().c_str());
-    std::printf("wrote %s/{summary.md,curves.svg,final.svg%s} and per-run curve.csv, summary.json, config.json\n",
-                s.out.c_str(), have_gnuplot() ? ",curves.png,final.png" : "");
-    std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::format_duration(wall).c_str(), mpirl::peak_rss_mib());
-    return failed == 0 ? 0 : 2;
+    const std::vector<Variant> variants = variants_of(s, vary_text, vary_labels_text);
+    if (variants.empty()) return run_sweep(s, nullptr);
+    return run_analysis(s, vary_text, variants);
 } catch (const std::exception& e) {
     std::fprintf(stderr, "run_experiment: %s\n", e.what());
     return 1;
