@@ -679,7 +679,7 @@ struct Variant {
     Settings s;
 };
 
-const std::vector<std::string> kVaryKeys = {"target-demos", "pool-count", "pool-tasks", "lambda"};
+const std::vector<std::string> kVaryKeys = {"target", "target-demos", "pool-count", "pool-tasks", "lambda"};
 
 /// Parses --vary KEY=V1,V2,... (pool-tasks: task lists separated by '/')
 /// and --vary-labels; each variant's sweep goes to <out>/<key>-<label>.
@@ -691,8 +691,8 @@ std::vector<Variant> variants_of(const Settings& base, const std::string& vary, 
     const auto eq = vary.find('=');
     const std::string key = vary.substr(0, eq);
     if (eq == std::string::npos || std::find(kVaryKeys.begin(), kVaryKeys.end(), key) == kVaryKeys.end())
-        throw mpirl::InvalidArgument("--vary: expected KEY=V1,V2,... with KEY one of target-demos, pool-count, "
-                                     "pool-tasks, lambda; got '" + vary + "'");
+        throw mpirl::InvalidArgument("--vary: expected KEY=V1,V2,... with KEY one of target, target-demos, "
+                                     "pool-count, pool-tasks, lambda; got '" + vary + "'");
     std::vector<std::string> values;
     {
         std::stringstream ss(vary.substr(eq + 1));
@@ -723,6 +723,7 @@ std::vector<Variant> variants_of(const Settings& base, const std::string& vary, 
                                              std::to_string(static_cast<long>(lo)));
             return d;
         };
+        if (key == "target") v.s.target = x;
         if (key == "target-demos") v.s.target_demos = static_cast<Index>(number(1, true));
         if (key == "pool-count") v.s.pool_count = static_cast<Index>(number(1, true));
         if (key == "lambda") v.s.lambda = number(0, false);
@@ -1060,8 +1061,9 @@ int main(int argc, char** argv) try {
     app.add_option("--pool-count", s.pool_count, "use only the first N tasks of the pool")
         ->check(number_at_least(0, true));
     app.add_option("--vary", vary_text,
-                   "an analysis: one sweep per value, then a bar chart (Figure 5). KEY=V1,V2,... with KEY "
-                   "target-demos, pool-count, lambda, or pool-tasks (task lists separated by '/')");
+                   "one sweep per value, then a table and a bar chart (Figure 5; Figure 4 over several targets). "
+                   "KEY=V1,V2,... with KEY target, target-demos, pool-count, lambda, or pool-tasks (task lists "
+                   "separated by '/')");
     app.add_option("--vary-labels", vary_labels_text, "comma-separated names of the --vary values (folders, axis)");
     app.add_option("--jobs", s.jobs, "runs in parallel (default: the number of cores)")->check(number_at_least(0, false));
     app.add_option("--out", s.out, "output folder")->capture_default_str();

@@ -182,6 +182,25 @@ if(MPIRL_BUILD_EXAMPLES)
                          FIXTURES_SETUP runner_${env} PASS_REGULAR_EXPRESSION "target ${target} \\(2 demos\\)" LABELS runner)
     set_tests_properties("runner: ${env} sweep wrote every output" PROPERTIES FIXTURES_REQUIRED runner_${env} LABELS runner)
   endforeach()
+  # An analysis (--vary): one sweep per value, then the table and bar chart.
+  set(vary_dir ${CMAKE_CURRENT_BINARY_DIR}/runner_vary)
+  add_test(NAME "runner: analysis" COMMAND ${CMAKE_COMMAND} -E rm -rf ${vary_dir})
+  add_test(NAME "runner: analysis runs" COMMAND ${runner} --env block-stacking --horizon 60 --target-demos 2
+           --pool-demos 3 --eval-episodes 2 --jobs 2 --methods bc,gail --seeds 1 --steps 2000 --eval-interval 1000
+           --vary "pool-tasks=purple_on_green,purple_on_white/green_on_white" --vary-labels same-pick,different-all
+           --out ${vary_dir})
+  add_test(NAME "runner: analysis wrote every output" COMMAND ${CMAKE_COMMAND} -DOUT=${vary_dir}
+           -DKEY=pool-tasks "-DLABELS=same-pick;different-all" "-DMETHODS=bc;gail" -DPNG=${want_png}
+           -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/check_analysis.cmake)
+  set_tests_properties("runner: analysis" PROPERTIES FIXTURES_SETUP runner_vary_clean LABELS runner)
+  set_tests_properties("runner: analysis runs" PROPERTIES FIXTURES_REQUIRED runner_vary_clean
+                       FIXTURES_SETUP runner_vary LABELS runner)
+  set_tests_properties("runner: analysis wrote every output" PROPERTIES FIXTURES_REQUIRED runner_vary LABELS runner)
+  foreach(bad "--vary;foo=1" "--vary;target-demos=1,x" "--vary;pool-count=1,9" "--vary-labels;a")
+    string(REPLACE ";" " " name "${bad}")
+    add_test(NAME "runner: rejects ${name}" COMMAND ${runner} ${bad} --steps 100 --out ${CMAKE_CURRENT_BINARY_DIR}/runner_bad)
+    set_tests_properties("runner: rejects ${name}" PROPERTIES WILL_FAIL ON LABELS runner)
+  endforeach()
   add_test(NAME "runner: unknown task name is named" COMMAND ${runner} --env block-stacking --target purple_on_moon
            --out ${CMAKE_CURRENT_BINARY_DIR}/runner_bad)
   set_tests_properties("runner: unknown task name is named" PROPERTIES
