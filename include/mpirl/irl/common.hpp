@@ -223,6 +223,23 @@ concept PpoLike = requires(A& a, rl::Rollout<typename A::Scalar>& r, Rng& rng, c
     a.normalizer().freeze();
 };
 
+/// Stage 1's actor initialisation, shared by every PPO-based method: fit the
+/// observation normaliser on every demo state (D U D_multi) and freeze it,
+/// then behaviour-clone the actor mean on the target demos. A no-op for
+/// agents without a normaliser and BC (SAC).
+template <class Agent, class S>
+void init_actor_from_demos(Agent& agent, const Matrix<S>& all_obs, const Matrix<S>& target_obs,
+                           const Matrix<S>& target_act, bool freeze_normalizer, bool bc_pretrain,
+                           const rl::BcOptions& bc, Rng& rng) {
+    if constexpr (PpoLike<Agent>) {
+        if (freeze_normalizer) {
+            agent.normalizer().update(all_obs);
+            agent.normalizer().freeze();
+        }
+        if (bc_pretrain) agent.bc_pretrain(target_obs, target_act, bc, rng);
+    }
+}
+
 /// Adds the method-independent diagnostics of a PPO or SAC update.
 template <class Stats>
 void add_agent_stats(IterationInfo& info, const Stats& st) {

@@ -137,13 +137,8 @@ private:
         auto [t_obs, t_act] = stack_pairs_of(demos_, {target_});
         auto [all_obs, all_act] = stack_pairs_of(demos_, demos_.task_ids());
         disc_.fit_input_scaler(all_obs, all_act);
-        if constexpr (detail::PpoLike<Agent>) {
-            if (cfg_.freeze_normalizer_on_demos) {
-                agent_.normalizer().update(all_obs);
-                agent_.normalizer().freeze();
-            }
-            if (cfg_.bc_pretrain) agent_.bc_pretrain(t_obs, t_act, cfg_.bc, this->rng_);
-        }
+        detail::init_actor_from_demos(agent_, all_obs, t_obs, t_act, cfg_.freeze_normalizer_on_demos, cfg_.bc_pretrain,
+                                      cfg_.bc, this->rng_);
         // same-task positives, other-task negatives; no policy data, ever
         const Index tail = std::min<Index>(cfg_.disc_steps, 20);
         offline_ = DvdOfflineStats{};

@@ -167,13 +167,8 @@ private:
         for (Index t : pool)
             for (const auto& d : demos_.task(t).demos())
                 dprox_.add_multitask(d.observations().leftCols(d.length()), d.actions());
-        if constexpr (detail::PpoLike<Agent>) {
-            if (cfg_.freeze_normalizer_on_demos) {
-                agent_.normalizer().update(all_obs);
-                agent_.normalizer().freeze();
-            }
-            if (cfg_.bc_pretrain) agent_.bc_pretrain(t_obs, t_act, cfg_.bc, this->rng_);
-        }
+        detail::init_actor_from_demos(agent_, all_obs, t_obs, t_act, cfg_.freeze_normalizer_on_demos, cfg_.bc_pretrain,
+                                      cfg_.bc, this->rng_);
         if (!pool.empty())
             for (Index k = 0; k < cfg_.disc_pretrain_steps; ++k) disc_.update_from(demos_, nullptr, nullptr, this->rng_);
         const bool disc_ready = cfg_.disc_pretrain_steps > 0 && !pool.empty();
