@@ -60,8 +60,10 @@ using Json = nlohmann::ordered_json;
 
 namespace {
 
-const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-prox-only", "bc",
-                                           "gail",  "dvd",             "sqil",            "goalpro"};
+// "oracle" is not an IRL method: PPO on the true reward from the same stage 1
+// (the reference that tells a reward's failure from the RL fine-tuning's).
+const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-prox-only", "bc",    "gail",
+                                           "dvd",   "sqil",            "goalpro",         "oracle"};
 
 struct Settings {
     std::string env = "maze2d";
@@ -86,6 +88,7 @@ struct Settings {
     double ppo_lr = 3e-4;
     double ppo_ent = 0.0;
     double ppo_log_std = 0.0;
+    double ppo_target_kl = 0.0;
     Index disc_updates = 5;
     std::string shaping = "additive";
     int jobs = 0;
@@ -116,6 +119,7 @@ Json settings_json(const Settings& s) {
     j["ppo_lr"] = s.ppo_lr;
     j["ppo_ent"] = s.ppo_ent;
     j["ppo_init_log_std"] = s.ppo_log_std;
+    j["ppo_target_kl"] = s.ppo_target_kl;
     j["disc_updates"] = s.disc_updates;
     j["shaping"] = s.shaping;
     return j;
@@ -277,6 +281,9 @@ struct TabletopFamily {
 
 // ------------------------------------------------------------ one run
 
+/// The methods MPIRL's headline compares against: not its ablations, not the oracle.
+bool is_baseline(const std::string& m) { return m.rfind("mpirl", 0) != 0 && m != "oracle"; }
+
 /// The env-step budget of one method's runs.
 Index steps_of(const Settings& s, const std::string& method) {
     return method == "sqil" && s.sqil_steps > 0 ? s.sqil_steps : s.steps;
@@ -387,6 +394,7 @@ void run_one(const Settings& s, RunState& run) {
     ppo.learning_rate = s.ppo_lr;
     ppo.ent_coef = s.ppo_ent;
     ppo.init_log_std = s.ppo_log_std;
+    ppo.target_kl = s.ppo_target_kl;
     const std::string& name = run.method;
     if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
         mpirl::irl::MpirlConfig c;
@@ -428,6 +436,11 @@ void run_one(const Settings& s, RunState& run) {
         c.train = t;
         c.delta = std::exp(-1.0 / static_cast<double>(Family::horizon(env)));
         mpirl::irl::GoalPro<Env> m(env, std::move(demos), target, c, ppo, seed);
+        go(m);
+    } else if (name == "oracle") {
+        mpirl::irl::OracleConfig c;
+        c.train = t;
+        mpirl::irl::Oracle<Env> m(env, std::move(demos), target, c, ppo, seed);
         go(m);
     } else {
         throw mpirl::InvalidArgument("unknown method '" + name + "'");
@@ -572,7 +585,7 @@ std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s, const 
         std::string best;
         double best_v = -1;
         for (const auto& [m, st] : stats)
-            if (m.rfind("mpirl", 0) != 0 && st.final_mean > best_v) {
+            if (is_baseline(m) && st.final_mean > best_v) {
                 best_v = st.final_mean;
                 best = m;
             }
@@ -836,14 +849,15 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
     for (const auto& r : runs) total += steps_of(s, r->method);
     const Index start_steps = [&] {
         Index sum = 0;
-        for (const auto& r : runs) sum += r->steps;
+        for (const auto& r : runs) sum += r->status == 2 ? steps_of(s, r->method) : r->steps.load();
         return sum;
     }();
     auto line = [&](bool final_line) {
         Index done_steps = 0, done_runs = 0, failed = 0;
         std::string active;
         for (const auto& r : runs) {
-            done_steps += std::min<Index>(r->steps, steps_of(s, r->method));
+            // a finished run counts in full (BC's budget is never stepped)
+            done_steps += r->status == 2 ? steps_of(s, r->method) : std::min<Index>(r->steps, steps_of(s, r->method));
             done_runs += r->status == 2;
             failed += r->status == 3;
             if (r->status == 1) {
@@ -934,12 +948,19 @@ int run_analysis(const Settings& base, const std::string& vary, const std::vecto
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const std::string key = vary.substr(0, vary.find('='));
 
+    // MPIRL against the best other method of each row (the paper's headline).
+    const bool headline = std::find(base.methods.begin(), base.methods.end(), "mpirl") != base.methods.end() &&
+                          std::any_of(base.methods.begin(), base.methods.end(),
+                                      [](const std::string& m) { return is_baseline(m); });
     std::ostringstream md;
     md << "| " << key;
     for (const auto& m : base.methods) md << " | " << m;
+    if (headline) md << " | MPIRL minus next best";
     md << " |\n|---";
-    for (std::size_t k = 0; k < base.methods.size(); ++k) md << "|---:";
+    for (std::size_t k = 0; k < base.methods.size() + (headline ? 1 : 0); ++k) md << "|---:";
     md << "|\n";
+    double gap_sum = 0;
+    int gap_rows = 0;
     mpirl::BarChart bars;
     bars.title = base.env + ": final success rate by " + key;
     bars.y_label = "final success rate";
@@ -965,9 +986,34 @@ int run_analysis(const Settings& base, const std::string& vary, const std::vecto
             g.errors.push_back(sd);
             dat << ',' << mean << ',' << sd;
         }
+        if (headline && results[i].count("mpirl")) {
+            std::string best;
+            double best_v = -1;
+            for (const auto& [m, st] : results[i])
+                if (is_baseline(m) && st.final_mean > best_v) {
+                    best_v = st.final_mean;
+                    best = m;
+                }
+            if (!best.empty()) {
+                const double gap = results[i].at("mpirl").final_mean - best_v;
+                char buf[96];
+                std::snprintf(buf, sizeof buf, "%+.1f (vs %s)", 100 * gap, best.c_str());
+                md << " | " << buf;
+                gap_sum += gap;
+                ++gap_rows;
+            } else {
+                md << " | n/a";
+            }
+        }
         md << " |\n";
         dat << '\n';
         bars.groups.push_back(std::move(g));
+    }
+    if (gap_rows > 0) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "\nMPIRL minus the next best method, averaged over the %d rows: %+.1f points.\n",
+                      gap_rows, 100 * gap_sum / gap_rows);
+        md << buf;
     }
     md << "\nSeeds per cell: " << base.seeds << ". Wall time: " << mpirl::format_duration(wall)
        << " (this invocation).\n";
@@ -1023,8 +1069,8 @@ int main(int argc, char** argv) try {
     app.add_flag("--no-pool", s.no_pool, "no multi-task pool at all");
     app.add_option("--pool-demos", s.pool_demos, "demos per pool task")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--methods", methods_text,
-                   "comma-separated: mpirl, mpirl-disc-only, mpirl-prox-only, bc, gail, dvd, sqil, goalpro "
-                   "(default mpirl,bc,gail,dvd,sqil,goalpro)");
+                   "comma-separated: mpirl, mpirl-disc-only, mpirl-prox-only, bc, gail, dvd, sqil, goalpro, and "
+                   "oracle (PPO on the true reward, a reference) (default mpirl,bc,gail,dvd,sqil,goalpro)");
     app.add_option("--seeds", s.seeds, "seeds per method")->capture_default_str()->check(CLI::Range(1, 1000));
     app.add_option("--first-seed", s.first_seed, "first seed")->capture_default_str()->check(number_at_least(0, false));
     app.add_option("--steps", s.steps, "environment steps per run")->capture_default_str()->check(number_at_least(0, true));
@@ -1048,6 +1094,10 @@ int main(int argc, char** argv) try {
     app.add_option("--ppo-init-log-std", s.ppo_log_std,
                    "PPO's initial log standard deviation after BC (0: sigma 1; every PPO-based method)")
         ->capture_default_str();
+    app.add_option("--ppo-target-kl", s.ppo_target_kl,
+                   "PPO stops an update's epochs once the approximate KL exceeds 1.5 x this (0: off)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
     app.add_option("--disc-updates", s.disc_updates, "discriminator steps per iteration (MPIRL and GAIL)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
@@ -1080,7 +1130,7 @@ int main(int argc, char** argv) try {
     for (const auto& m : s.methods)
         if (std::find(kMethods.begin(), kMethods.end(), m) == kMethods.end())
             throw mpirl::InvalidArgument("--methods: unknown method '" + m + "' (known: mpirl, mpirl-disc-only, "
-                                         "mpirl-prox-only, bc, gail, dvd, sqil, goalpro)");
+                                         "mpirl-prox-only, bc, gail, dvd, sqil, goalpro, oracle)");
     if (s.methods.empty()) throw mpirl::InvalidArgument("--methods: no method given");
     s.pool_tasks = split_list(pool_text);
     if (s.no_pool && !s.pool_tasks.empty()) throw mpirl::InvalidArgument("--no-pool and --pool-tasks exclude each other");

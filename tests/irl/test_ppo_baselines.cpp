@@ -10,6 +10,7 @@
 #include <mpirl/irl/dvd.hpp>
 #include <mpirl/irl/gail.hpp>
 #include <mpirl/irl/goalpro.hpp>
+#include <mpirl/irl/oracle.hpp>
 #include <mpirl/rl/sac.hpp>
 
 #include <algorithm>
@@ -103,6 +104,24 @@ irl::GoalProConfig goalpro_config(Index total_steps) {
     c.policy_buffer = 2000;
     return c;
 }
+
+irl::OracleConfig oracle_config(Index total_steps) {
+    irl::OracleConfig c;
+    c.train = small_train(total_steps);
+    c.bc = small_bc();
+    return c;
+}
+
+/// The small maze paying a constant true reward of 0.25 per step: a
+/// reward model that reads the environment's reward labels every step 0.25.
+struct QuarterRewardMaze : Env {
+    QuarterRewardMaze() : Env(small_env()) {}
+    StepResult<float> step(const VectorF& a) {
+        StepResult<float> r = Env::step(a);
+        r.reward = 0.25f;
+        return r;
+    }
+};
 
 rl::SacConfig small_sac() {
     rl::SacConfig c;
@@ -365,4 +384,25 @@ TEST_CASE("PPO baselines: the reward models ignore the environment's reward", "[
     dvd.train();
     Rng r1(4), r2(4);  // DVD draws the conditioning demo from the Rng
     CHECK(dvd.reward().label(demo_batch(demos, 64, 0.f), r1) == dvd.reward().label(demo_batch(demos, 64, 7.f), r2));
+}
+
+TEST_CASE("Oracle: RL on the environment's own reward from the IRL methods' stage 1", "[irl][oracle]") {
+    irl::Oracle<Env> m(small_env(), make_demos(2, 3), kTarget, oracle_config(1200), small_ppo(), 1);
+    const auto seen = run_and_check(m);
+    CHECK(m.agent().normalizer().frozen());
+
+    // Its reward is the environment's, whatever that is.
+    irl::Oracle<QuarterRewardMaze> q(QuarterRewardMaze{}, make_demos(2, 0), kTarget, oracle_config(800), small_ppo(), 1);
+    std::vector<double> means;
+    q.add_callback([&](const irl::IterationInfo& it) {
+        if (it.diagnostics.count("reward/mean")) means.push_back(it.diagnostics.at("reward/mean"));
+        return false;
+    });
+    q.train();
+    REQUIRE(means.size() == 2);
+    for (double v : means) CHECK(v == Approx(0.25).margin(1e-7));
+}
+
+TEST_CASE("Oracle: resuming from a checkpoint is bit-identical to an uninterrupted run", "[irl][oracle][checkpoint]") {
+    check_resume<irl::Oracle<Env>>(oracle_config, make_demos(2, 3), "oracle");
 }
