@@ -1,12 +1,15 @@
 // The Box2D tabletop suite: success tests of every task, scripted experts
 // under all factors of variation, factor sampling, determinism, observation
-// layout, contact physics and bad input.
+// layout, contact physics (distractors, springs, the rim, the mass, size and
+// friction factors), the value-set preset and bad input.
 #include <catch2/catch.hpp>
 
 #include <mpirl/envs/box2d/tabletop.hpp>
 #include <mpirl/envs/box2d/tabletop_expert.hpp>
 #include <mpirl/envs/box2d/tabletop_render.hpp>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -14,6 +17,7 @@
 #include <limits>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 using namespace mpirl;
@@ -373,7 +377,12 @@ TEST_CASE("Tabletop: factor values stay within each split's ranges and the split
     f.friction.eval = {{{1.0, 2.0}}};
     f.distractors.train = {1, 2, 0.02, 0.03, {true, false, false}};
     f.distractors.eval = {3, 3, 0.03, 0.04, {false, true, true}};
+    f.goal_position.train = {{{-0.08, 0.0}, {0.0, 0.05}}};
+    f.goal_position.eval = {{{0.0, 0.08}, {-0.05, 0.0}}};
+    f.arm_start.train = {{{-0.12, 0.0}, {-0.05, 0.0}}};
+    f.arm_start.eval = {{{0.0, 0.12}, {0.0, 0.05}}};
     auto in = [](double v, const Interval& r) { return v >= r.lo && v <= r.hi; };
+    const tt::TaskSpec& spec = tt::task_spec(tt::TaskId::Push);
     for (Split split : {Split::Train, Split::Eval}) {
         TabletopOptions o;
         o.factors = f;
@@ -384,9 +393,15 @@ TEST_CASE("Tabletop: factor values stay within each split's ranges and the split
         const auto& op = train ? f.object_pose.train : f.object_pose.eval;
         const auto& tp = train ? f.table_position.train : f.table_position.eval;
         const auto& dr = train ? f.distractors.train : f.distractors.eval;
+        const auto& gp = train ? f.goal_position.train : f.goal_position.eval;
+        const auto& ap = train ? f.arm_start.train : f.arm_start.eval;
         for (int k = 0; k < 60; ++k) {
-            env.reset(rng);
+            const Vector<double> obs = env.reset(rng);
             const FactorValues& v = env.factor_values();
+            REQUIRE(in(v.goal_dx, gp[0]));
+            REQUIRE(in(v.goal_dy, gp[1]));
+            REQUIRE(in(v.arm_dx, ap[0]));
+            REQUIRE(in(v.arm_dy, ap[1]));
             REQUIRE(in(v.object_dx, op[0]));
             REQUIRE(in(v.object_dy, op[1]));
             REQUIRE(in(v.object_dtheta, op[2]));
@@ -417,6 +432,17 @@ TEST_CASE("Tabletop: factor values stay within each split's ranges and the split
             REQUIRE(tt::M(sc.table_center.x) == Approx(v.table_dx));
             REQUIRE(sc.lo.x <= sc.eff_start.x);
             REQUIRE(sc.eff_start.x <= sc.hi.x);
+            // the effector starts at its nominal start shifted by the arm
+            // factor, and the goal (marker, slot 2) sits at its nominal place
+            // shifted by the goal factor (both on the shifted table)
+            const double tx = tt::M(sc.table_center.x), ty = tt::M(sc.table_center.y);
+            REQUIRE(obs(0) - tx == Approx(v.arm_dx).margin(1e-5));
+            REQUIRE(obs(1) - ty == Approx(tt::kEffStartY + v.arm_dy).margin(1e-5));
+            REQUIRE(tt::M(sc.effector->GetPosition().x) == Approx(obs(0)));
+            REQUIRE(tt::M(sc.goal.x) - tx == Approx(spec.gx + v.goal_dx).margin(1e-5));
+            REQUIRE(tt::M(sc.goal.y) - ty == Approx(spec.gy + v.goal_dy).margin(1e-5));
+            REQUIRE(obs(7) == Approx(tt::M(sc.goal.x)).margin(1e-6));
+            REQUIRE(obs(8) == Approx(tt::M(sc.goal.y)).margin(1e-6));
         }
     }
 }
@@ -740,4 +766,293 @@ TEST_CASE("Tabletop: a scene edited by hand cannot be copied or saved until the 
     CHECK_THROWS_AS(env.save(w, "env"), StateError);
     env.reset(rng);
     CHECK_NOTHROW(TabletopEnv(env));
+}
+
+// ---- the physical factors, distractors, springs and the rim ----
+
+namespace {
+
+/// Options with every factor off but one scalar factor pinned to `value`
+/// (both splits), set through `pick`.
+template <class Pick>
+TabletopOptions pinned(Pick pick, double value) {
+    TabletopOptions o;
+    o.factors = FactorConfig::none();
+    RangeFactor<1>& f = pick(o.factors);
+    f.enabled = true;
+    f.train = {{{value, value}}};
+    f.eval = f.train;
+    return o;
+}
+
+/// Places the push task's puck 25 cm west of the table centre with the
+/// effector just behind it, pushes it east at full speed for `push_steps`,
+/// then holds the effector still for `coast_steps` while the puck slides on.
+/// Returns how far the puck went (m) and how far it ended ahead of the
+/// effector (centre gap minus the touching gap, m).
+std::pair<double, double> push_and_coast(const TabletopOptions& o, int push_steps, int coast_steps) {
+    TabletopEnv env("push", o);
+    Rng rng(1);
+    env.reset(rng);
+    tt::Scene& sc = env.mutable_scene();
+    const double touch = tt::geom::puck_r * sc.size + tt::kEffRadius;
+    const b2Vec2 p0 = sc.table_center + tt::U(-0.25, 0.0);
+    move_body(sc.object, p0);
+    move_body(sc.effector, p0 - tt::U(touch + 0.005, 0.0));
+    for (int k = 0; k < push_steps; ++k) env.step(action(1, 0, -1));
+    for (int k = 0; k < coast_steps; ++k) env.step(action(0, 0, -1));
+    const b2Vec2 p = sc.object->GetPosition();
+    REQUIRE(tt::M(sc.object->GetLinearVelocity().Length()) < 1e-3);  // it has come to rest
+    return {tt::M(p.x - p0.x), tt::M(p.x - sc.effector->GetPosition().x) - touch};
+}
+
+}  // namespace
+
+TEST_CASE("Tabletop: the friction factor changes how far a pushed puck slides", "[box2d][tabletop]") {
+    auto friction = [](FactorConfig& f) -> RangeFactor<1>& { return f.friction; };
+    // the same actions: 10 steps of pushing (0.2 m), then 20 steps still
+    const auto [low, low_gap] = push_and_coast(pinned(friction, 0.5), 10, 20);
+    const auto [mid, mid_gap] = push_and_coast(pinned(friction, 1.0), 10, 20);
+    const auto [high, high_gap] = push_and_coast(pinned(friction, 2.0), 10, 20);
+    INFO("slid " << low << ", " << mid << ", " << high << " m; ahead of the effector by " << low_gap << ", "
+                 << mid_gap << ", " << high_gap << " m");
+    // pushed all the way by the effector in each case
+    REQUIRE(high > 0.18);
+    // farther at lower friction: at 0.4 m/s, v^2 / (2 mu g) is about 4, 2
+    // and 1 cm for mu = 0.2, 0.4, 0.8
+    REQUIRE(low > mid + 0.005);
+    REQUIRE(mid > high + 0.003);
+    REQUIRE(low_gap > high_gap + 0.015);
+    REQUIRE(low_gap > 0.02);
+}
+
+TEST_CASE("Tabletop: the mass and size factors change the bodies' mass and fixtures", "[box2d][tabletop]") {
+    auto mass = [](FactorConfig& f) -> RangeFactor<1>& { return f.mass; };
+    auto size = [](FactorConfig& f) -> RangeFactor<1>& { return f.object_size; };
+    const double puck_area = tt::kPi * std::pow(tt::U(tt::geom::puck_r), 2);  // Box2D units^2
+    for (double m : {0.5, 2.0}) {
+        INFO("mass x" << m);
+        TabletopOptions o = pinned(mass, m);
+        o.factors.distractors.enabled = true;
+        o.factors.distractors.train = {1, 1, 0.03, 0.03, {false, true, false}};  // one 3 cm disc
+        TabletopEnv env("push", o);
+        Rng rng(2);
+        env.reset(rng);
+        const tt::Scene& sc = env.scene();
+        REQUIRE(sc.object->GetMass() == Approx(m * tt::kObjDensity * puck_area).epsilon(1e-4));
+        REQUIRE(sc.distractors.size() == 1);
+        const double disc_area = tt::kPi * std::pow(tt::U(0.03), 2);
+        REQUIRE(sc.distractors[0]->GetMass() == Approx(m * tt::kObjDensity * disc_area).epsilon(1e-4));
+        // articulated parts too: the drawer weighs m times its nominal mass
+        TabletopEnv drawer("drawer-open", pinned(mass, m)), nominal("drawer-open", pinned(mass, 1.0));
+        drawer.reset(rng);
+        nominal.reset(rng);
+        REQUIRE(drawer.scene().object->GetMass() == Approx(m * nominal.scene().object->GetMass()).epsilon(1e-4));
+        // and the effector is not a task object
+        REQUIRE(sc.effector->GetMass() == Approx(nominal.scene().effector->GetMass()));
+    }
+    for (double s : {0.8, 1.25}) {
+        INFO("size x" << s);
+        TabletopEnv env("push", pinned(size, s));
+        Rng rng(2);
+        env.reset(rng);
+        const b2Shape* shape = env.scene().object->GetFixtureList()->GetShape();
+        REQUIRE(shape->GetType() == b2Shape::e_circle);
+        REQUIRE(tt::M(shape->m_radius) == Approx(s * tt::geom::puck_r).epsilon(1e-5));
+        // articulated parts: the drawer's travel scales with it
+        TabletopEnv drawer("drawer-open", pinned(size, s));
+        drawer.reset(rng);
+        REQUIRE(tt::M(drawer.scene().travel) == Approx(s * tt::geom::drawer_travel).epsilon(1e-5));
+    }
+}
+
+TEST_CASE("Tabletop: distractors collide with the effector and with task objects", "[box2d][tabletop]") {
+    TabletopOptions o;
+    o.factors = FactorConfig::none();
+    o.factors.distractors.enabled = true;
+    o.factors.distractors.train = {1, 1, 0.03, 0.03, {false, true, false}};  // one 3 cm disc
+    TabletopEnv env("push", o);
+    Rng rng(6);
+    env.reset(rng);
+    tt::Scene& sc = env.mutable_scene();
+    REQUIRE(sc.distractors.size() == 1);
+    b2Body* d = sc.distractors[0];
+    const double r = 0.03, pr = tt::geom::puck_r;
+    // effector, distractor and puck in a line along +y, 5 mm apart
+    const b2Vec2 e0 = sc.table_center + tt::U(0.2, -0.25);
+    const b2Vec2 d0 = e0 + tt::U(0.0, tt::kEffRadius + r + 0.005);
+    const b2Vec2 p0 = d0 + tt::U(0.0, r + pr + 0.005);
+    move_body(sc.effector, e0);
+    move_body(d, d0);
+    move_body(sc.object, p0);
+    for (int k = 0; k < 15; ++k) env.step(action(0, 1, -1));  // 0.3 m north
+    const double ey = tt::M(sc.effector->GetPosition().y - e0.y);
+    const double dy = tt::M(d->GetPosition().y - d0.y);
+    const double py = tt::M(sc.object->GetPosition().y - p0.y);
+    INFO("effector " << ey << ", distractor " << dy << ", puck " << py << " m north");
+    REQUIRE(ey > 0.25);
+    // the effector pushed the distractor ahead of it (did not pass through it)
+    REQUIRE(dy > 0.2);
+    REQUIRE(tt::M(d->GetPosition().y - sc.effector->GetPosition().y) > tt::kEffRadius + r - 0.003);
+    // and the distractor pushed the puck
+    REQUIRE(py > 0.15);
+    REQUIRE(tt::M(sc.object->GetPosition().y - d->GetPosition().y) > r + pr - 0.003);
+}
+
+TEST_CASE("Tabletop: spring-loaded parts return to rest after being pressed and released", "[box2d][tabletop]") {
+    for (const char* name : {"button-press", "handle-press"}) {
+        INFO(name);
+        TabletopOptions o;
+        o.factors = FactorConfig::none();
+        TabletopEnv env(name, o);
+        Rng rng(4);
+        env.reset(rng);
+        tt::Scene& sc = env.mutable_scene();
+        REQUIRE(tt::slider_fraction(sc) == Approx(0.0).margin(1e-6));
+        // the face the effector presses: the button's front, the handle's knob
+        // (local frame of the assembly; the handle's body sits one bar
+        // half-length below the base, its knob centred on the body)
+        const double face = std::string(name) == "button-press" ? -tt::geom::button_hy
+                                                                : -tt::geom::handle_bar_hy - tt::geom::handle_knob_hy;
+        move_body(sc.effector, sc.fx.point(0.0, face - tt::kEffRadius - 0.005));
+        int steps = 0;
+        while (!env.success() && steps < 30) {
+            env.step(action(0, 1, -1));
+            ++steps;
+        }
+        REQUIRE(env.success());
+        for (int k = 0; k < 5; ++k) env.step(action(0, 1, -1));  // held in
+        REQUIRE(env.success());
+        const double pressed = tt::slider_fraction(sc);
+        REQUIRE(pressed >= tt::kOpenFraction);
+        for (int k = 0; k < 5; ++k) env.step(action(0, -1, -1));  // back off 10 cm
+        for (int k = 0; k < 20; ++k) env.step(action(0, 0, -1));
+        INFO("pressed to " << pressed << ", then at " << tt::slider_fraction(sc));
+        REQUIRE(tt::slider_fraction(sc) < 0.02);
+        REQUIRE_FALSE(env.success());
+    }
+}
+
+TEST_CASE("Tabletop: a puck pushed against the table rim stops at the rim", "[box2d][tabletop]") {
+    const double r = tt::geom::puck_r;
+    struct Push {
+        double dx, dy;
+    };
+    for (const Push dir : {Push{1, 0}, Push{-1, 0}, Push{0, 1}, Push{0, -1}, Push{1, 1}}) {
+        INFO("pushed towards (" << dir.dx << ", " << dir.dy << ")");
+        TabletopOptions o;
+        o.factors = FactorConfig::none();
+        o.factors.table_position.enabled = true;  // a shifted table: its rim moves with it
+        o.factors.table_position.train = {{{0.06, 0.06}, {-0.04, -0.04}}};
+        TabletopEnv env("push", o);
+        Rng rng(9);
+        env.reset(rng);
+        tt::Scene& sc = env.mutable_scene();
+        // the puck 12 cm (per axis) from the rim it is pushed towards, the effector behind it
+        const double len = std::hypot(dir.dx, dir.dy);
+        const double px = dir.dx * (tt::kTableHalfX - 0.12), py = dir.dy * (tt::kTableHalfY - 0.12);
+        const double back = r + tt::kEffRadius + 0.005;
+        const b2Vec2 p0 = sc.table_center + tt::U(px, py);
+        move_body(sc.object, p0);
+        move_body(sc.effector, p0 - tt::U(back * dir.dx / len, back * dir.dy / len));
+        double max_x = 0.0, max_y = 0.0;
+        for (int k = 0; k < 25; ++k) {  // 0.5 m per axis: far into the rim
+            env.step(action(dir.dx, dir.dy, -1));
+            const b2Vec2 rel = sc.object->GetPosition() - sc.table_center;
+            max_x = std::max(max_x, std::abs(tt::M(rel.x)));
+            max_y = std::max(max_y, std::abs(tt::M(rel.y)));
+        }
+        const b2Vec2 rel = sc.object->GetPosition() - sc.table_center;
+        const double x = tt::M(rel.x), y = tt::M(rel.y);
+        INFO("puck at (" << x << ", " << y << ") m from the table centre; at most " << max_x << ", " << max_y);
+        // never past the rim's inner face, at any step
+        REQUIRE(max_x <= tt::kTableHalfX - r + 0.002);
+        REQUIRE(max_y <= tt::kTableHalfY - r + 0.002);
+        // and it was pushed up to the rim (it did not stop short); pushed
+        // straight, it stays there (into the corner, the effector, whose
+        // bounds reach the corner, squeezes it out along a rim)
+        if (dir.dx != 0.0) REQUIRE(max_x > tt::kTableHalfX - r - 0.01);
+        if (dir.dy != 0.0) REQUIRE(max_y > tt::kTableHalfY - r - 0.01);
+        if (dir.dx == 0.0) REQUIRE(dir.dy * y > tt::kTableHalfY - r - 0.01);
+        if (dir.dy == 0.0) REQUIRE(dir.dx * x > tt::kTableHalfX - r - 0.01);
+    }
+}
+
+TEST_CASE("Tabletop: all_with_value_sets draws disjoint finite train and eval sets and the experts still succeed",
+          "[box2d][tabletop]") {
+    const int n = 6;
+    const FactorConfig a = FactorConfig::all(), p = FactorConfig::all_with_value_sets(n);
+    REQUIRE_THROWS_AS(FactorConfig::all_with_value_sets(0), InvalidArgument);
+    // all() itself is unchanged: continuous values
+    REQUIRE(a.object_pose.values == 0);
+    REQUIRE(a.goal_position.values == 0);
+    REQUIRE(a.table_position.values == 0);
+    REQUIRE(a.arm_start.values == 0);
+    REQUIRE(a.object_size.values == 0);
+    REQUIRE(a.mass.values == 0);
+    REQUIRE(a.friction.values == 0);
+    REQUIRE(a.distractors.values == 0);
+    // the preset: all()'s switches and ranges, n values of each factor per split
+    auto same = [](const auto& x, const auto& y) {
+        REQUIRE(x.enabled);
+        REQUIRE(x.enabled == y.enabled);
+        REQUIRE(x.values == static_cast<std::size_t>(n));
+        for (std::size_t d = 0; d < x.train.size(); ++d) {
+            REQUIRE(x.train[d].lo == y.train[d].lo);
+            REQUIRE(x.train[d].hi == y.train[d].hi);
+            REQUIRE(x.eval[d].lo == y.eval[d].lo);
+            REQUIRE(x.eval[d].hi == y.eval[d].hi);
+        }
+    };
+    same(p.object_pose, a.object_pose);
+    same(p.goal_position, a.goal_position);
+    same(p.table_position, a.table_position);
+    same(p.arm_start, a.arm_start);
+    same(p.object_size, a.object_size);
+    same(p.mass, a.mass);
+    same(p.friction, a.friction);
+    REQUIRE(p.distractors.enabled);
+    REQUIRE(p.distractors.values == static_cast<std::size_t>(n));
+    REQUIRE(p.distractors.train.max_count == a.distractors.train.max_count);
+
+    // the values seen over 100 resets of each split: n per factor, none shared
+    constexpr int kFactors = 12;
+    std::array<std::set<double>, kFactors> seen[2];
+    std::set<std::uint64_t> layouts[2];
+    for (int s = 0; s < 2; ++s) {
+        TabletopOptions o;
+        o.factors = p;
+        o.split = s == 0 ? Split::Train : Split::Eval;
+        TabletopEnv env("push", o);
+        Rng rng(17);
+        for (int k = 0; k < 100; ++k) {
+            env.reset(rng);
+            const FactorValues& v = env.factor_values();
+            const double x[kFactors] = {v.object_dx, v.object_dy, v.object_dtheta, v.goal_dx, v.goal_dy, v.table_dx,
+                                        v.table_dy, v.arm_dx, v.arm_dy, v.size_scale, v.mass_scale, v.friction_scale};
+            for (int i = 0; i < kFactors; ++i) seen[s][static_cast<std::size_t>(i)].insert(x[i]);
+            REQUIRE(v.distractors_on);
+            layouts[s].insert(v.distractor_seed);
+        }
+    }
+    for (std::size_t i = 0; i < kFactors; ++i) {
+        INFO("factor value " << i);
+        REQUIRE(seen[0][i].size() == static_cast<std::size_t>(n));
+        REQUIRE(seen[1][i].size() == static_cast<std::size_t>(n));
+        for (double v : seen[0][i]) REQUIRE(seen[1][i].count(v) == 0);
+    }
+    REQUIRE(layouts[0].size() == static_cast<std::size_t>(n));
+    REQUIRE(layouts[1].size() == static_cast<std::size_t>(n));
+    for (auto v : layouts[0]) REQUIRE(layouts[1].count(v) == 0);
+
+    // the scripted experts still solve the eval split's scenes
+    for (const char* name :
+         {"push", "pick-place", "door-open", "plate-slide-back", "button-press-wall", "sweep-into"}) {
+        INFO(name);
+        TabletopOptions o;
+        o.factors = p;
+        o.split = Split::Eval;
+        TabletopEnv env(name, o);
+        CHECK(run_expert(env, 3000, 10).successes >= 9);
+    }
 }

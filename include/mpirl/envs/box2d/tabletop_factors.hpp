@@ -119,6 +119,22 @@ struct FactorConfig {
         f.object_size.enabled = f.mass.enabled = f.friction.enabled = true;
         return f;
     }
+    /// FactorWorld's protocol: every factor on with all()'s ranges, and each
+    /// factor (distractor layouts included) drawn from a fixed set of `n`
+    /// values per split (`values = n`), so the train split sees n values of
+    /// each factor and the eval split n others: the two sets come from
+    /// different streams of value_seed and share no value. The ranges of the
+    /// two splits stay equal, as in all(). InvalidArgument if n < 1.
+    static FactorConfig all_with_value_sets(int n) {
+        if (n < 1)
+            throw InvalidArgument("FactorConfig::all_with_value_sets: n must be >= 1, got " + std::to_string(n));
+        FactorConfig f = all();
+        const auto k = static_cast<std::size_t>(n);
+        f.object_pose.values = f.goal_position.values = f.table_position.values = f.arm_start.values = k;
+        f.object_size.values = f.mass.values = f.friction.values = k;
+        f.distractors.values = k;
+        return f;
+    }
     /// Every factor off: one fixed scene per task.
     static FactorConfig none() {
         FactorConfig f;
