@@ -6,7 +6,9 @@
 // with the same command continues and loses no finished run).
 //
 // Per run (<out>/<method>/seed<k>/): curve.csv (env steps, success rate,
-// return, wall time), summary.json, config.json. Per sweep (<out>/):
+// return, wall time), diagnostics.csv (every per-iteration diagnostic:
+// reward terms, discriminator accuracy, PPO's KL, phase times), summary.json,
+// config.json. Per sweep (<out>/):
 // summary.md (mean +- std of the final success per method), curves.svg
 // (success curves with std bands, as the paper's Figure 4), final.svg (bar
 // chart), and .png versions when gnuplot is installed.
@@ -48,6 +50,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -319,6 +322,72 @@ struct Tasks {
     std::string describe;  // "target (n demos), pool: a, b, c" for the log
 };
 
+/// Per-iteration diagnostics of a run (reward terms, discriminator accuracy,
+/// PPO's KL, phase times, ...), one row per iteration, one column per key,
+/// written as diagnostics.csv next to the curve (empty cell: not reported
+/// in that iteration). A resumed run keeps the rows up to its checkpoint.
+struct DiagnosticsLog {
+    std::vector<std::pair<Index, std::map<std::string, double>>> rows;  // env steps, values
+    std::set<std::string> keys;
+
+    void add(Index env_steps, const std::map<std::string, double>& d) {
+        rows.emplace_back(env_steps, d);
+        for (const auto& [k, v] : d) keys.insert(k);
+    }
+    void write(const fs::path& path) const {
+        std::ostringstream o;
+        o.precision(8);
+        o << "env_steps";
+        for (const auto& k : keys) o << ',' << k;
+        o << '\n';
+        for (const auto& [steps, d] : rows) {
+            o << steps;
+            for (const auto& k : keys) {
+                o << ',';
+                auto it = d.find(k);
+                if (it != d.end()) o << it->second;
+            }
+            o << '\n';
+        }
+        write_text(path, o.str());
+    }
+    /// Reads a log written by write(), keeping rows up to `max_steps`; an
+    /// unreadable file is ignored (the log restarts).
+    void read(const fs::path& path, Index max_steps) {
+        rows.clear();
+        keys.clear();
+        std::ifstream in(path);
+        std::string line;
+        if (!std::getline(in, line)) return;
+        std::vector<std::string> header;
+        {
+            std::stringstream ss(line);
+            std::string cell;
+            while (std::getline(ss, cell, ',')) header.push_back(cell);
+        }
+        if (header.empty() || header[0] != "env_steps") return;
+        while (std::getline(in, line)) {
+            std::vector<std::string> cells;
+            std::stringstream ss(line);
+            std::string cell;
+            while (std::getline(ss, cell, ',')) cells.push_back(cell);
+            if (cells.empty()) continue;
+            try {
+                const Index steps = std::stol(cells[0]);
+                if (steps > max_steps) break;
+                std::map<std::string, double> d;
+                for (std::size_t k = 1; k < cells.size() && k < header.size(); ++k)
+                    if (!cells[k].empty()) d[header[k]] = std::stod(cells[k]);
+                add(steps, d);
+            } catch (const std::exception&) {
+                rows.clear();
+                keys.clear();
+                return;
+            }
+        }
+    }
+};
+
 template <class Family>
 Tasks resolve_tasks(const Settings& s, const typename Family::Env& env) {
     auto name_of = [&env](Index t) { return Family::task_name(env, t); };
@@ -372,12 +441,21 @@ void run_one(const Settings& s, RunState& run) {
     const double gamma = 1.0 / static_cast<double>(Family::horizon(env));
     const fs::path curve = run.dir / "curve.csv";
 
+    const fs::path diag_path = run.dir / "diagnostics.csv";
+    DiagnosticsLog diag;
     auto go = [&](auto& m) {
-        if (m.resume_if_present(t.checkpoint_path)) run.steps = m.env_steps();
+        if (m.resume_if_present(t.checkpoint_path)) {
+            run.steps = m.env_steps();
+            diag.read(diag_path, m.env_steps());
+        }
         m.add_callback([&](const mpirl::irl::IterationInfo& it) {
             run.steps = it.env_steps;
             if (it.latest) run.latest = it.latest->success_rate;
-            if (it.evaluation) write_curve(curve, m.history());
+            if (it.iteration > 0) diag.add(it.env_steps, it.diagnostics);
+            if (it.evaluation) {
+                write_curve(curve, m.history());
+                diag.write(diag_path);
+            }
             if (s.kill_after_steps > 0 && it.env_steps >= s.kill_after_steps) {
                 std::fprintf(stderr, "run_experiment: --kill-after-steps reached, exiting abruptly\n");
                 std::_Exit(9);
@@ -389,6 +467,7 @@ void run_one(const Settings& s, RunState& run) {
         run.history = m.history();
         run.wall = m.wall_seconds();
         write_curve(curve, run.history);
+        diag.write(diag_path);
     };
     mpirl::rl::PpoConfig ppo;  // one PPO configuration for every PPO-based method
     ppo.learning_rate = s.ppo_lr;
@@ -1022,10 +1101,11 @@ int run_analysis(const Settings& base, const std::string& vary, const std::vecto
     if (have_gnuplot()) {
         write_text(out / "analysis.dat", dat.str());
         std::ostringstream gp;
-        gp << "set terminal pngcairo size 900,520 noenhanced\nset datafile separator ','\n";
+        gp << "set terminal pngcairo size 1000,560 noenhanced\nset datafile separator ','\n";
         gp << "set output '" << (out / "analysis.png").string() << "'\n";
         gp << "set title '" << bars.title << "'\nset ylabel 'final success rate'\nset xlabel '" << key << "'\n";
         gp << "set yrange [0:1]\nset style data histogram\nset style histogram errorbars gap 1 lw 1\n";
+        gp << "set xtics rotate by -25 left\nset bmargin 6\n";
         gp << "set style fill solid 0.7 border -1\nset key outside right\nplot ";
         for (std::size_t k = 0; k < base.methods.size(); ++k)
             gp << (k ? ", " : "") << "'" << (out / "analysis.dat").string() << "' using " << 2 + 2 * k << ':'
