@@ -273,6 +273,20 @@ void add_rollout_stats(IterationInfo& info, const rl::Rollout<S>& r) {
     info.diagnostics["rollout/success"] = succ / n;
     info.diagnostics["rollout/return"] = ret / n;
 }
+/// Stage 2's policy update, shared by the online methods: PPO-like agents
+/// fit the critic on the first rollout (warmup_epochs > 0) and update on the
+/// labelled rollout; off-policy agents (SAC) train on it with `reward`
+/// labelling their sampled batches. Adds the agent's diagnostics to `info`.
+template <class Agent, class S, class Reward>
+void update_policy(Agent& agent, rl::Rollout<S>& rollout, Reward& reward, bool first_iteration,
+                   Index warmup_epochs, IterationInfo& info, Rng& rng) {
+    if constexpr (PpoLike<Agent>) {
+        if (first_iteration && warmup_epochs > 0) agent.warmup_value(rollout, warmup_epochs, rng);
+        add_agent_stats(info, agent.update(rollout, rng));
+    } else {
+        add_agent_stats(info, agent.train(rollout, reward, rng));
+    }
+}
 }  // namespace detail
 
 inline constexpr std::string_view kMethodStateMagic = "MPIRLIRL";

@@ -205,13 +205,8 @@ private:
             info.diagnostics["reward/mean"] = static_cast<double>(rollout.rewards.mean());
         }
         timer.lap("label");
-        if constexpr (detail::PpoLike<Agent>) {
-            if (this->iteration_ == 0 && cfg_.value_warmup_epochs > 0)
-                agent_.warmup_value(rollout, cfg_.value_warmup_epochs, this->rng_);
-            detail::add_agent_stats(info, agent_.update(rollout, this->rng_));
-        } else {
-            detail::add_agent_stats(info, agent_.train(rollout, reward_, this->rng_));
-        }
+        detail::update_policy(agent_, rollout, reward_, this->iteration_ == 0, cfg_.value_warmup_epochs, info,
+                              this->rng_);
         timer.lap("policy_update");
         // 3. update D (policy pairs are negatives for every task)
         if (cfg_.reward.use_discriminator || cfg_.reward.use_proximity) {
