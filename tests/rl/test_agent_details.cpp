@@ -1,4 +1,4 @@
-// Details of the agents the issue fixes: PPO and SAC over networks that are
+// Details of the agents that the other RL tests leave out: PPO and SAC over networks that are
 // not nn::Mlp, PPO's default networks and initialisation, the learning-rate
 // schedule, bootstrapping at truncation as collected, SAC's Polyak targets
 // and its random warm-up.
