@@ -43,7 +43,7 @@ struct Args {
     mpirl::Index eval_episodes = 10;
     mpirl::Index heatmap_interval = 0;
     double lambda = 1.0;
-    double init_log_std = 0.0;
+    double init_log_std = mpirl::rl::fine_tuning_ppo_config().init_log_std;
     std::uint64_t seed = 0;
     std::string out = "maze2d_mpirl_out";
     bool resume = false;
@@ -138,7 +138,7 @@ int main(int argc, char** argv) try {
     cfg.train.checkpoint_interval = 50000;
     cfg.reward.lambda_prox = a.lambda;
     cfg.proximity_data.gamma = 1.0 / static_cast<double>(env.options().horizon);
-    mpirl::rl::PpoConfig ppo;
+    mpirl::rl::PpoConfig ppo = mpirl::rl::fine_tuning_ppo_config();  // what every PPO-based method defaults to
     ppo.init_log_std = a.init_log_std;
     if (a.anneal) ppo.lr_anneal_steps = a.steps;
     Method m(env, std::move(demos), a.target, cfg, ppo, a.seed);

@@ -50,6 +50,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -67,6 +68,28 @@ namespace {
 // (the reference that tells a reward's failure from the RL fine-tuning's).
 const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-prox-only", "bc",    "gail",
                                            "dvd",   "sqil",            "goalpro",         "oracle"};
+
+const mpirl::rl::PpoConfig kPpo = mpirl::rl::fine_tuning_ppo_config();  // the IRL methods' default
+
+std::string log_std_mode_name(mpirl::rl::LogStdMode m) {
+    return m == mpirl::rl::LogStdMode::StateDependent ? "state" : "shared";
+}
+std::string action_mode_name(mpirl::rl::ActionMode m) {
+    switch (m) {
+        case mpirl::rl::ActionMode::Clip: return "clip";
+        case mpirl::rl::ActionMode::Squash: return "squash";
+        case mpirl::rl::ActionMode::TanhGaussian: return "tanh";
+    }
+    return "clip";
+}
+std::string adv_norm_name(mpirl::rl::AdvantageNorm m) {
+    switch (m) {
+        case mpirl::rl::AdvantageNorm::None: return "none";
+        case mpirl::rl::AdvantageNorm::Minibatch: return "minibatch";
+        case mpirl::rl::AdvantageNorm::Rollout: return "rollout";
+    }
+    return "minibatch";
+}
 
 struct Settings {
     std::string env = "maze2d";
@@ -88,10 +111,26 @@ struct Settings {
     Index checkpoint_interval = 50000;
     double lambda = 1.0;
     double sqil_utd = 1.0;
-    double ppo_lr = 3e-4;
-    double ppo_ent = 0.0;
-    double ppo_log_std = 0.0;
-    double ppo_target_kl = 0.0;
+    // PPO (every PPO-based method and the Oracle); defaults are PpoConfig's
+    double ppo_lr = kPpo.learning_rate;
+    double ppo_ent = kPpo.ent_coef;
+    double ppo_log_std = kPpo.init_log_std;
+    double ppo_target_kl = kPpo.target_kl;
+    std::string ppo_log_std_mode = log_std_mode_name(kPpo.log_std_mode);
+    std::string ppo_action = action_mode_name(kPpo.action_mode);
+    std::string ppo_adv_norm = adv_norm_name(kPpo.advantage_norm);
+    std::string ppo_lr_schedule = "constant";  // constant, linear or halving, over the run's steps
+    double ppo_adaptive_kl = kPpo.adaptive_kl;
+    Index ppo_epochs = kPpo.epochs;
+    Index ppo_minibatch = kPpo.minibatch_size;
+    double ppo_max_grad_norm = kPpo.max_grad_norm;
+    double ppo_bc_coef = kPpo.bc_coef;
+    double ppo_bc_decay = kPpo.bc_coef_decay;
+    double ppo_ref_kl = kPpo.ref_kl_coef;
+    double ppo_ref_kl_decay = kPpo.ref_kl_decay;
+    Index ppo_critic_warmup = kPpo.critic_warmup_updates;
+    bool ppo_truncation_terminal = !kPpo.bootstrap_truncation;
+    Index final_eval_episodes = 100;
     Index disc_updates = 5;
     std::string shaping = "additive";
     int jobs = 0;
@@ -123,6 +162,21 @@ Json settings_json(const Settings& s) {
     j["ppo_ent"] = s.ppo_ent;
     j["ppo_init_log_std"] = s.ppo_log_std;
     j["ppo_target_kl"] = s.ppo_target_kl;
+    j["ppo_log_std_mode"] = s.ppo_log_std_mode;
+    j["ppo_action"] = s.ppo_action;
+    j["ppo_adv_norm"] = s.ppo_adv_norm;
+    j["ppo_lr_schedule"] = s.ppo_lr_schedule;
+    j["ppo_adaptive_kl"] = s.ppo_adaptive_kl;
+    j["ppo_epochs"] = s.ppo_epochs;
+    j["ppo_minibatch"] = s.ppo_minibatch;
+    j["ppo_max_grad_norm"] = s.ppo_max_grad_norm;
+    j["ppo_bc_coef"] = s.ppo_bc_coef;
+    j["ppo_bc_decay"] = s.ppo_bc_decay;
+    j["ppo_ref_kl"] = s.ppo_ref_kl;
+    j["ppo_ref_kl_decay"] = s.ppo_ref_kl_decay;
+    j["ppo_critic_warmup"] = s.ppo_critic_warmup;
+    j["ppo_truncation_terminal"] = s.ppo_truncation_terminal;
+    j["final_eval_episodes"] = s.final_eval_episodes;
     j["disc_updates"] = s.disc_updates;
     j["shaping"] = s.shaping;
     return j;
@@ -292,6 +346,39 @@ Index steps_of(const Settings& s, const std::string& method) {
     return method == "sqil" && s.sqil_steps > 0 ? s.sqil_steps : s.steps;
 }
 
+/// The PPO configuration of every PPO-based method from the --ppo-* flags
+/// (the learning-rate schedule runs over the run's own budget).
+mpirl::rl::PpoConfig ppo_config(const Settings& s, Index steps) {
+    using namespace mpirl::rl;
+    PpoConfig c;
+    c.learning_rate = s.ppo_lr;
+    c.ent_coef = s.ppo_ent;
+    c.init_log_std = s.ppo_log_std;
+    c.target_kl = s.ppo_target_kl;
+    c.log_std_mode = s.ppo_log_std_mode == "state" ? LogStdMode::StateDependent : LogStdMode::StateIndependent;
+    c.action_mode = s.ppo_action == "tanh" ? ActionMode::TanhGaussian
+                    : s.ppo_action == "squash" ? ActionMode::Squash
+                                               : ActionMode::Clip;
+    c.advantage_norm = s.ppo_adv_norm == "none" ? AdvantageNorm::None
+                       : s.ppo_adv_norm == "rollout" ? AdvantageNorm::Rollout
+                                                     : AdvantageNorm::Minibatch;
+    if (s.ppo_lr_schedule != "constant") {
+        c.lr_anneal_steps = std::max<Index>(steps, 1);
+        c.lr_schedule = s.ppo_lr_schedule == "halving" ? LrSchedule::StepHalving : LrSchedule::Linear;
+    }
+    c.adaptive_kl = s.ppo_adaptive_kl;
+    c.epochs = s.ppo_epochs;
+    c.minibatch_size = s.ppo_minibatch;
+    c.max_grad_norm = s.ppo_max_grad_norm;
+    c.bc_coef = s.ppo_bc_coef;
+    c.bc_coef_decay = s.ppo_bc_decay;
+    c.ref_kl_coef = s.ppo_ref_kl;
+    c.ref_kl_decay = s.ppo_ref_kl_decay;
+    c.critic_warmup_updates = s.ppo_critic_warmup;
+    c.bootstrap_truncation = !s.ppo_truncation_terminal;
+    return c;
+}
+
 struct RunState {
     std::string method;
     int seed = 0;
@@ -301,6 +388,7 @@ struct RunState {
     std::atomic<int> status{0};  // 0 queued, 1 running, 2 done, 3 failed
     double final_success = 0.0;
     double wall = 0.0;
+    std::optional<mpirl::FinalEvaluation> start_eval, final_eval;  // the 100-episode evaluations
     std::vector<mpirl::irl::EvalPoint> history;
     std::string error;
 };
@@ -435,6 +523,7 @@ void run_one(const Settings& s, RunState& run) {
     t.total_steps = steps_of(s, run.method);
     t.eval_interval = s.eval_interval;
     t.eval_episodes = s.eval_episodes;
+    if (s.final_eval_episodes > 0) t.final_eval_episodes = s.final_eval_episodes;
     t.eval_seed = 0x5eed'e7a1ULL + 7919ULL * seed;
     t.checkpoint_path = run.dir / "checkpoint.bin";
     t.checkpoint_interval = s.checkpoint_interval;
@@ -449,6 +538,7 @@ void run_one(const Settings& s, RunState& run) {
             diag.read(diag_path, m.env_steps());
         }
         m.add_callback([&](const mpirl::irl::IterationInfo& it) {
+            if (it.iteration == 0 && it.evaluation && s.final_eval_episodes > 0) run.start_eval = m.evaluate_final();
             run.steps = it.env_steps;
             if (it.latest) run.latest = it.latest->success_rate;
             if (it.iteration > 0) diag.add(it.env_steps, it.diagnostics);
@@ -463,17 +553,18 @@ void run_one(const Settings& s, RunState& run) {
             return false;
         });
         const auto last = m.train();
+        if (s.final_eval_episodes > 0) {
+            if (!run.start_eval && m.history().size() == 1 && m.history().front().env_steps == 0)
+                run.start_eval = m.evaluate_final();  // BC (or a resumed run that had not started)
+            run.final_eval = m.evaluate_final();
+        }
         run.final_success = last.success_rate;
         run.history = m.history();
         run.wall = m.wall_seconds();
         write_curve(curve, run.history);
         diag.write(diag_path);
     };
-    mpirl::rl::PpoConfig ppo;  // one PPO configuration for every PPO-based method
-    ppo.learning_rate = s.ppo_lr;
-    ppo.ent_coef = s.ppo_ent;
-    ppo.init_log_std = s.ppo_log_std;
-    ppo.target_kl = s.ppo_target_kl;
+    const mpirl::rl::PpoConfig ppo = ppo_config(s, steps_of(s, run.method));  // one for every PPO-based method
     const std::string& name = run.method;
     if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
         mpirl::irl::MpirlConfig c;
@@ -536,6 +627,17 @@ void write_run_summary(const RunState& r) {
     j["wall_seconds"] = r.wall;
     j["env_steps_per_second"] = r.wall > 0 && !r.history.empty() ? double(r.history.back().env_steps) / r.wall : 0.0;
     j["peak_rss_mib_process"] = mpirl::peak_rss_mib();
+    auto eval_json = [](const mpirl::FinalEvaluation& f) {
+        Json e;
+        e["episodes"] = f.episodes;
+        e["deterministic_success"] = f.deterministic.success_rate;
+        e["stochastic_success"] = f.stochastic.success_rate;
+        e["deterministic_return"] = f.deterministic.mean_return;
+        e["stochastic_return"] = f.stochastic.mean_return;
+        return e;
+    };
+    if (r.start_eval) j["stage1_eval"] = eval_json(*r.start_eval);
+    if (r.final_eval) j["final_eval"] = eval_json(*r.final_eval);
     write_text(r.dir / "summary.json", j.dump(2) + "\n");
 }
 
@@ -547,6 +649,16 @@ bool read_run_summary(RunState& r) {
         const Json j = Json::parse(in);
         r.final_success = j.at("final_success").get<double>();
         r.wall = j.at("wall_seconds").get<double>();
+        auto read_eval = [&](const char* key) -> std::optional<mpirl::FinalEvaluation> {
+            if (!j.contains(key)) return std::nullopt;
+            mpirl::FinalEvaluation f;
+            f.episodes = j.at(key).at("episodes").get<Index>();
+            f.deterministic.success_rate = j.at(key).at("deterministic_success").get<double>();
+            f.stochastic.success_rate = j.at(key).at("stochastic_success").get<double>();
+            return f;
+        };
+        r.start_eval = read_eval("stage1_eval");
+        r.final_eval = read_eval("final_eval");
         const auto table = mpirl::read_csv(r.dir / "curve.csv");
         const auto cs = table.column("env_steps"), cr = table.column("success_rate"), ct = table.column("return"),
                    cw = table.column("wall_s");
@@ -565,6 +677,13 @@ struct MethodStats {
     std::vector<double> x, mean, std;
     double final_mean = 0, final_std = 0;
     int runs = 0;
+    // the 100-episode evaluations (mean, std over the runs that have them)
+    struct Pair {
+        double mean = 0, std = 0;
+        int n = 0;
+        std::string per_seed;
+    };
+    Pair final_det, final_sto, start_det, start_sto;
 };
 
 MethodStats stats_of(const std::vector<const RunState*>& runs) {
@@ -586,6 +705,28 @@ MethodStats stats_of(const std::vector<const RunState*>& runs) {
     for (const auto* r : runs) v += std::pow(r->final_success - m, 2) / double(runs.size());
     st.final_mean = m;
     st.final_std = std::sqrt(v);
+    auto pair_of = [&](auto get) {
+        MethodStats::Pair p;
+        std::vector<double> xs;
+        for (const auto* r : runs)
+            if (auto x = get(*r)) {
+                xs.push_back(*x);
+                char b[16];
+                std::snprintf(b, sizeof b, "%s%.0f", p.per_seed.empty() ? "" : " / ", 100 * *x);
+                p.per_seed += b;
+            }
+        p.n = static_cast<int>(xs.size());
+        if (xs.empty()) return p;
+        for (double x : xs) p.mean += x / double(xs.size());
+        for (double x : xs) p.std += std::pow(x - p.mean, 2) / double(xs.size());
+        p.std = std::sqrt(p.std);
+        return p;
+    };
+    using OptD = std::optional<double>;
+    st.final_det = pair_of([](const RunState& r) { return r.final_eval ? OptD(r.final_eval->deterministic.success_rate) : OptD(); });
+    st.final_sto = pair_of([](const RunState& r) { return r.final_eval ? OptD(r.final_eval->stochastic.success_rate) : OptD(); });
+    st.start_det = pair_of([](const RunState& r) { return r.start_eval ? OptD(r.start_eval->deterministic.success_rate) : OptD(); });
+    st.start_sto = pair_of([](const RunState& r) { return r.start_eval ? OptD(r.start_eval->stochastic.success_rate) : OptD(); });
     return st;
 }
 
@@ -659,6 +800,28 @@ std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s, const 
         std::snprintf(buf, sizeof buf, "| %s | %.1f%% +- %.1f%% | %d |\n", m.c_str(), 100 * it->second.final_mean,
                       100 * it->second.final_std, it->second.runs);
         md << buf;
+    }
+    bool any_final = false;
+    for (const auto& [m, st] : stats) any_final = any_final || st.final_det.n > 0;
+    if (any_final) {
+        md << "\nFinal evaluation over " << s.final_eval_episodes
+           << " fresh episodes (the same starts for every method of a seed): deterministic (mean action) and "
+              "stochastic (sampled actions) policy, at the end and after stage 1.\n\n";
+        md << "| method | final, deterministic | per seed | final, stochastic | stage 1, deterministic | "
+              "stage 1, stochastic |\n|---|---:|---|---:|---:|---:|\n";
+        auto cell = [](const MethodStats::Pair& p) {
+            if (p.n == 0) return std::string("-");
+            char b[64];
+            std::snprintf(b, sizeof b, "%.1f%% +- %.1f%%", 100 * p.mean, 100 * p.std);
+            return std::string(b);
+        };
+        for (const auto& m : s.methods) {
+            auto it = stats.find(m);
+            if (it == stats.end() || it->second.final_det.n == 0) continue;
+            const MethodStats& st = it->second;
+            md << "| " << m << " | " << cell(st.final_det) << " | " << st.final_det.per_seed << " | "
+               << cell(st.final_sto) << " | " << cell(st.start_det) << " | " << cell(st.start_sto) << " |\n";
+        }
     }
     if (stats.count("mpirl") && stats.size() > 1) {
         std::string best;
@@ -1176,6 +1339,56 @@ int main(int argc, char** argv) try {
         ->capture_default_str();
     app.add_option("--ppo-target-kl", s.ppo_target_kl,
                    "PPO stops an update's epochs once the approximate KL exceeds 1.5 x this (0: off)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
+    app.add_option("--ppo-log-std-mode", s.ppo_log_std_mode,
+                   "PPO's log-std: shared (one learned vector) or state (a bounded output of the policy network)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"shared", "state"}));
+    app.add_option("--ppo-action", s.ppo_action,
+                   "PPO's action: clip (clip(u), tanh-bounded mean), squash (tanh(u)) or tanh (tanh-squashed "
+                   "Gaussian, Jacobian in the log-prob)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"clip", "squash", "tanh"}));
+    app.add_option("--ppo-adv-norm", s.ppo_adv_norm, "PPO's advantage standardisation: minibatch, rollout or none")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"minibatch", "rollout", "none"}));
+    app.add_option("--ppo-lr-schedule", s.ppo_lr_schedule,
+                   "PPO's learning-rate schedule over each run's steps: constant, linear or halving (every fifth)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"constant", "linear", "halving"}));
+    app.add_option("--ppo-adaptive-kl", s.ppo_adaptive_kl,
+                   "PPO adapts the actor's step size per minibatch to keep the approximate KL near this (0: off)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
+    app.add_option("--ppo-epochs", s.ppo_epochs, "PPO's epochs per update")->capture_default_str()->check(number_at_least(0, true));
+    app.add_option("--ppo-minibatch", s.ppo_minibatch, "PPO's minibatch size")
+        ->capture_default_str()
+        ->check(number_at_least(0, true));
+    app.add_option("--ppo-max-grad-norm", s.ppo_max_grad_norm, "PPO's global gradient-norm clip (0: off)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
+    app.add_option("--ppo-bc-coef", s.ppo_bc_coef,
+                   "weight of a BC term on the target demos in PPO's loss (DAPG-style; 0: off)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
+    app.add_option("--ppo-bc-decay", s.ppo_bc_decay, "the BC weight is multiplied by this after every PPO update")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
+    app.add_option("--ppo-ref-kl", s.ppo_ref_kl, "weight of KL(pi || pi_BC), the frozen stage-1 policy (0: off)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
+    app.add_option("--ppo-ref-kl-decay", s.ppo_ref_kl_decay, "the KL weight is multiplied by this after every update")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
+    app.add_option("--ppo-critic-warmup", s.ppo_critic_warmup,
+                   "the first this many PPO updates train the critic only")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
+    app.add_flag("--ppo-truncation-terminal", s.ppo_truncation_terminal,
+                 "PPO treats time-limit truncation as terminal (no bootstrap)");
+    app.add_option("--final-eval-episodes", s.final_eval_episodes,
+                   "episodes of each run's final evaluation (deterministic and stochastic; 0: none)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
     app.add_option("--disc-updates", s.disc_updates, "discriminator steps per iteration (MPIRL and GAIL)")

@@ -406,3 +406,54 @@ TEST_CASE("Oracle: RL on the environment's own reward from the IRL methods' stag
 TEST_CASE("Oracle: resuming from a checkpoint is bit-identical to an uninterrupted run", "[irl][oracle][checkpoint]") {
     check_resume<irl::Oracle<Env>>(oracle_config, make_demos(2, 3), "oracle");
 }
+
+TEST_CASE("PPO-based methods: one BC start per seed, and fine-tuning with the demonstration terms resumes "
+          "bit-identically", "[irl][oracle][checkpoint]") {
+    rl::PpoConfig p = rl::fine_tuning_ppo_config();
+    p.hidden = {32, 32};
+    p.bc_coef = 0.5;
+    p.bc_coef_decay = 0.9;
+    p.ref_kl_coef = 0.1;
+    const auto demos = make_demos(2, 3);
+    // At the same seed the Oracle and GAIL clone the same actor (stage 1 has its own Rng stream).
+    {
+        auto oc = oracle_config(0);
+        auto gc = gail_config(0);
+        oc.train.total_steps = 0;
+        gc.train.total_steps = 0;
+        irl::Oracle<Env> o0(small_env(), demos, kTarget, oc, p, 5);
+        irl::Gail<Env> g0(small_env(), demos, kTarget, gc, p, 5);
+        o0.train();
+        g0.train();
+        CHECK(same(o0.agent().policy_net().parameters(), g0.agent().policy_net().parameters()));
+        CHECK(o0.agent().num_demonstrations() == demos.task(kTarget).num_transitions());
+        irl::Oracle<Env> o7(small_env(), demos, kTarget, oc, p, 7);
+        o7.train();
+        CHECK_FALSE(same(o0.agent().policy_net().parameters(), o7.agent().policy_net().parameters()));
+    }
+    const std::filesystem::path ckpt = std::filesystem::temp_directory_path() / "mpirl_test_ppo_baselines_finetune.ckpt";
+    std::filesystem::remove(ckpt);
+    auto full_cfg = oracle_config(1600);
+    full_cfg.train.eval_interval = 800;
+    irl::Oracle<Env> full(small_env(), demos, kTarget, full_cfg, p, 3);
+    full.train();
+    CHECK(full.agent().has_reference_policy());
+    auto first_cfg = full_cfg;
+    first_cfg.train.total_steps = 800;
+    first_cfg.train.checkpoint_path = ckpt;
+    first_cfg.train.checkpoint_interval = 800;
+    {
+        irl::Oracle<Env> first(small_env(), demos, kTarget, first_cfg, p, 3);
+        first.train();
+    }
+    irl::Oracle<Env> resumed(small_env(), demos, kTarget, full_cfg, p, 99);
+    REQUIRE(resumed.resume_if_present(ckpt));
+    resumed.train();
+    std::filesystem::remove(ckpt);
+    CHECK(same(resumed.agent().policy_net().parameters(), full.agent().policy_net().parameters()));
+    CHECK(resumed.agent().bc_weight() == full.agent().bc_weight());
+    const FinalEvaluation a = full.evaluate_final(), b = resumed.evaluate_final();
+    CHECK(a.episodes == 100);
+    CHECK(a.deterministic.returns == b.deterministic.returns);
+    CHECK(a.stochastic.returns == b.stochastic.returns);
+}

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <concepts>
+#include <cstdint>
 #include <numeric>
 #include <string>
 #include <vector>
@@ -90,6 +91,41 @@ EvalResult evaluate_policy(Env& env, P& policy, Rng& rng, const EvalOptions& opt
             return a.col(0).template cast<ES>();
         },
         rng, options);
+}
+
+/// A run's final evaluation: the deterministic policy (the mean) and the
+/// stochastic one (sampled actions) over the same fresh episodes.
+struct FinalEvaluation {
+    Index episodes = 0;
+    EvalResult deterministic;
+    EvalResult stochastic;
+};
+
+/// Evaluates `policy` over `episodes` fresh variations twice, reset from
+/// Rng(seed) both times (so the deterministic and the stochastic policy, and
+/// every method evaluated with the same seed, see the same starts); the
+/// stochastic policy's action noise comes from a second Rng derived from seed.
+template <Environment Env, Policy P>
+FinalEvaluation evaluate_final(Env& env, P& policy, Index episodes, std::uint64_t seed) {
+    using ES = typename Env::Scalar;
+    using PS = typename P::Scalar;
+    if (episodes <= 0) throw InvalidArgument("evaluate_final: episodes must be positive");
+    const EvalOptions options{episodes, 10'000'000};
+    FinalEvaluation f;
+    f.episodes = episodes;
+    Rng starts(seed);
+    f.deterministic = evaluate_policy(env, policy, starts, options);
+    Rng starts2(seed), noise(seed ^ 0x5a0c'4a57'1c00'0001ULL);
+    Matrix<PS> obs_batch(env.obs_dim(), 1);
+    f.stochastic = evaluate(
+        env,
+        [&](const Vector<ES>& obs) -> Vector<ES> {
+            obs_batch.col(0) = obs.template cast<PS>();
+            const Matrix<PS> a = policy.act(obs_batch, noise);
+            return a.col(0).template cast<ES>();
+        },
+        starts2, options);
+    return f;
 }
 
 }  // namespace mpirl

@@ -98,7 +98,7 @@ public:
 
     /// The same with the default agent built from `agent_config`.
     Bc(const Env& env, const MultiTaskDataset<S>& demos, Index target_task, BcConfig cfg = {},
-       typename Agent::config_type agent_config = {}, std::uint64_t seed = 0)
+       typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
         : Bc(env, demos, target_task, std::move(cfg), make_agent(env, agent_config, seed), seed) {}
 
@@ -125,6 +125,11 @@ public:
 
     /// Evaluates the deterministic policy on `episodes` fresh variations
     /// drawn from `rng`.
+    /// As OnlineMethod::evaluate_final: the final evaluation of the clone.
+    FinalEvaluation evaluate_final() {
+        return mpirl::evaluate_final(eval_env_, agent_, cfg_.train.final_eval_episodes, cfg_.train.final_eval_seed);
+    }
+
     EvalResult evaluate(Rng& rng, Index episodes) {
         return evaluate_policy(eval_env_, agent_, rng, EvalOptions{episodes, 10'000'000});
     }

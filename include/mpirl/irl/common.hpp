@@ -42,6 +42,12 @@ struct TrainOptions {
     /// Evaluation k resets its episodes from Rng(eval_seed + k), so every
     /// method (and every resumed run) is evaluated on the same variations.
     std::uint64_t eval_seed = 0x5eed'e7a1;
+    /// evaluate_final(): episodes of the final evaluation (ours: 10 episodes
+    /// give up to 16 points of binomial standard error), deterministic and
+    /// stochastic policy, all reset from Rng(final_eval_seed), so every
+    /// method of a comparison sees the same starts.
+    Index final_eval_episodes = 100;
+    std::uint64_t final_eval_seed = 0xf1a1'e7a1;
     std::filesystem::path checkpoint_path;  ///< empty: no checkpoints
     Index checkpoint_interval = 0;          ///< env steps between checkpoints (> 0 with a path)
 
@@ -52,6 +58,7 @@ struct TrainOptions {
         if (num_envs < 1) throw InvalidArgument(w + ": num_envs must be >= 1");
         if (eval_interval < 0) throw InvalidArgument(w + ": eval_interval must be >= 0");
         if (eval_episodes < 1) throw InvalidArgument(w + ": eval_episodes must be >= 1");
+        if (final_eval_episodes < 1) throw InvalidArgument(w + ": final_eval_episodes must be >= 1");
         if (checkpoint_interval < 0) throw InvalidArgument(w + ": checkpoint_interval must be >= 0");
         if (checkpoint_interval > 0 && checkpoint_path.empty())
             throw InvalidArgument(w + ": checkpoint_interval is set but checkpoint_path is empty");
@@ -221,12 +228,15 @@ concept PpoLike = requires(A& a, rl::Rollout<typename A::Scalar>& r, Rng& rng, c
     a.warmup_value(r, Index{1}, rng);
     a.update(r, rng);
     a.normalizer().freeze();
+    a.set_demonstrations(m, m);
 };
 
 /// Stage 1's actor initialisation, shared by every PPO-based method: fit the
 /// observation normaliser on every demo state (D U D_multi) and freeze it,
-/// then behaviour-clone the actor mean on the target demos. A no-op for
-/// agents without a normaliser and BC (SAC).
+/// then behaviour-clone the actor mean on the target demos, and hand the
+/// target demos to the agent for its demonstration-regularised
+/// fine-tuning (PpoConfig::bc_coef; unused when 0). A no-op for agents
+/// without a normaliser and BC (SAC).
 template <class Agent, class S>
 void init_actor_from_demos(Agent& agent, const Matrix<S>& all_obs, const Matrix<S>& target_obs,
                            const Matrix<S>& target_act, bool freeze_normalizer, bool bc_pretrain,
@@ -237,6 +247,7 @@ void init_actor_from_demos(Agent& agent, const Matrix<S>& all_obs, const Matrix<
             agent.normalizer().freeze();
         }
         if (bc_pretrain) agent.bc_pretrain(target_obs, target_act, bc, rng);
+        agent.set_demonstrations(target_obs, target_act);
     }
 }
 
@@ -289,6 +300,17 @@ void update_policy(Agent& agent, rl::Rollout<S>& rollout, Reward& reward, bool f
 }
 }  // namespace detail
 
+/// The agent configuration an IRL method uses when none is given: PPO's
+/// fine-tuning preset (rl::fine_tuning_ppo_config) for PPO agents, the
+/// agent's own defaults otherwise.
+template <class Agent>
+typename Agent::config_type default_agent_config() {
+    if constexpr (std::same_as<typename Agent::config_type, rl::PpoConfig>)
+        return rl::fine_tuning_ppo_config();
+    else
+        return {};
+}
+
 inline constexpr std::string_view kMethodStateMagic = "MPIRLIRL";
 inline constexpr std::uint32_t kMethodStateVersion = 1;
 
@@ -320,6 +342,13 @@ public:
     /// drawn from `rng` (the training state is untouched).
     EvalResult evaluate(Rng& rng, Index episodes) {
         return evaluate_policy(eval_env_, self().agent(), rng, EvalOptions{episodes, 10'000'000});
+    }
+
+    /// The final evaluation of the current policy: final_eval_episodes fresh
+    /// variations from Rng(final_eval_seed), the deterministic and the
+    /// stochastic policy on the same starts (the training state is untouched).
+    FinalEvaluation evaluate_final() {
+        return mpirl::evaluate_final(eval_env_, self().agent(), opt_.final_eval_episodes, opt_.final_eval_seed);
     }
 
     /// Runs stage 1 (once) and then iterations until total_steps env steps
@@ -448,7 +477,8 @@ protected:
         : opt_((opt.validate(who), std::move(opt))),
           eval_env_(env),
           vec_(env, opt_.num_envs, rl::VecEnvOptions{}),
-          rng_(seed) {
+          rng_(seed),
+          seed_(seed) {
         next_eval_ = opt_.eval_interval;
         next_checkpoint_ = opt_.checkpoint_interval;
         if (!rl::SaveableEnvironment<Env> && !opt_.checkpoint_path.empty())
@@ -467,6 +497,11 @@ protected:
         return e;
     }
 
+    /// The Rng of stage 1's behaviour cloning: its own stream of the seed, so
+    /// that every PPO-based method (and the Oracle) of a seed starts from the
+    /// same cloned actor, whatever else its constructor drew.
+    Rng stage1_rng() const { return Rng(seed_ ^ 0xbc'0c1011'5eedULL); }
+
     Derived& self() { return static_cast<Derived&>(*this); }
     const Derived& self() const { return static_cast<const Derived&>(*this); }
 
@@ -474,6 +509,7 @@ protected:
     Env eval_env_;
     rl::VecEnv<Env> vec_;
     Rng rng_;
+    std::uint64_t seed_;
     std::vector<EvalPoint> history_;
     std::vector<Callback> callbacks_;
     Index iteration_ = 0;

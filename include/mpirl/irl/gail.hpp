@@ -113,7 +113,7 @@ public:
 
     /// The same with the default agent built from `agent_config`.
     Gail(const Env& env, MultiTaskDataset<S> demos, Index target_task, GailConfig cfg = {},
-         typename Agent::config_type agent_config = {}, std::uint64_t seed = 0)
+         typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
         : Gail(env, std::move(demos), target_task, std::move(cfg), make_agent(env, agent_config, seed), seed) {}
 
@@ -178,8 +178,9 @@ private:
         auto [t_obs, t_act] = stack_pairs_of(demos_, {target_});
         auto [all_obs, all_act] = stack_pairs_of(demos_, demos_.task_ids());
         disc_.fit_input_scaler(all_obs, all_act);
+        Rng bc_rng = this->stage1_rng();
         detail::init_actor_from_demos(agent_, all_obs, t_obs, t_act, cfg_.freeze_normalizer_on_demos, cfg_.bc_pretrain,
-                                      cfg_.bc, this->rng_);
+                                      cfg_.bc, bc_rng);
         for (Index k = 0; k < cfg_.disc_pretrain_steps; ++k) disc_step(true);
     }
 

@@ -120,7 +120,7 @@ public:
 
     /// The same with the default agent built from `agent_config`.
     GoalPro(const Env& env, MultiTaskDataset<S> demos, Index target_task, GoalProConfig cfg = {},
-            typename Agent::config_type agent_config = {}, std::uint64_t seed = 0)
+            typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
         : GoalPro(env, std::move(demos), target_task, std::move(cfg), make_agent(env, agent_config, seed), seed) {}
 
@@ -181,8 +181,9 @@ private:
         auto [t_obs, t_act] = stack_pairs_of(demos_, {target_});
         auto [all_obs, all_act] = stack_pairs_of(demos_, demos_.task_ids());
         prox_.fit_input_scaler(all_obs);
+        Rng bc_rng = this->stage1_rng();
         detail::init_actor_from_demos(agent_, all_obs, t_obs, t_act, cfg_.freeze_normalizer_on_demos, cfg_.bc_pretrain,
-                                      cfg_.bc, this->rng_);
+                                      cfg_.bc, bc_rng);
         const Index b = cfg_.proximity.batch_size;
         batch_states_.resize(demos_.obs_dim(), b);
         batch_labels_.resize(b);

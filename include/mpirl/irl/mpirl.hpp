@@ -112,7 +112,7 @@ public:
 
     /// The same with the default agent built from `agent_config`.
     Mpirl(const Env& env, MultiTaskDataset<S> demos, Index target_task, MpirlConfig cfg = {},
-          typename Agent::config_type agent_config = {}, std::uint64_t seed = 0)
+          typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
         : Mpirl(env, std::move(demos), target_task, std::move(cfg), make_agent(env, agent_config, seed), seed) {}
 
@@ -167,8 +167,9 @@ private:
         for (Index t : pool)
             for (const auto& d : demos_.task(t).demos())
                 dprox_.add_multitask(d.observations().leftCols(d.length()), d.actions());
+        Rng bc_rng = this->stage1_rng();
         detail::init_actor_from_demos(agent_, all_obs, t_obs, t_act, cfg_.freeze_normalizer_on_demos, cfg_.bc_pretrain,
-                                      cfg_.bc, this->rng_);
+                                      cfg_.bc, bc_rng);
         if (!pool.empty())
             for (Index k = 0; k < cfg_.disc_pretrain_steps; ++k) disc_.update_from(demos_, nullptr, nullptr, this->rng_);
         const bool disc_ready = cfg_.disc_pretrain_steps > 0 && !pool.empty();

@@ -65,7 +65,7 @@ public:
 
     /// The same with the default agent built from `agent_config`.
     Oracle(const Env& env, MultiTaskDataset<S> demos, Index target_task, OracleConfig cfg = {},
-           typename Agent::config_type agent_config = {}, std::uint64_t seed = 0)
+           typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
         : Oracle(env, std::move(demos), target_task, std::move(cfg), make_agent(env, agent_config, seed), seed) {}
 
@@ -77,15 +77,16 @@ public:
 
 private:
     static Agent make_agent(const Env& env, const typename Agent::config_type& c, std::uint64_t seed) {
-        Rng r(seed ^ 0x0a1c'1e5eedULL);
+        Rng r(seed ^ 0xa9e47'5eedULL);  // MPIRL's: at the same seed the Oracle starts from MPIRL's networks
         return Agent(env.obs_dim(), env.act_dim(), c, r);
     }
 
     void pretrain() {
         auto [t_obs, t_act] = stack_pairs_of(demos_, {target_});
         auto [all_obs, all_act] = stack_pairs_of(demos_, demos_.task_ids());
+        Rng bc_rng = this->stage1_rng();
         detail::init_actor_from_demos(agent_, all_obs, t_obs, t_act, cfg_.freeze_normalizer_on_demos, cfg_.bc_pretrain,
-                                      cfg_.bc, this->rng_);
+                                      cfg_.bc, bc_rng);
     }
 
     void iterate(IterationInfo& info) {

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <numeric>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -37,6 +38,7 @@
 #include "mpirl/rl/normalizer.hpp"
 #include "mpirl/rl/parallel.hpp"
 #include "mpirl/rl/ppo_loss.hpp"
+#include "mpirl/rl/ppo_policy.hpp"
 #include "mpirl/rl/rollout.hpp"
 #include "mpirl/rl/vec_env.hpp"
 
@@ -44,8 +46,30 @@ namespace mpirl::rl {
 
 /// How a Gaussian sample u becomes an action in [-1, 1].
 enum class ActionMode {
-    Clip,    ///< a = clip(u, -1, 1) (SB3's default for PPO); the log-prob is of u
-    Squash,  ///< a = tanh(u); the log-prob is of u (the tanh Jacobian cancels in PPO's ratio)
+    Clip,          ///< a = clip(u, -1, 1) (SB3's default for PPO); the log-prob is of u
+    Squash,        ///< a = tanh(u); the log-prob is of u (the tanh Jacobian cancels in PPO's ratio)
+    TanhGaussian,  ///< a = tanh(u); the log-prob is of a (tanh Jacobian included), the entropy that of a
+                   ///< (reparameterised one-sample estimate), as robot-learning's and SAC's actors
+};
+
+/// Where the policy's log-std comes from.
+enum class LogStdMode {
+    StateIndependent,  ///< one learned vector shared by every state (the PPO paper's, SB3's)
+    StateDependent,    ///< act_dim extra outputs h of the policy network,
+                       ///< log sigma = log_std_min + (log_std_max - log_std_min) (tanh h + 1) / 2 (robot-learning's)
+};
+
+/// How advantages are standardised before the surrogate.
+enum class AdvantageNorm {
+    None,
+    Minibatch,  ///< per minibatch (SB3, CleanRL)
+    Rollout,    ///< once over the whole rollout (robot-learning, goal_prox_il)
+};
+
+/// Shape of the learning-rate schedule over PpoConfig::lr_anneal_steps.
+enum class LrSchedule {
+    Linear,       ///< decays linearly to 0
+    StepHalving,  ///< halved every lr_step_fraction of the horizon (robot-learning: every fifth)
 };
 
 /// PPO hyperparameters. Defaults follow SB3 / CleanRL for continuous control,
@@ -63,7 +87,15 @@ struct PpoConfig {
     // optimisation
     double learning_rate = 3e-4;  ///< Adam step size for policy, log-std and value
     double adam_eps = 1e-5;       ///< Adam epsilon (PyTorch's 1e-8 is too small for PPO)
-    Index lr_anneal_steps = 0;    ///< > 0: lr decays linearly to 0 over this many env steps; 0: constant
+    Index lr_anneal_steps = 0;    ///< > 0: lr follows lr_schedule over this many env steps; 0: constant
+    LrSchedule lr_schedule = LrSchedule::Linear;  ///< shape of the schedule (with lr_anneal_steps > 0)
+    double lr_step_fraction = 0.2;  ///< StepHalving: the lr halves every this fraction of lr_anneal_steps
+    /// > 0: the actor's step size adapts per minibatch to keep approx_kl near
+    /// this (divided by 1.5 above 2x, multiplied by 1.5 below 1/2x, as rsl_rl
+    /// and rl_games do), within [adaptive_lr_min, adaptive_lr_max]; the critic keeps the schedule. 0: off
+    double adaptive_kl = 0.0;
+    double adaptive_lr_min = 1e-7;
+    double adaptive_lr_max = 1e-2;
     Index epochs = 10;            ///< passes over each rollout
     Index minibatch_size = 128;   ///< samples per gradient step; the last minibatch of an epoch may be smaller
     double max_grad_norm = 0.5;   ///< global L2 clip over policy, log-std and value gradients; <= 0: off
@@ -76,18 +108,57 @@ struct PpoConfig {
     double clip_range_value = 0.0;   ///< > 0: clip value predictions to V_old +- this (value units); 0: off
     double ent_coef = 0.0;           ///< entropy bonus coefficient
     double vf_coef = 0.5;            ///< value-loss coefficient
-    bool normalize_advantage = true; ///< standardise advantages per minibatch
+    AdvantageNorm advantage_norm = AdvantageNorm::Minibatch;  ///< standardise advantages per minibatch, per rollout, or not
+    bool bootstrap_truncation = true;  ///< bootstrap the value at time-limit truncations; false: treat them as terminal
     bool normalize_reward = false;   ///< divide rewards by the running std of the discounted return (SB3's VecNormalize)
     double reward_clip = 10.0;       ///< scaled rewards are clipped to +- this when normalize_reward is on
 
     // policy
     ActionMode action_mode = ActionMode::Clip;
     bool bounded_mean = true;   ///< Clip mode: mean = tanh(net output), so the mean stays inside [-1, 1]
-    double init_log_std = 0.0;  ///< initial log standard deviation (natural log; 0: sigma = 1)
+    double init_log_std = 0.0;  ///< initial log standard deviation (natural log; 0: sigma = 1); StateDependent
+                                ///< with the default networks: the bias of the log-std outputs is set to give it
+    LogStdMode log_std_mode = LogStdMode::StateIndependent;
+    double log_std_min = -10.0;  ///< StateDependent: the bounds of log sigma (robot-learning's -10 and 2)
+    double log_std_max = 2.0;
+
+    // demonstration-regularised fine-tuning (ours; off by default). The
+    // demonstrations come from set_demonstrations (the IRL methods pass the
+    // target demos after BC); the reference policy is the actor at the first
+    // update (or as set by set_reference_policy).
+    double bc_coef = 0.0;        ///< weight of the BC loss (MSE of the deterministic action on demos), DAPG-style
+    double bc_coef_decay = 1.0;  ///< the BC weight is multiplied by this after every update
+    Index bc_batch_size = 128;   ///< demo pairs per minibatch for the BC term (drawn with replacement)
+    double ref_kl_coef = 0.0;    ///< weight of KL(pi || pi_ref) on the minibatch's states
+    double ref_kl_decay = 1.0;   ///< the KL weight is multiplied by this after every update
+    Index critic_warmup_updates = 0;  ///< the first this many update() calls train the critic only
 
     NormalizerOptions normalizer;  ///< observation normaliser (clip 10, on by default)
     int threads = 1;  ///< 1 or 2: with 2, policy and value nets are updated on two threads (same result)
 };
+
+/// The configuration the PPO-based IRL methods (and the Oracle) fine-tune
+/// their behaviour-cloned actor with (ours; docs/algorithms.md and
+/// docs/results.md give the study behind it). PpoConfig{} keeps SB3's
+/// defaults for RL from scratch; this preset departs from them where
+/// fine-tuning a BC start needs it: a state-dependent sigma in
+/// robot-learning's bounded form starting at 0.2, a tanh-squashed Gaussian, the actor's
+/// step size adapted to keep the approximate KL near 0.01 per update,
+/// advantages standardised over the rollout, 5 epochs, no gradient clip,
+/// entropy 1e-4, time limits treated as terminal.
+inline PpoConfig fine_tuning_ppo_config() {
+    PpoConfig c;
+    c.log_std_mode = LogStdMode::StateDependent;
+    c.action_mode = ActionMode::TanhGaussian;
+    c.init_log_std = -1.6;
+    c.adaptive_kl = 0.01;
+    c.advantage_norm = AdvantageNorm::Rollout;
+    c.epochs = 5;
+    c.max_grad_norm = 0.0;
+    c.ent_coef = 1e-4;
+    c.bootstrap_truncation = false;
+    return c;
+}
 
 /// Diagnostics of one update(), averaged over the minibatches processed.
 struct PpoStats {
@@ -99,7 +170,13 @@ struct PpoStats {
     double explained_variance = 0;  ///< of the rollout's values against its returns, before the update
     double grad_norm = 0;           ///< global gradient norm before clipping
     double learning_rate = 0;       ///< the step size used
-    double log_std_mean = 0;        ///< mean log-std after the update
+    double log_std_mean = 0;        ///< mean log-std after the update (StateDependent: over the rollout's states)
+    double bc_loss = 0;             ///< the BC term's MSE on demo pairs (bc_coef > 0)
+    double ref_kl = 0;              ///< KL(pi || pi_ref) on the minibatch states (ref_kl_coef > 0)
+    double bc_weight = 0;           ///< the BC weight used
+    double ref_kl_weight = 0;       ///< the KL weight used
+    double actor_learning_rate = 0; ///< the actor's step size at the end of the update (0 while the critic warms up)
+    bool actor_updated = false;     ///< false during critic_warmup_updates
     Index epochs = 0;               ///< epochs run (fewer than configured after a KL early stop)
     Index minibatches = 0;          ///< gradient steps taken
     bool early_stopped = false;
@@ -148,7 +225,7 @@ public:
         requires std::same_as<PolicyNet, nn::Mlp<S>> && std::same_as<ValueNet, nn::Mlp<S>>
         : Ppo(obs_dim, act_dim,
               // a braced list fixes the order the two networks draw from rng
-              DefaultNets{make_mlp(obs_dim, act_dim, cfg, cfg.policy_head_gain, rng),
+              DefaultNets{make_policy_mlp(obs_dim, act_dim, cfg, rng),
                           make_mlp(obs_dim, 1, cfg, cfg.value_head_gain, rng)},
               cfg) {}
 
@@ -164,12 +241,15 @@ public:
           head_opt_(adam_options()),
           value_opt_(adam_options()),
           normalizer_(obs_dim, cfg_.normalizer),
-          lanes_(cfg_.threads) {
+          lanes_(cfg_.threads),
+          demo_obs_(obs_dim, 0),
+          demo_act_(act_dim, 0) {
         validate();
-        if (policy_.in_dim() != obs_dim || policy_.out_dim() != act_dim)
-            throw ShapeError("Ppo: policy network must map obs_dim -> act_dim (" + std::to_string(obs_dim) + " -> " +
-                             std::to_string(act_dim) + "), got " + std::to_string(policy_.in_dim()) + " -> " +
-                             std::to_string(policy_.out_dim()));
+        if (policy_.in_dim() != obs_dim || policy_.out_dim() != policy_out_dim(act_dim, cfg_))
+            throw ShapeError("Ppo: policy network must map obs_dim -> " +
+                             std::string(state_dependent() ? "2 * act_dim" : "act_dim") + " (" +
+                             std::to_string(obs_dim) + " -> " + std::to_string(policy_out_dim(act_dim, cfg_)) +
+                             "), got " + std::to_string(policy_.in_dim()) + " -> " + std::to_string(policy_.out_dim()));
         if (value_.in_dim() != obs_dim || value_.out_dim() != 1)
             throw ShapeError("Ppo: value network must map obs_dim -> 1, got " + std::to_string(value_.in_dim()) +
                              " -> " + std::to_string(value_.out_dim()));
@@ -187,8 +267,52 @@ public:
     const PolicyNet& policy_net() const { return policy_; }
     ValueNet& value_net() { return value_; }
     const ValueNet& value_net() const { return value_; }
+    /// The state-independent log-std (unused with LogStdMode::StateDependent).
     nn::DiagGaussian<S>& head() { return head_; }
     const nn::DiagGaussian<S>& head() const { return head_; }
+    /// Rows the policy network outputs: act_dim, or 2 * act_dim (mean, then
+    /// log-std pre-activations) with LogStdMode::StateDependent.
+    static Index policy_out_dim(Index act_dim, const PpoConfig& c) {
+        return c.log_std_mode == LogStdMode::StateDependent ? 2 * act_dim : act_dim;
+    }
+    /// Mean and log-std of the Gaussian over u for raw observations (obs_dim x n each column).
+    std::pair<Matrix<S>, Matrix<S>> distribution(const Matrix<S>& obs) {
+        Matrix<S> mean, log_std;
+        distribution_of(normalizer_.normalize(checked_obs(obs, "Ppo::distribution")), mean, log_std);
+        return {std::move(mean), std::move(log_std)};
+    }
+
+    /// Demonstrations for the BC term of the loss (bc_coef > 0): raw
+    /// observations and actions (clipped to [-1, 1]), one pair per column.
+    void set_demonstrations(const Matrix<S>& obs, const Matrix<S>& act) {
+        check_shape(obs, obs_dim_, -1, "Ppo::set_demonstrations: observations");
+        check_shape(act, act_dim_, obs.cols(), "Ppo::set_demonstrations: actions (one per observation)");
+        check_finite(obs, "Ppo::set_demonstrations: observations");
+        check_finite(act, "Ppo::set_demonstrations: actions");
+        demo_obs_ = obs;
+        demo_act_ = act.cwiseMax(S(-1)).cwiseMin(S(1));
+    }
+    Index num_demonstrations() const { return demo_obs_.cols(); }
+    /// Freezes a copy of the current actor as the reference of the KL term
+    /// (ref_kl_coef > 0); update() does it itself at its first call if no
+    /// reference was set.
+    void set_reference_policy() {
+        if constexpr (std::copy_constructible<PolicyNet>) {
+            ref_policy_.emplace(policy_);
+            ref_log_std_ = Vector<S>(head_.log_std());
+            has_ref_ = true;
+        } else {
+            throw StateError("Ppo::set_reference_policy: the KL term needs a copyable policy network type");
+        }
+    }
+    bool has_reference_policy() const { return has_ref_; }
+    /// The weights of the BC and KL terms at the next update.
+    double bc_weight() const { return cfg_.bc_coef * std::pow(cfg_.bc_coef_decay, static_cast<double>(reg_updates_)); }
+    double ref_kl_weight() const {
+        return cfg_.ref_kl_coef * std::pow(cfg_.ref_kl_decay, static_cast<double>(reg_updates_));
+    }
+    /// The actor's current step-size multiplier of the adaptive-KL rule (1 when off).
+    double adaptive_lr_scale() const { return actor_lr_scale_; }
     /// The observation normaliser: freeze() it for evaluation, force_update()
     /// it from demonstrations.
     ObservationNormalizer<S>& normalizer() { return normalizer_; }
@@ -202,15 +326,17 @@ public:
 
     /// Stochastic actions in [-1, 1] for raw observations (obs_dim x n).
     Matrix<S> act(const Matrix<S>& obs, Rng& rng) {
-        const Matrix<S> mean = policy_mean(normalizer_.normalize(checked_obs(obs, "Ppo::act")));
-        Matrix<S> u;
-        head_.sample(mean, rng, u);
+        Matrix<S> mean, log_std, u;
+        distribution_of(normalizer_.normalize(checked_obs(obs, "Ppo::act")), mean, log_std);
+        sample_u(mean, log_std, rng, u);
         return to_env(u);
     }
 
     /// The deterministic action: the mean, bounded as the acting path bounds it.
     Matrix<S> act_deterministic(const Matrix<S>& obs) {
-        return to_env(policy_mean(normalizer_.normalize(checked_obs(obs, "Ppo::act_deterministic"))));
+        Matrix<S> mean, log_std;
+        distribution_of(normalizer_.normalize(checked_obs(obs, "Ppo::act_deterministic")), mean, log_std);
+        return to_env(mean);
     }
 
     /// V(s) for raw observations (obs_dim x n), as a row (1 x n).
@@ -238,7 +364,7 @@ public:
         const Index steps = (n_steps + n - 1) / n;
         out.allocate(obs_dim_, act_dim_, n, steps);
         std::vector<Matrix<S>> trunc_obs;
-        Matrix<S> u, env_act;
+        Matrix<S> u, env_act, mean, log_std;
         RowVector<S> logp;
         for (Index t = 0; t < steps; ++t) {
             const Index c0 = t * n;
@@ -246,10 +372,11 @@ public:
             normalizer_.update(raw);
             out.obs.middleCols(c0, n) = raw;
             out.policy_obs.middleCols(c0, n) = normalizer_.normalize(raw);
-            const Matrix<S> mean = policy_mean(out.policy_obs.middleCols(c0, n));
+            distribution_of(out.policy_obs.middleCols(c0, n), mean, log_std);
             out.values.segment(c0, n) = value_.forward(out.policy_obs.middleCols(c0, n)).row(0).transpose();
-            head_.sample(mean, rng, u);
-            head_.log_prob(mean, u, logp);
+            sample_u(mean, log_std, rng, u);
+            log_prob_of(mean, log_std, u, logp);
+            if (cfg_.action_mode == ActionMode::TanhGaussian) logp -= tanh_log_det<S>(u);
             env_act = to_env(u);
             out.actions.middleCols(c0, n) = u;
             out.env_actions.middleCols(c0, n) = env_act;
@@ -302,47 +429,74 @@ public:
     }
 
     /// One PPO update on a labelled rollout: GAE, then cfg.epochs passes of
-    /// shuffled minibatches (the Rng shuffles).
+    /// shuffled minibatches (the Rng shuffles, and draws the BC term's demo
+    /// pairs when bc_coef > 0). During the first critic_warmup_updates calls
+    /// only the critic learns.
     PpoStats update(const Rollout<S>& rollout, Rng& rng) {
         check_rollout(rollout, "Ppo::update");
-        const GaeResult<S> gae = advantages(rollout, true);
+        GaeResult<S> gae = advantages(rollout, true);
+        if (cfg_.advantage_norm == AdvantageNorm::Rollout) normalize_advantages(gae.advantages);
         PpoStats st;
         st.explained_variance = explained_variance(rollout.values, gae.returns);
         st.learning_rate = current_lr(rollout.size());
-        policy_opt_.set_lr(st.learning_rate);
-        head_opt_.set_lr(st.learning_rate);
+        const bool train_actor = updates_ >= cfg_.critic_warmup_updates;
+        const double bc_w = train_actor && num_demonstrations() > 0 ? bc_weight() : 0.0;
+        if (cfg_.bc_coef > 0 && num_demonstrations() == 0)
+            throw StateError("Ppo::update: bc_coef > 0 but no demonstrations were given (set_demonstrations)");
+        const double kl_w = train_actor ? ref_kl_weight() : 0.0;
+        if (kl_w > 0) {
+            if (!has_ref_) set_reference_policy();
+            reference_distribution(rollout.policy_obs);
+        }
         value_opt_.set_lr(st.learning_rate);
+        set_actor_lr(st.learning_rate);
 
         const Index n = rollout.size();
         std::vector<Index> idx(static_cast<std::size_t>(n));
         std::iota(idx.begin(), idx.end(), Index{0});
-        double pl = 0, vl = 0, kl = 0, cf = 0, gn = 0;
+        double pl = 0, vl = 0, kl = 0, cf = 0, gn = 0, ent = 0, bcl = 0, rkl = 0;
         for (Index epoch = 0; epoch < cfg_.epochs && !st.early_stopped; ++epoch) {
             rng.shuffle(std::span<Index>(idx));
             for (Index start = 0; start < n; start += cfg_.minibatch_size) {
                 const Index b = std::min(cfg_.minibatch_size, n - start);
-                gather(rollout, gae, std::span<const Index>(idx).subspan(static_cast<std::size_t>(start),
-                                                                        static_cast<std::size_t>(b)));
-                if (cfg_.normalize_advantage) normalize_advantages(mb_adv_);
+                const auto cols = std::span<const Index>(idx).subspan(static_cast<std::size_t>(start),
+                                                                      static_cast<std::size_t>(b));
+                gather(rollout, gae, cols);
+                if (kl_w > 0) gather_reference(cols);
+                if (cfg_.advantage_norm == AdvantageNorm::Minibatch) normalize_advantages(mb_adv_);
                 policy_.zero_grad();
                 head_.zero_grad();
                 value_.zero_grad();
-                lanes_.run_pair([&] { policy_step(); }, [&] { value_step(); });
-                if (cfg_.target_kl > 0 && surrogate_.approx_kl > 1.5 * cfg_.target_kl) {
-                    st.early_stopped = true;  // SB3: this minibatch's step is not taken
-                    break;
+                if (train_actor) {
+                    if (bc_w > 0) draw_demo_batch(rng);
+                    lanes_.run_pair([&] { policy_step(bc_w, kl_w); }, [&] { value_step(); });
+                    if (cfg_.target_kl > 0 && surrogate_.approx_kl > 1.5 * cfg_.target_kl) {
+                        st.early_stopped = true;  // SB3: this minibatch's step is not taken
+                        break;
+                    }
+                } else {
+                    value_step();
                 }
                 const double norm = clip_gradients();
-                lanes_.run_pair(
-                    [&] {
-                        policy_opt_.step(policy_.parameters(), policy_.gradients());
-                        head_opt_.step(head_.parameters(), head_.gradients());
-                    },
-                    [&] { value_opt_.step(value_.parameters(), value_.gradients()); });
-                pl += surrogate_.loss;
+                if (train_actor)
+                    lanes_.run_pair(
+                        [&] {
+                            policy_opt_.step(policy_.parameters(), policy_.gradients());
+                            if (!state_dependent()) head_opt_.step(head_.parameters(), head_.gradients());
+                        },
+                        [&] { value_opt_.step(value_.parameters(), value_.gradients()); });
+                else
+                    value_opt_.step(value_.parameters(), value_.gradients());
+                if (train_actor && cfg_.adaptive_kl > 0) adapt_actor_lr(st.learning_rate);
+                if (train_actor) {
+                    pl += surrogate_.loss;
+                    kl += surrogate_.approx_kl;
+                    cf += surrogate_.clip_fraction;
+                    ent += mb_entropy_;
+                    bcl += mb_bc_loss_;
+                    rkl += mb_ref_kl_;
+                }
                 vl += value_loss_.loss;
-                kl += surrogate_.approx_kl;
-                cf += surrogate_.clip_fraction;
                 gn += norm;
                 ++st.minibatches;
             }
@@ -354,17 +508,33 @@ public:
         st.approx_kl = kl / m;
         st.clip_fraction = cf / m;
         st.grad_norm = gn / m;
-        st.entropy = static_cast<double>(head_.entropy());
-        st.log_std_mean = static_cast<double>(head_.log_std().mean());
+        st.bc_loss = bcl / m;
+        st.ref_kl = rkl / m;
+        st.bc_weight = bc_w;
+        st.ref_kl_weight = kl_w;
+        st.actor_learning_rate = train_actor ? st.learning_rate * actor_lr_scale_ : 0.0;
+        st.actor_updated = train_actor;
+        if (state_dependent() || cfg_.action_mode == ActionMode::TanhGaussian) {
+            st.entropy = ent / m;
+            Matrix<S> mean, log_std;
+            distribution_of(rollout.policy_obs, mean, log_std);
+            st.log_std_mean = static_cast<double>(log_std.mean());
+        } else {
+            st.entropy = static_cast<double>(head_.entropy());
+            st.log_std_mean = static_cast<double>(head_.log_std().mean());
+        }
+        if (train_actor) ++reg_updates_;
         ++updates_;
         return st;
     }
 
-    /// The total loss of one minibatch (surrogate - ent_coef * entropy +
-    /// vf_coef * value loss) at the current parameters, with its gradients
-    /// left in the networks' and head's gradient buffers (zeroed first, not
-    /// applied, not clipped). Advantages are used as given. For tests
-    /// and diagnostics; update() runs the same code.
+    /// The total loss of one minibatch at the current parameters:
+    ///   surrogate - ent_coef * H + vf_coef * value loss
+    ///   + ref_kl_weight() * KL(pi || pi_ref)   (if a reference policy is set)
+    ///   + bc_weight() * BC MSE over all demonstrations   (if any are set)
+    /// with its gradients left in the networks' and head's gradient buffers
+    /// (zeroed first, not applied, not clipped). Advantages are used as
+    /// given. For tests and diagnostics; update() runs the same code.
     double minibatch_loss(const Matrix<S>& policy_obs, const Matrix<S>& u, const Vector<S>& old_log_prob,
                           const Vector<S>& advantages, const Vector<S>& returns, const Vector<S>& old_values) {
         const Index b = policy_obs.cols();
@@ -376,12 +546,26 @@ public:
         mb_adv_ = advantages;
         mb_ret_ = returns;
         mb_v_ = old_values;
+        const double kl_w = has_ref_ ? ref_kl_weight() : 0.0;
+        const double bc_w = num_demonstrations() > 0 ? bc_weight() : 0.0;
+        if (kl_w > 0) {
+            reference_distribution(policy_obs);
+            mb_ref_mean_ = ref_mean_all_;
+            mb_ref_ls_ = ref_ls_all_;
+        }
+        if (bc_w > 0) {
+            mb_demo_obs_ = normalizer_.normalize(demo_obs_);
+            mb_demo_act_ = demo_act_;
+        }
         policy_.zero_grad();
         head_.zero_grad();
         value_.zero_grad();
-        lanes_.run_pair([&] { policy_step(); }, [&] { value_step(); });
-        return surrogate_.loss - cfg_.ent_coef * static_cast<double>(head_.entropy()) +
-               cfg_.vf_coef * value_loss_.loss;
+        lanes_.run_pair([&] { policy_step(bc_w, kl_w); }, [&] { value_step(); });
+        const double entropy = state_dependent() || cfg_.action_mode == ActionMode::TanhGaussian
+                                   ? mb_entropy_
+                                   : static_cast<double>(head_.entropy());
+        return surrogate_.loss - cfg_.ent_coef * entropy + cfg_.vf_coef * value_loss_.loss + kl_w * mb_ref_kl_ +
+               bc_w * mb_bc_loss_;
     }
 
     /// collect -> label -> update until `steps` more environment steps have
@@ -439,12 +623,14 @@ public:
                 }
                 policy_.zero_grad();
                 const Matrix<S>& z = policy_.forward(xb);
-                const bool squashed = cfg_.action_mode == ActionMode::Squash || cfg_.bounded_mean;
-                const Matrix<S> pred = squashed ? Matrix<S>(z.array().tanh().matrix()) : Matrix<S>(z);
+                const bool squashed = cfg_.action_mode != ActionMode::Clip || cfg_.bounded_mean;
+                const Matrix<S> pred = squashed ? Matrix<S>(z.topRows(act_dim_).array().tanh().matrix())
+                                                : Matrix<S>(z.topRows(act_dim_));
                 const Matrix<S> diff = pred - tb;
                 epoch_loss += static_cast<double>(diff.squaredNorm()) / static_cast<double>(diff.size());
-                d = diff * (S(2) / static_cast<S>(diff.size()));
-                if (squashed) d.array() *= S(1) - pred.array().square();
+                d.setZero(z.rows(), b);
+                d.topRows(act_dim_) = diff * (S(2) / static_cast<S>(diff.size()));
+                if (squashed) d.topRows(act_dim_).array() *= S(1) - pred.array().square();
                 detail::network_backward(policy_, d);
                 adam.step(policy_.parameters(), policy_.gradients());
                 ++batches;
@@ -516,6 +702,15 @@ public:
         normalizer_.save(w, b + ".normalizer");
         reward_stats_.save(w, b + ".reward_stats");
         w.write_array(b + ".return_state", return_state_);
+        w.write_i64(b + ".reg_updates", reg_updates_);
+        w.write_f64(b + ".actor_lr_scale", actor_lr_scale_);
+        w.write_array(b + ".demo_obs", demo_obs_);
+        w.write_array(b + ".demo_act", demo_act_);
+        w.write_bool(b + ".has_ref", has_ref_);
+        if (has_ref_) {
+            detail::save_any_network(w, *ref_policy_, b + ".ref_policy");
+            w.write_array(b + ".ref_log_std", ref_log_std_);
+        }
     }
 
     void load(ArchiveReader& r, std::string_view prefix) {
@@ -536,10 +731,35 @@ public:
         RunningMeanStd reward_stats(1);
         reward_stats.load(r, b + ".reward_stats");
         Eigen::VectorXd return_state = r.read_array<double>(b + ".return_state", -1, 1);
+        const auto reg_updates = r.read_i64(b + ".reg_updates");
+        if (reg_updates < 0 || reg_updates > updates) r.fail(b + ".reg_updates", "lies outside [0, updates]");
+        const double lr_scale = r.read_f64(b + ".actor_lr_scale");
+        if (!(std::isfinite(lr_scale) && lr_scale > 0)) r.fail(b + ".actor_lr_scale", "is not a positive number");
+        Matrix<S> demo_obs = r.read_array<S>(b + ".demo_obs", obs_dim_, -1);
+        Matrix<S> demo_act = r.read_array<S>(b + ".demo_act", act_dim_, demo_obs.cols());
+        const bool has_ref = r.read_bool(b + ".has_ref");
+        std::optional<PolicyNet> ref;
+        Vector<S> ref_log_std;
+        if (has_ref) {
+            if constexpr (std::copy_constructible<PolicyNet>) {
+                ref.emplace(policy_);
+                detail::load_any_network(r, *ref, b + ".ref_policy");
+            } else {
+                r.fail(b + ".has_ref", "needs a copyable policy network type");
+            }
+            ref_log_std = r.read_array<S>(b + ".ref_log_std", act_dim_, 1);
+        }
         reward_stats_ = reward_stats;
         return_state_ = std::move(return_state);
         total_steps_ = static_cast<Index>(total);
         updates_ = static_cast<Index>(updates);
+        reg_updates_ = static_cast<Index>(reg_updates);
+        actor_lr_scale_ = lr_scale;
+        demo_obs_ = std::move(demo_obs);
+        demo_act_ = std::move(demo_act);
+        has_ref_ = has_ref;
+        ref_policy_ = std::move(ref);
+        ref_log_std_ = std::move(ref_log_std);
     }
 
     /// The agent alone in its own file (magic "MPIRLPPO").
@@ -561,6 +781,16 @@ private:
     };
     Ppo(Index obs_dim, Index act_dim, DefaultNets&& nets, const PpoConfig& cfg)
         : Ppo(obs_dim, act_dim, std::move(nets.policy), std::move(nets.value), cfg) {}
+
+    static nn::Mlp<S> make_policy_mlp(Index obs_dim, Index act_dim, const PpoConfig& cfg, Rng& rng) {
+        nn::Mlp<S> net = make_mlp(obs_dim, policy_out_dim(act_dim, cfg), cfg, cfg.policy_head_gain, rng);
+        if (cfg.log_std_mode == LogStdMode::StateDependent && cfg.init_log_std > cfg.log_std_min &&
+            cfg.init_log_std < cfg.log_std_max) {
+            const BoundedLogStd<S> form{cfg.log_std_min, cfg.log_std_max};
+            net.bias(net.num_layers() - 1).tail(act_dim).setConstant(static_cast<S>(form.inverse(cfg.init_log_std)));
+        }
+        return net;
+    }
 
     static nn::Mlp<S> make_mlp(Index in, Index out, const PpoConfig& cfg, double head_gain, Rng& rng) {
         nn::Mlp<S> net(in, cfg.hidden, out, cfg.activation, nn::Activation::Identity, rng);
@@ -589,6 +819,18 @@ private:
         if (cfg_.lr_anneal_steps < 0) bad("lr_anneal_steps must be >= 0");
         if (!std::isfinite(cfg_.init_log_std)) bad("init_log_std must be finite");
         if (!(cfg_.reward_clip > 0)) bad("reward_clip must be > 0");
+        if (!(cfg_.lr_step_fraction > 0 && cfg_.lr_step_fraction <= 1)) bad("lr_step_fraction must lie in (0, 1]");
+        if (!(cfg_.adaptive_kl >= 0)) bad("adaptive_kl must be >= 0");
+        if (!(cfg_.adaptive_lr_min > 0 && cfg_.adaptive_lr_min <= cfg_.adaptive_lr_max))
+            bad("need 0 < adaptive_lr_min <= adaptive_lr_max");
+        if (!(std::isfinite(cfg_.log_std_min) && std::isfinite(cfg_.log_std_max) && cfg_.log_std_min < cfg_.log_std_max))
+            bad("need finite log_std_min < log_std_max");
+        if (!(cfg_.bc_coef >= 0) || !(cfg_.ref_kl_coef >= 0)) bad("bc_coef and ref_kl_coef must be >= 0");
+        if (!(cfg_.bc_coef_decay > 0 && cfg_.bc_coef_decay <= 1) || !(cfg_.ref_kl_decay > 0 && cfg_.ref_kl_decay <= 1))
+            bad("bc_coef_decay and ref_kl_decay must lie in (0, 1]");
+        if (cfg_.bc_batch_size < 1) bad("bc_batch_size must be >= 1");
+        if (cfg_.critic_warmup_updates < 0) bad("critic_warmup_updates must be >= 0");
+        if (!(cfg_.target_kl >= 0)) bad("target_kl must be >= 0");
     }
 
     template <class D>
@@ -608,26 +850,67 @@ private:
         if (!r.labelled) throw StateError(std::string(who) + ": label the rollout with a reward model first");
     }
 
-    // The mean the Gaussian is centred on, from normalised observations.
-    template <class D>
-    Matrix<S> policy_mean(const D& x) {
-        const Matrix<S>& z = policy_.forward(x);
-        if (bounded()) return z.array().tanh().matrix();
-        return z;
-    }
     bool bounded() const { return cfg_.action_mode == ActionMode::Clip && cfg_.bounded_mean; }
+    bool state_dependent() const { return cfg_.log_std_mode == LogStdMode::StateDependent; }
+    BoundedLogStd<S> log_std_form() const { return {cfg_.log_std_min, cfg_.log_std_max}; }
+
+    // Mean and log-std of the Gaussian over u from a policy-network output z
+    // (StateIndependent: log_std is the head's vector in every column).
+    template <class DZ>
+    void split_output(const DZ& z, Matrix<S>& mean, Matrix<S>& log_std) const {
+        if (bounded())
+            mean = z.topRows(act_dim_).array().tanh().matrix();
+        else
+            mean = z.topRows(act_dim_);
+        if (state_dependent())
+            log_std = log_std_form()(z.bottomRows(act_dim_));
+        else
+            log_std = head_.log_std().replicate(1, z.cols());
+    }
+    // The same from normalised observations.
+    template <class D>
+    void distribution_of(const D& x, Matrix<S>& mean, Matrix<S>& log_std) {
+        split_output(policy_.forward(x), mean, log_std);
+    }
+    // u = mean + sigma * eps, drawn column by column (the head's own sampler
+    // for a state-independent log-std, so its draws are unchanged).
+    void sample_u(const Matrix<S>& mean, const Matrix<S>& log_std, Rng& rng, Matrix<S>& u) const {
+        if (!state_dependent()) {
+            head_.sample(mean, rng, u);
+            return;
+        }
+        u.resize(mean.rows(), mean.cols());
+        for (Index j = 0; j < mean.cols(); ++j)
+            for (Index i = 0; i < mean.rows(); ++i)
+                u(i, j) = mean(i, j) + std::exp(log_std(i, j)) * static_cast<S>(rng.normal());
+    }
+    // log N(u; mean, sigma) per column.
+    void log_prob_of(const Matrix<S>& mean, const Matrix<S>& log_std, const Matrix<S>& u, RowVector<S>& out) const {
+        if (!state_dependent())
+            head_.log_prob(mean, u, out);
+        else
+            out = gaussian_log_prob<S>(mean, log_std, u);
+    }
 
     Matrix<S> to_env(const Matrix<S>& u) const {
-        if (cfg_.action_mode == ActionMode::Squash) return u.array().tanh().matrix();
+        if (cfg_.action_mode != ActionMode::Clip) return u.array().tanh().matrix();
         return u.cwiseMax(S(-1)).cwiseMin(S(1));
     }
+    // The deterministic action as BC sees it: tanh of the mean when the
+    // action is squashed or the mean bounded, else the mean itself.
+    bool bc_squashed() const { return cfg_.action_mode != ActionMode::Clip || cfg_.bounded_mean; }
 
     double current_lr(Index rollout_size) const {
         if (cfg_.lr_anneal_steps <= 0) return cfg_.learning_rate;
         // progress counts the steps before this rollout, so the first update
         // uses the full rate and the schedule never reaches exactly 0
         const double done = static_cast<double>(std::max<Index>(0, total_steps_ - rollout_size));
-        const double frac = std::max(0.0, 1.0 - done / static_cast<double>(cfg_.lr_anneal_steps));
+        const double horizon = static_cast<double>(cfg_.lr_anneal_steps);
+        if (cfg_.lr_schedule == LrSchedule::StepHalving) {
+            const double k = std::floor(std::min(done, horizon) / (horizon * cfg_.lr_step_fraction));
+            return std::max(cfg_.learning_rate * std::pow(0.5, k), 1e-12);
+        }
+        const double frac = std::max(0.0, 1.0 - done / horizon);
         return std::max(cfg_.learning_rate * frac, 1e-12);
     }
 
@@ -659,7 +942,7 @@ private:
 
     void refresh_bootstrap(Rollout<S>& r) {
         r.bootstrap_values.setZero(r.size());
-        if (!r.truncated_index.empty()) {
+        if (cfg_.bootstrap_truncation && !r.truncated_index.empty()) {
             const Matrix<S>& v = value_.forward(r.truncated_policy_obs);
             for (std::size_t k = 0; k < r.truncated_index.size(); ++k)
                 r.bootstrap_values(r.truncated_index[k]) = v(0, static_cast<Index>(k));
@@ -686,20 +969,120 @@ private:
         }
     }
 
-    // Policy half of a minibatch step: surrogate and entropy gradients into
-    // the policy net and the log-std head.
-    void policy_step() {
+    // Policy half of a minibatch step: the gradients of the surrogate, the
+    // entropy bonus, the KL to the reference (kl_w > 0, mb_ref_* gathered)
+    // and the BC term (bc_w > 0, mb_demo_* drawn) into the policy net and
+    // the log-std head.
+    void policy_step(double bc_w, double kl_w) {
+        const bool tanh_gauss = cfg_.action_mode == ActionMode::TanhGaussian;
+        const bool generic = state_dependent() || tanh_gauss || kl_w > 0;
         const Matrix<S>& z = policy_.forward(mb_obs_);
+        if (!generic) {  // today's path: a state-independent head, no extra terms
+            if (bounded())
+                mb_mean_ = z.array().tanh().matrix();
+            else
+                mb_mean_ = z;
+            head_.log_prob(mb_mean_, mb_u_, mb_new_logp_);
+            surrogate_ = ppo_surrogate<S>(mb_new_logp_, mb_logp_, mb_adv_, cfg_.clip_range);
+            head_.log_prob_backward(mb_mean_, mb_u_, surrogate_.coeff, mb_dmean_);
+            if (cfg_.ent_coef != 0) head_.entropy_backward(static_cast<S>(-cfg_.ent_coef));
+            if (bounded()) mb_dmean_.array() *= S(1) - mb_mean_.array().square();
+            mb_entropy_ = static_cast<double>(head_.entropy());
+            mb_ref_kl_ = 0;
+            detail::network_backward(policy_, mb_dmean_);
+        } else {
+            split_output(z, mb_mean_, mb_ls_);
+            log_prob_of(mb_mean_, mb_ls_, mb_u_, mb_new_logp_);
+            if (tanh_gauss) mb_new_logp_ -= tanh_log_det<S>(mb_u_);
+            surrogate_ = ppo_surrogate<S>(mb_new_logp_, mb_logp_, mb_adv_, cfg_.clip_range);
+            gaussian_log_prob_backward<S>(mb_mean_, mb_ls_, mb_u_, surrogate_.coeff, mb_dmean_, mb_dls_);
+            const EntropyTerm<S> e = tanh_gauss ? squashed_entropy<S>(mb_mean_, mb_ls_, mb_u_) : gaussian_entropy<S>(mb_ls_);
+            mb_entropy_ = e.value;
+            if (cfg_.ent_coef != 0) {
+                mb_dmean_ -= static_cast<S>(cfg_.ent_coef) * e.dmean;
+                mb_dls_ -= static_cast<S>(cfg_.ent_coef) * e.dlog_std;
+            }
+            mb_ref_kl_ = 0;
+            if (kl_w > 0) {
+                const KlTerm<S> k = gaussian_kl<S>(mb_mean_, mb_ls_, mb_ref_mean_, mb_ref_ls_);
+                mb_ref_kl_ = k.value;
+                mb_dmean_ += static_cast<S>(kl_w) * k.dmean;
+                mb_dls_ += static_cast<S>(kl_w) * k.dlog_std;
+            }
+            mb_dz_.resize(z.rows(), z.cols());
+            mb_dz_.topRows(act_dim_) = mb_dmean_;
+            if (bounded()) mb_dz_.topRows(act_dim_).array() *= S(1) - mb_mean_.array().square();
+            if (state_dependent()) {
+                mb_dz_.bottomRows(act_dim_) =
+                    mb_dls_.cwiseProduct(log_std_form().derivative(z.bottomRows(act_dim_)));
+            } else {
+                Eigen::Map<Vector<S>> g(head_.gradients().data(), act_dim_);
+                g += mb_dls_.rowwise().sum();
+            }
+            detail::network_backward(policy_, mb_dz_);
+        }
+        mb_bc_loss_ = 0;
+        if (bc_w > 0) {
+            const Matrix<S>& zd = policy_.forward(mb_demo_obs_);
+            const Matrix<S> pred = bc_squashed() ? Matrix<S>(zd.topRows(act_dim_).array().tanh().matrix())
+                                                 : Matrix<S>(zd.topRows(act_dim_));
+            const BcTerm<S> t = bc_mse<S>(pred, mb_demo_act_);
+            mb_bc_loss_ = t.value;
+            mb_dz_.setZero(zd.rows(), zd.cols());
+            mb_dz_.topRows(act_dim_) = static_cast<S>(bc_w) * t.daction;
+            if (bc_squashed()) mb_dz_.topRows(act_dim_).array() *= S(1) - pred.array().square();
+            detail::network_backward(policy_, mb_dz_);
+        }
+    }
+
+    // The reference policy's mean and log-std on every column of `x` (normalised observations).
+    void reference_distribution(const Matrix<S>& x) {
+        const Matrix<S>& z = ref_policy_->forward(x);
         if (bounded())
-            mb_mean_ = z.array().tanh().matrix();
+            ref_mean_all_ = z.topRows(act_dim_).array().tanh().matrix();
         else
-            mb_mean_ = z;
-        head_.log_prob(mb_mean_, mb_u_, mb_new_logp_);
-        surrogate_ = ppo_surrogate<S>(mb_new_logp_, mb_logp_, mb_adv_, cfg_.clip_range);
-        head_.log_prob_backward(mb_mean_, mb_u_, surrogate_.coeff, mb_dmean_);
-        if (cfg_.ent_coef != 0) head_.entropy_backward(static_cast<S>(-cfg_.ent_coef));
-        if (bounded()) mb_dmean_.array() *= S(1) - mb_mean_.array().square();
-        detail::network_backward(policy_, mb_dmean_);
+            ref_mean_all_ = z.topRows(act_dim_);
+        if (state_dependent())
+            ref_ls_all_ = log_std_form()(z.bottomRows(act_dim_));
+        else
+            ref_ls_all_ = ref_log_std_.replicate(1, z.cols());
+    }
+    void gather_reference(std::span<const Index> cols) {
+        const Index b = static_cast<Index>(cols.size());
+        mb_ref_mean_.resize(act_dim_, b);
+        mb_ref_ls_.resize(act_dim_, b);
+        for (Index j = 0; j < b; ++j) {
+            const Index c = cols[static_cast<std::size_t>(j)];
+            mb_ref_mean_.col(j) = ref_mean_all_.col(c);
+            mb_ref_ls_.col(j) = ref_ls_all_.col(c);
+        }
+    }
+    // bc_batch_size demo pairs drawn with replacement, observations normalised.
+    void draw_demo_batch(Rng& rng) {
+        const Index b = cfg_.bc_batch_size;
+        Matrix<S> raw(obs_dim_, b);
+        mb_demo_act_.resize(act_dim_, b);
+        for (Index j = 0; j < b; ++j) {
+            const Index c = rng.index(demo_obs_.cols());
+            raw.col(j) = demo_obs_.col(c);
+            mb_demo_act_.col(j) = demo_act_.col(c);
+        }
+        mb_demo_obs_ = normalizer_.normalize(raw);
+    }
+
+    void set_actor_lr(double base) {
+        policy_opt_.set_lr(base * actor_lr_scale_);
+        head_opt_.set_lr(base * actor_lr_scale_);
+    }
+    // The adaptive-KL rule on the minibatch just taken.
+    void adapt_actor_lr(double base) {
+        const double kl = surrogate_.approx_kl;
+        if (kl > 2.0 * cfg_.adaptive_kl)
+            actor_lr_scale_ /= 1.5;
+        else if (kl < 0.5 * cfg_.adaptive_kl)
+            actor_lr_scale_ *= 1.5;
+        actor_lr_scale_ = std::clamp(actor_lr_scale_, cfg_.adaptive_lr_min / base, cfg_.adaptive_lr_max / base);
+        set_actor_lr(base);
     }
 
     // Value half: (clipped) squared error into the value net.
@@ -732,9 +1115,18 @@ private:
     Index updates_ = 0;
     RunningMeanStd reward_stats_{1};
     Eigen::VectorXd return_state_;  // running discounted return per environment (normalize_reward)
+    Index reg_updates_ = 0;         // actor updates so far (the decay of the BC and KL weights)
+    double actor_lr_scale_ = 1.0;   // the adaptive-KL multiplier of the actor's step size
+    Matrix<S> demo_obs_, demo_act_; // demonstrations of the BC term (raw observations)
+    std::optional<PolicyNet> ref_policy_;  // the frozen reference of the KL term
+    Vector<S> ref_log_std_;
+    bool has_ref_ = false;
+    Matrix<S> ref_mean_all_, ref_ls_all_;
 
     // minibatch scratch, kept to avoid reallocating every step
-    Matrix<S> mb_obs_, mb_u_, mb_mean_, mb_dmean_;
+    Matrix<S> mb_obs_, mb_u_, mb_mean_, mb_dmean_, mb_ls_, mb_dls_, mb_dz_;
+    Matrix<S> mb_ref_mean_, mb_ref_ls_, mb_demo_obs_, mb_demo_act_;
+    double mb_entropy_ = 0, mb_ref_kl_ = 0, mb_bc_loss_ = 0;
     Vector<S> mb_logp_, mb_adv_, mb_ret_, mb_v_;
     RowVector<S> mb_new_logp_;
     SurrogateLoss<S> surrogate_;
