@@ -47,6 +47,34 @@ void BM_PpoUpdate(benchmark::State& state) {
 }
 BENCHMARK(BM_PpoUpdate)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// The fine-tuning preset (state-dependent log-std, tanh-squashed Gaussian,
+// adaptive KL, rollout advantage normalisation) at BM_PpoUpdate's 10 epochs
+// of minibatch 64, so the two compare per gradient step; terms:1 adds the BC
+// term (128 demo pairs per minibatch) and the KL to the reference policy.
+void BM_PpoUpdateFineTuning(benchmark::State& state) {
+    Rng rng(1);
+    const Env env;
+    mpirl::rl::PpoConfig c = mpirl::rl::fine_tuning_ppo_config();
+    c.epochs = 10;
+    c.minibatch_size = 64;
+    if (state.range(0) == 1) {
+        c.bc_coef = 0.1;
+        c.ref_kl_coef = 0.1;
+    }
+    mpirl::rl::Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
+    mpirl::rl::VecEnv<Env> vec(env, kEnvs);
+    EnvironmentReward<float> reward;
+    auto rollout = ppo.collect(vec, kRollout, rng);
+    ppo.label(rollout, reward, rng);
+    ppo.set_demonstrations(rollout.obs, rollout.env_actions);
+    for (auto _ : state) {
+        const auto st = ppo.update(rollout, rng);
+        benchmark::DoNotOptimize(st.policy_loss);
+    }
+    state.SetItemsProcessed(state.iterations() * kRollout);
+}
+BENCHMARK(BM_PpoUpdateFineTuning)->ArgName("terms")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_PpoCollect(benchmark::State& state) {
     Rng rng(2);
     const Env env;

@@ -556,3 +556,24 @@ TEST_CASE("evaluate_final: deterministic and stochastic policy on the same start
     REQUIRE(differ > 1.0);
     REQUIRE_THROWS_AS(evaluate_final(env, ppo, 0, 1), InvalidArgument);
 }
+
+TEST_CASE("PPO: behaviour cloning holds a state-dependent sigma at its initial value", "[rl][ppo][policy]") {
+    // Large inputs make BC's features large; without the hold the log-std
+    // outputs would follow them (measured: sigma 1 instead of 0.2 on the tabletop suite).
+    PpoConfig c;
+    c.hidden = {64, 64};
+    c.log_std_mode = rl::LogStdMode::StateDependent;
+    c.init_log_std = -1.6;
+    c.normalizer.enabled = false;
+    Rng rng(13);
+    Ppo<float> ppo(6, 2, c, rng);
+    const MatrixF obs = random_matrix(6, 400, rng, 30.0).cast<float>();
+    const MatrixF act = MatrixF(random_matrix(2, 400, rng).cast<float>().array().tanh().matrix());
+    rl::BcOptions bc;
+    bc.epochs = 30;
+    ppo.bc_pretrain(obs, act, bc, rng);
+    const auto [mean, log_std] = ppo.distribution(obs);
+    INFO("log-std range after BC " << log_std.minCoeff() << " .. " << log_std.maxCoeff());
+    REQUIRE(log_std.mean() == Approx(-1.6).margin(0.1));
+    REQUIRE(log_std.maxCoeff() < -1.0);
+}

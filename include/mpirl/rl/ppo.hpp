@@ -589,7 +589,10 @@ public:
     /// demonstrations: MSE between act_deterministic(s) and the demo action
     /// (clipped to [-1, 1]), with a fresh Adam. The log-std and the value
     /// net are left alone, so exploration does not collapse before PPO
-    /// fine-tuning. Returns the last epoch's mean loss.
+    /// fine-tuning; with a state-dependent log-std its outputs are held at
+    /// the value init_log_std gives (an MSE of the same weight on the demo
+    /// states), since the features BC reshapes would otherwise move sigma
+    /// anywhere in its bounds. Returns the last epoch's mean loss of the actions.
     double bc_pretrain(const Matrix<S>& obs, const Matrix<S>& act, const BcOptions& opt, Rng& rng) {
         check_shape(obs, obs_dim_, -1, "Ppo::bc_pretrain: observations");
         check_shape(act, act_dim_, obs.cols(), "Ppo::bc_pretrain: actions (one per observation)");
@@ -607,6 +610,9 @@ public:
         std::vector<Index> idx(static_cast<std::size_t>(n));
         std::iota(idx.begin(), idx.end(), Index{0});
         Matrix<S> xb, tb, d;
+        const double h0 = cfg_.init_log_std > cfg_.log_std_min && cfg_.init_log_std < cfg_.log_std_max
+                              ? log_std_form().inverse(cfg_.init_log_std)
+                              : 0.0;
         double epoch_loss = 0;
         for (Index epoch = 0; epoch < opt.epochs; ++epoch) {
             rng.shuffle(std::span<Index>(idx));
@@ -631,6 +637,12 @@ public:
                 d.setZero(z.rows(), b);
                 d.topRows(act_dim_) = diff * (S(2) / static_cast<S>(diff.size()));
                 if (squashed) d.topRows(act_dim_).array() *= S(1) - pred.array().square();
+                if (state_dependent()) {
+                    // hold the log-std outputs where they started, or the
+                    // features BC reshapes would move sigma arbitrarily
+                    d.bottomRows(act_dim_) = (z.bottomRows(act_dim_).array() - static_cast<S>(h0)).matrix() *
+                                             (S(2) / static_cast<S>(diff.size()));
+                }
                 detail::network_backward(policy_, d);
                 adam.step(policy_.parameters(), policy_.gradients());
                 ++batches;
