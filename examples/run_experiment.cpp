@@ -129,6 +129,8 @@ struct Settings {
     double ppo_ref_kl = kPpo.ref_kl_coef;
     double ppo_ref_kl_decay = kPpo.ref_kl_decay;
     Index ppo_critic_warmup = kPpo.critic_warmup_updates;
+    double ppo_gamma = kPpo.gamma;
+    double ppo_gae_lambda = kPpo.gae_lambda;
     bool ppo_truncation_terminal = !kPpo.bootstrap_truncation;
     Index final_eval_episodes = 100;
     Index disc_updates = 5;
@@ -175,6 +177,8 @@ Json settings_json(const Settings& s) {
     j["ppo_ref_kl"] = s.ppo_ref_kl;
     j["ppo_ref_kl_decay"] = s.ppo_ref_kl_decay;
     j["ppo_critic_warmup"] = s.ppo_critic_warmup;
+    j["ppo_gamma"] = s.ppo_gamma;
+    j["ppo_gae_lambda"] = s.ppo_gae_lambda;
     j["ppo_truncation_terminal"] = s.ppo_truncation_terminal;
     j["final_eval_episodes"] = s.final_eval_episodes;
     j["disc_updates"] = s.disc_updates;
@@ -375,6 +379,8 @@ mpirl::rl::PpoConfig ppo_config(const Settings& s, Index steps) {
     c.ref_kl_coef = s.ppo_ref_kl;
     c.ref_kl_decay = s.ppo_ref_kl_decay;
     c.critic_warmup_updates = s.ppo_critic_warmup;
+    c.gamma = s.ppo_gamma;
+    c.gae_lambda = s.ppo_gae_lambda;
     c.bootstrap_truncation = !s.ppo_truncation_terminal;
     return c;
 }
@@ -1385,8 +1391,10 @@ int main(int argc, char** argv) try {
                    "the first this many PPO updates train the critic only")
         ->capture_default_str()
         ->check(number_at_least(0, false));
-    app.add_flag("--ppo-truncation-terminal", s.ppo_truncation_terminal,
-                 "PPO treats time-limit truncation as terminal (no bootstrap)");
+    app.add_option("--ppo-gamma", s.ppo_gamma, "PPO's discount per step")->capture_default_str()->check(CLI::Range(0.0, 1.0));
+    app.add_option("--ppo-gae-lambda", s.ppo_gae_lambda, "PPO's GAE lambda")->capture_default_str()->check(CLI::Range(0.0, 1.0));
+    app.add_flag("--ppo-truncation-terminal,!--ppo-truncation-bootstrap", s.ppo_truncation_terminal,
+                 "PPO treats time-limit truncation as terminal (no bootstrap; the default), or bootstraps it");
     app.add_option("--final-eval-episodes", s.final_eval_episodes,
                    "episodes of each run's final evaluation (deterministic and stochastic; 0: none)")
         ->capture_default_str()
