@@ -867,9 +867,10 @@ private:
     BoundedLogStd<S> log_std_form() const { return {cfg_.log_std_min, cfg_.log_std_max}; }
 
     // Mean and log-std of the Gaussian over u from a policy-network output z
-    // (StateIndependent: log_std is the head's vector in every column).
-    template <class DZ>
-    void split_output(const DZ& z, Matrix<S>& mean, Matrix<S>& log_std) const {
+    // (StateIndependent: log_std is `shared`, the head's vector or the
+    // reference's, in every column).
+    template <class DZ, class DL>
+    void split_output(const DZ& z, const DL& shared, Matrix<S>& mean, Matrix<S>& log_std) const {
         if (bounded())
             mean = z.topRows(act_dim_).array().tanh().matrix();
         else
@@ -877,7 +878,11 @@ private:
         if (state_dependent())
             log_std = log_std_form()(z.bottomRows(act_dim_));
         else
-            log_std = head_.log_std().replicate(1, z.cols());
+            log_std = shared.replicate(1, z.cols());
+    }
+    template <class DZ>
+    void split_output(const DZ& z, Matrix<S>& mean, Matrix<S>& log_std) const {
+        split_output(z, head_.log_std(), mean, log_std);
     }
     // The same from normalised observations.
     template <class D>
@@ -1049,15 +1054,7 @@ private:
 
     // The reference policy's mean and log-std on every column of `x` (normalised observations).
     void reference_distribution(const Matrix<S>& x) {
-        const Matrix<S>& z = ref_policy_->forward(x);
-        if (bounded())
-            ref_mean_all_ = z.topRows(act_dim_).array().tanh().matrix();
-        else
-            ref_mean_all_ = z.topRows(act_dim_);
-        if (state_dependent())
-            ref_ls_all_ = log_std_form()(z.bottomRows(act_dim_));
-        else
-            ref_ls_all_ = ref_log_std_.replicate(1, z.cols());
+        split_output(ref_policy_->forward(x), ref_log_std_, ref_mean_all_, ref_ls_all_);
     }
     void gather_reference(std::span<const Index> cols) {
         const Index b = static_cast<Index>(cols.size());

@@ -110,14 +110,18 @@ RowVector<S> tanh_log_det(const Matrix<S>& u) {
     return out;
 }
 
-/// Entropy of a policy distribution over a minibatch: its mean over the
-/// columns, and its gradients d H / d mean, d H / d log_std (per column,
-/// already divided by n).
+/// A term of the policy loss over a minibatch: its mean over the columns,
+/// and its gradients in the mean and the log-std (per column, already
+/// divided by n).
 template <class S>
-struct EntropyTerm {
+struct DistributionTerm {
     double value = 0;
     Matrix<S> dmean, dlog_std;
 };
+
+/// The entropy term (gaussian_entropy, squashed_entropy).
+template <class S>
+using EntropyTerm = DistributionTerm<S>;
 
 /// The Gaussian's entropy, mean over columns of sum_i (1/2 + log sqrt(2 pi) + log_std_i).
 template <class S>
@@ -160,10 +164,7 @@ EntropyTerm<S> squashed_entropy(const Matrix<S>& mean, const Matrix<S>& log_std,
 ///   sum_i [ log_std_ref - log_std + (sigma^2 + (mean - mean_ref)^2) / (2 sigma_ref^2) - 1/2 ]
 /// with its gradients in mean and log_std (divided by n).
 template <class S>
-struct KlTerm {
-    double value = 0;
-    Matrix<S> dmean, dlog_std;
-};
+using KlTerm = DistributionTerm<S>;
 
 template <class S>
 KlTerm<S> gaussian_kl(const Matrix<S>& mean, const Matrix<S>& log_std, const Matrix<S>& ref_mean,
