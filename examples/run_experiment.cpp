@@ -121,6 +121,8 @@ struct Settings {
     std::string ppo_adv_norm = adv_norm_name(kPpo.advantage_norm);
     std::string ppo_lr_schedule = "constant";  // constant, linear or halving, over the run's steps
     double ppo_adaptive_kl = kPpo.adaptive_kl;
+    double ppo_adaptive_lr_start = kPpo.adaptive_lr_start;
+    double ppo_adaptive_lr_max = kPpo.adaptive_lr_max;
     Index ppo_epochs = kPpo.epochs;
     Index ppo_minibatch = kPpo.minibatch_size;
     double ppo_max_grad_norm = kPpo.max_grad_norm;
@@ -133,6 +135,7 @@ struct Settings {
     double ppo_gae_lambda = kPpo.gae_lambda;
     bool ppo_truncation_terminal = !kPpo.bootstrap_truncation;
     Index final_eval_episodes = 100;
+    Index rollout_steps = mpirl::irl::TrainOptions{}.rollout_steps;
     Index disc_updates = 5;
     std::string shaping = "additive";
     int jobs = 0;
@@ -169,6 +172,8 @@ Json settings_json(const Settings& s) {
     j["ppo_adv_norm"] = s.ppo_adv_norm;
     j["ppo_lr_schedule"] = s.ppo_lr_schedule;
     j["ppo_adaptive_kl"] = s.ppo_adaptive_kl;
+    j["ppo_adaptive_lr_start"] = s.ppo_adaptive_lr_start;
+    j["ppo_adaptive_lr_max"] = s.ppo_adaptive_lr_max;
     j["ppo_epochs"] = s.ppo_epochs;
     j["ppo_minibatch"] = s.ppo_minibatch;
     j["ppo_max_grad_norm"] = s.ppo_max_grad_norm;
@@ -181,6 +186,7 @@ Json settings_json(const Settings& s) {
     j["ppo_gae_lambda"] = s.ppo_gae_lambda;
     j["ppo_truncation_terminal"] = s.ppo_truncation_terminal;
     j["final_eval_episodes"] = s.final_eval_episodes;
+    j["rollout_steps"] = s.rollout_steps;
     j["disc_updates"] = s.disc_updates;
     j["shaping"] = s.shaping;
     return j;
@@ -371,6 +377,8 @@ mpirl::rl::PpoConfig ppo_config(const Settings& s, Index steps) {
         c.lr_schedule = s.ppo_lr_schedule == "halving" ? LrSchedule::StepHalving : LrSchedule::Linear;
     }
     c.adaptive_kl = s.ppo_adaptive_kl;
+    c.adaptive_lr_start = s.ppo_adaptive_lr_start;
+    c.adaptive_lr_max = s.ppo_adaptive_lr_max;
     c.epochs = s.ppo_epochs;
     c.minibatch_size = s.ppo_minibatch;
     c.max_grad_norm = s.ppo_max_grad_norm;
@@ -529,6 +537,7 @@ void run_one(const Settings& s, RunState& run) {
     t.total_steps = steps_of(s, run.method);
     t.eval_interval = s.eval_interval;
     t.eval_episodes = s.eval_episodes;
+    t.rollout_steps = s.rollout_steps;
     if (s.final_eval_episodes > 0) t.final_eval_episodes = s.final_eval_episodes;
     t.eval_seed = 0x5eed'e7a1ULL + 7919ULL * seed;
     t.checkpoint_path = run.dir / "checkpoint.bin";
@@ -1367,6 +1376,18 @@ int main(int argc, char** argv) try {
                    "PPO adapts the actor's step size per minibatch to keep the approximate KL near this (0: off)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
+    app.add_option("--ppo-adaptive-lr-start", s.ppo_adaptive_lr_start,
+                   "the actor's step size the adaptive-KL rule starts from (0: --ppo-lr)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
+    app.add_option("--ppo-adaptive-lr-max", s.ppo_adaptive_lr_max,
+                   "the largest step size the adaptive-KL rule may give the actor")
+        ->capture_default_str()
+        ->check(number_at_least(0, true));
+    app.add_option("--rollout-steps", s.rollout_steps,
+                   "environment steps per iteration, over the 8 envs (paper: 2000)")
+        ->capture_default_str()
+        ->check(number_at_least(0, true));
     app.add_option("--ppo-epochs", s.ppo_epochs, "PPO's epochs per update")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--ppo-minibatch", s.ppo_minibatch, "PPO's minibatch size")
         ->capture_default_str()

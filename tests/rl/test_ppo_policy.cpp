@@ -323,6 +323,42 @@ TEST_CASE("PPO: the adaptive-KL rule cuts an oversized step and keeps the KL nea
     REQUIRE(kl_on < 0.05);
 }
 
+TEST_CASE("PPO: the adaptive-KL rule starts from adaptive_lr_start and never exceeds adaptive_lr_max",
+          "[rl][ppo][policy]") {
+    // one epoch of 4 minibatches, and a KL target far above what these steps
+    // reach, so the rule multiplies the step by 1.5 after every minibatch
+    auto run = [](double start, double max_lr) {
+        PpoConfig c = point_config();
+        c.learning_rate = 3e-4;
+        c.epochs = 1;
+        c.minibatch_size = 128;
+        c.init_log_std = -1.0;
+        c.adaptive_kl = 0.5;
+        c.adaptive_lr_start = start;
+        c.adaptive_lr_max = max_lr;
+        Rng rng(8);
+        PointGoal<float> env;
+        Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
+        const double scale0 = ppo.adaptive_lr_scale();
+        VecEnv<PointGoal<float>> vec(env, 4);
+        auto r = labelled_rollout(ppo, vec, rng);
+        const rl::PpoStats st = ppo.update(r, rng);
+        REQUIRE(st.minibatches == 4);
+        REQUIRE(st.approx_kl < 0.25);
+        return std::tuple{scale0, st.actor_lr_peak, st.actor_learning_rate};
+    };
+    const auto [scale_default, peak_default, end_default] = run(0.0, 1e-2);
+    REQUIRE(scale_default == 1.0);
+    REQUIRE(peak_default == Approx(3e-4 * 1.5 * 1.5 * 1.5));  // the step of the last minibatch
+    REQUIRE(end_default == Approx(3e-4 * 1.5 * 1.5 * 1.5 * 1.5));
+    [[maybe_unused]] const auto [scale_small, peak_small, end_small] = run(3e-6, 1e-2);
+    REQUIRE(scale_small == Approx(0.01));
+    REQUIRE(peak_small == Approx(3e-6 * 1.5 * 1.5 * 1.5));
+    [[maybe_unused]] const auto [scale_capped, peak_capped, end_capped] = run(0.0, 6e-4);
+    REQUIRE(peak_capped == Approx(6e-4));
+    REQUIRE(end_capped == Approx(6e-4));
+}
+
 TEST_CASE("PPO: the KL early stop ends the epochs of an update", "[rl][ppo][policy]") {
     PpoConfig c = point_config();
     c.learning_rate = 1e-2;
@@ -336,6 +372,31 @@ TEST_CASE("PPO: the KL early stop ends the epochs of an update", "[rl][ppo][poli
     const rl::PpoStats st = ppo.update(r, rng);
     REQUIRE(st.early_stopped);
     REQUIRE(st.minibatches < c.epochs * (512 / 64));
+}
+
+TEST_CASE("PPO: with the KL early stop, the adaptive rule sees the KL that stopped the update",
+          "[rl][ppo][policy]") {
+    // lr 1e-2 at sigma 0.05: the first minibatch's step overshoots, the second stops the update
+    PpoConfig c = point_config();
+    c.learning_rate = 1e-2;
+    c.init_log_std = -3.0;
+    c.adaptive_kl = 0.01;
+    c.target_kl = 0.01;
+    Rng rng(6);
+    PointGoal<float> env;
+    Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
+    VecEnv<PointGoal<float>> vec(env, 4);
+    for (int k = 0; k < 3; ++k) {
+        auto r = labelled_rollout(ppo, vec, rng);
+        const double before = ppo.adaptive_lr_scale();
+        const rl::PpoStats st = ppo.update(r, rng);
+        INFO("update " << k << ": minibatches " << st.minibatches << ", scale " << before << " -> "
+                       << ppo.adaptive_lr_scale());
+        REQUIRE(st.early_stopped);
+        // x1.5 after the first step (its KL, read before it, is 0), then /1.5 at the stop:
+        // the step size never grows while every update is stopped
+        REQUIRE(ppo.adaptive_lr_scale() <= before * (1 + 1e-9));
+    }
 }
 
 TEST_CASE("PPO: step-halving and linear learning-rate schedules", "[rl][ppo][policy]") {
@@ -517,6 +578,12 @@ TEST_CASE("PPO: bad fine-tuning options and a missing demonstration set are refu
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.ref_kl_decay = 1.5; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.adaptive_kl = -0.1; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.adaptive_lr_min = 0; }), InvalidArgument);
+    REQUIRE_THROWS_AS(make([](PpoConfig& c) {
+                          c.adaptive_kl = 0.01;
+                          c.adaptive_lr_start = 0.5;  // above adaptive_lr_max
+                      }),
+                      InvalidArgument);
+    REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.adaptive_lr_start = -1e-4; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.log_std_min = 3; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.lr_step_fraction = 0; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.critic_warmup_updates = -1; }), InvalidArgument);

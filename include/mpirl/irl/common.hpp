@@ -262,6 +262,12 @@ void add_agent_stats(IterationInfo& info, const Stats& st) {
         info.diagnostics["ppo/explained_variance"] = st.explained_variance;
         info.diagnostics["ppo/entropy"] = st.entropy;
         info.diagnostics["ppo/log_std"] = st.log_std_mean;
+        if constexpr (requires { st.actor_learning_rate; st.bc_loss; st.ref_kl; }) {
+            info.diagnostics["ppo/actor_lr"] = st.actor_learning_rate;
+            info.diagnostics["ppo/actor_lr_peak"] = st.actor_lr_peak;
+            info.diagnostics["ppo/bc_loss"] = st.bc_loss;
+            info.diagnostics["ppo/ref_kl"] = st.ref_kl;
+        }
     } else if constexpr (requires { st.critic_loss; st.alpha; }) {
         info.diagnostics["sac/critic_loss"] = st.critic_loss;
         info.diagnostics["sac/actor_loss"] = st.actor_loss;

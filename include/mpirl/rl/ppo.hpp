@@ -96,6 +96,10 @@ struct PpoConfig {
     double adaptive_kl = 0.0;
     double adaptive_lr_min = 1e-7;
     double adaptive_lr_max = 1e-2;
+    /// > 0: the actor's step size the adaptive-KL rule starts from (ours; 0:
+    /// learning_rate). A small start lets the rule climb to the step the
+    /// task allows instead of overshooting on the first update.
+    double adaptive_lr_start = 0.0;
     Index epochs = 10;            ///< passes over each rollout
     Index minibatch_size = 128;   ///< samples per gradient step; the last minibatch of an epoch may be smaller
     double max_grad_norm = 0.5;   ///< global L2 clip over policy, log-std and value gradients; <= 0: off
@@ -176,6 +180,7 @@ struct PpoStats {
     double bc_weight = 0;           ///< the BC weight used
     double ref_kl_weight = 0;       ///< the KL weight used
     double actor_learning_rate = 0; ///< the actor's step size at the end of the update (0 while the critic warms up)
+    double actor_lr_peak = 0;       ///< the largest step size the actor took in the update (adaptive_kl moves it)
     bool actor_updated = false;     ///< false during critic_warmup_updates
     Index epochs = 0;               ///< epochs run (fewer than configured after a KL early stop)
     Index minibatches = 0;          ///< gradient steps taken
@@ -245,6 +250,7 @@ public:
           demo_obs_(obs_dim, 0),
           demo_act_(act_dim, 0) {
         validate();
+        if (cfg_.adaptive_kl > 0 && cfg_.adaptive_lr_start > 0) actor_lr_scale_ = cfg_.adaptive_lr_start / cfg_.learning_rate;
         if (policy_.in_dim() != obs_dim || policy_.out_dim() != policy_out_dim(act_dim, cfg_))
             throw ShapeError("Ppo: policy network must map obs_dim -> " +
                              std::string(state_dependent() ? "2 * act_dim" : "act_dim") + " (" +
@@ -472,21 +478,27 @@ public:
                     lanes_.run_pair([&] { policy_step(bc_w, kl_w); }, [&] { value_step(); });
                     if (cfg_.target_kl > 0 && surrogate_.approx_kl > 1.5 * cfg_.target_kl) {
                         st.early_stopped = true;  // SB3: this minibatch's step is not taken
+                        // the adaptive rule must see the KL that stopped the update; otherwise
+                        // it only ever reads the KL before the step that caused it, climbs,
+                        // and the first step of every update is taken at its largest size
+                        if (cfg_.adaptive_kl > 0) adapt_actor_lr(st.learning_rate);
                         break;
                     }
                 } else {
                     value_step();
                 }
                 const double norm = clip_gradients();
-                if (train_actor)
+                if (train_actor) {
+                    st.actor_lr_peak = std::max(st.actor_lr_peak, st.learning_rate * actor_lr_scale_);
                     lanes_.run_pair(
                         [&] {
                             policy_opt_.step(policy_.parameters(), policy_.gradients());
                             if (!state_dependent()) head_opt_.step(head_.parameters(), head_.gradients());
                         },
                         [&] { value_opt_.step(value_.parameters(), value_.gradients()); });
-                else
+                } else {
                     value_opt_.step(value_.parameters(), value_.gradients());
+                }
                 if (train_actor && cfg_.adaptive_kl > 0) adapt_actor_lr(st.learning_rate);
                 if (train_actor) {
                     pl += surrogate_.loss;
@@ -835,6 +847,9 @@ private:
         if (!(cfg_.adaptive_kl >= 0)) bad("adaptive_kl must be >= 0");
         if (!(cfg_.adaptive_lr_min > 0 && cfg_.adaptive_lr_min <= cfg_.adaptive_lr_max))
             bad("need 0 < adaptive_lr_min <= adaptive_lr_max");
+        if (!(cfg_.adaptive_lr_start == 0 ||
+              (cfg_.adaptive_lr_start >= cfg_.adaptive_lr_min && cfg_.adaptive_lr_start <= cfg_.adaptive_lr_max)))
+            bad("adaptive_lr_start must be 0 or lie in [adaptive_lr_min, adaptive_lr_max]");
         if (!(std::isfinite(cfg_.log_std_min) && std::isfinite(cfg_.log_std_max) && cfg_.log_std_min < cfg_.log_std_max))
             bad("need finite log_std_min < log_std_max");
         if (!(cfg_.bc_coef >= 0) || !(cfg_.ref_kl_coef >= 0)) bad("bc_coef and ref_kl_coef must be >= 0");
