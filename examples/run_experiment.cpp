@@ -136,6 +136,7 @@ struct Settings {
     bool ppo_truncation_terminal = !kPpo.bootstrap_truncation;
     Index final_eval_episodes = 100;
     Index rollout_steps = mpirl::irl::TrainOptions{}.rollout_steps;
+    Index stagger_period = 0;
     Index disc_updates = 5;
     std::string shaping = "additive";
     int jobs = 0;
@@ -187,6 +188,7 @@ Json settings_json(const Settings& s) {
     j["ppo_truncation_terminal"] = s.ppo_truncation_terminal;
     j["final_eval_episodes"] = s.final_eval_episodes;
     j["rollout_steps"] = s.rollout_steps;
+    j["stagger_period"] = s.stagger_period;
     j["disc_updates"] = s.disc_updates;
     j["shaping"] = s.shaping;
     return j;
@@ -538,6 +540,7 @@ void run_one(const Settings& s, RunState& run) {
     t.eval_interval = s.eval_interval;
     t.eval_episodes = s.eval_episodes;
     t.rollout_steps = s.rollout_steps;
+    t.stagger_period = s.stagger_period;
     if (s.final_eval_episodes > 0) t.final_eval_episodes = s.final_eval_episodes;
     t.eval_seed = 0x5eed'e7a1ULL + 7919ULL * seed;
     t.checkpoint_path = run.dir / "checkpoint.bin";
@@ -1388,6 +1391,11 @@ int main(int argc, char** argv) try {
                    "environment steps per iteration, over the 8 envs (paper: 2000)")
         ->capture_default_str()
         ->check(number_at_least(0, true));
+    app.add_option("--stagger-period", s.stagger_period,
+                   "cut the training envs' first episodes so their episodes run out of phase; "
+                   "set it to the horizon (Maze2D 1500, Block Stacking and tabletop 500; 0: lockstep)")
+        ->capture_default_str()
+        ->check(number_at_least(0, false));
     app.add_option("--ppo-epochs", s.ppo_epochs, "PPO's epochs per update")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--ppo-minibatch", s.ppo_minibatch, "PPO's minibatch size")
         ->capture_default_str()

@@ -201,3 +201,54 @@ TEST_CASE("VecEnv: save mid-episode, load, and continue identically", "[rl][vece
     REQUIRE_THROWS_AS(wrong.load(r2, "vec"), FormatError);
     std::filesystem::remove(path);
 }
+
+TEST_CASE("VecEnv: stagger_period cuts the first episodes so the copies run out of phase", "[rl][vecenv]") {
+    // horizon 8, 4 copies: first episodes of 8, 2, 4 and 6 steps, then 8 each
+    rl::VecEnvOptions opt;
+    opt.stagger_period = 8;
+    VecEnv<PointGoal<float>> v(PointGoal<float>(short_episodes(8)), 4, opt);
+    Rng rng(3);
+    v.reset(rng);
+    std::vector<std::vector<Index>> lengths(4);
+    std::vector<std::vector<std::uint8_t>> truncated_at(4);
+    for (int t = 0; t < 24; ++t) {
+        const auto& s = v.step(fixed_actions(4, t));
+        for (Index i = 0; i < 4; ++i) truncated_at[static_cast<std::size_t>(i)].push_back(s.truncated[static_cast<std::size_t>(i)]);
+    }
+    for (const auto& st : v.take_episode_stats()) {
+        REQUIRE_FALSE(st.terminated);
+        lengths[static_cast<std::size_t>(st.env_index)].push_back(st.length);
+    }
+    REQUIRE(lengths[0] == std::vector<Index>{8, 8, 8});
+    REQUIRE(lengths[1] == std::vector<Index>{2, 8, 8});
+    REQUIRE(lengths[2] == std::vector<Index>{4, 8, 8});
+    REQUIRE(lengths[3] == std::vector<Index>{6, 8, 8});
+    // out of phase for good: no step after the first episodes ends two copies' episodes together
+    for (int t = 8; t < 24; ++t) {
+        int ends = 0;
+        for (Index i = 0; i < 4; ++i) ends += truncated_at[static_cast<std::size_t>(i)][static_cast<std::size_t>(t)];
+        REQUIRE(ends <= 1);
+    }
+    // a checkpoint taken before a cut keeps it
+    VecEnv<PointGoal<float>> a(PointGoal<float>(short_episodes(8)), 4, opt);
+    Rng r1(3);
+    a.reset(r1);
+    a.step(fixed_actions(4, 0));
+    ArchiveWriter w;
+    a.save(w, "vec");
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_test_rl_vecenv_stagger.bin";
+    w.save(path, "MPIRLTST", 1);
+    VecEnv<PointGoal<float>> b(PointGoal<float>(short_episodes(8)), 4);  // no stagger: the cut comes from the file
+    ArchiveReader r(path, "MPIRLTST", 1, 1);
+    b.load(r, "vec");
+    std::filesystem::remove(path);
+    for (int t = 1; t < 10; ++t) {
+        const MatrixF act = fixed_actions(4, t);
+        const auto ta = a.step(act).truncated;
+        REQUIRE(b.step(act).truncated == ta);
+    }
+    REQUIRE_THROWS_AS(a.set_stagger_period(-1), InvalidArgument);
+    rl::VecEnvOptions bad;
+    bad.stagger_period = -2;
+    REQUIRE_THROWS_AS(VecEnv<PointGoal<float>>(PointGoal<float>(), 2, bad), InvalidArgument);
+}

@@ -37,6 +37,10 @@ struct TrainOptions {
     Index total_steps = 1'000'000;  ///< environment steps of interaction (the budget)
     Index rollout_steps = 2000;     ///< environment steps per iteration, over all envs (paper: 2000)
     Index num_envs = 8;             ///< copies of the target environment stepped together
+    /// > 0 (ours): the training envs' first episodes are cut so that their
+    /// episodes run out of phase (rl::VecEnvOptions::stagger_period; set it
+    /// to the environment's horizon). 0: they run in lockstep.
+    Index stagger_period = 0;
     Index eval_interval = 50'000;   ///< env steps between evaluations (also one at step 0 and one at the end); 0: end only
     Index eval_episodes = 10;       ///< deterministic-policy episodes per evaluation (paper: 10)
     /// Evaluation k resets its episodes from Rng(eval_seed + k), so every
@@ -56,6 +60,7 @@ struct TrainOptions {
         if (total_steps < 0) throw InvalidArgument(w + ": total_steps must be >= 0");
         if (rollout_steps < 1) throw InvalidArgument(w + ": rollout_steps must be >= 1");
         if (num_envs < 1) throw InvalidArgument(w + ": num_envs must be >= 1");
+        if (stagger_period < 0) throw InvalidArgument(w + ": stagger_period must be >= 0");
         if (eval_interval < 0) throw InvalidArgument(w + ": eval_interval must be >= 0");
         if (eval_episodes < 1) throw InvalidArgument(w + ": eval_episodes must be >= 1");
         if (final_eval_episodes < 1) throw InvalidArgument(w + ": final_eval_episodes must be >= 1");
@@ -482,7 +487,7 @@ protected:
     OnlineMethod(const Env& env, TrainOptions opt, std::uint64_t seed, std::string_view who)
         : opt_((opt.validate(who), std::move(opt))),
           eval_env_(env),
-          vec_(env, opt_.num_envs, rl::VecEnvOptions{}),
+          vec_(env, opt_.num_envs, rl::VecEnvOptions{.stagger_period = opt_.stagger_period}),
           rng_(seed),
           seed_(seed) {
         next_eval_ = opt_.eval_interval;

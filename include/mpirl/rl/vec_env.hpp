@@ -71,6 +71,13 @@ struct VecStep {
 struct VecEnvOptions {
     bool record_episodes = true;  ///< keep whole episodes (obs, actions, rewards) for take_episodes()
     int threads = 1;              ///< 1, or 2 to step the second half of the environments on a helper thread
+    /// > 0 (ours): after reset(), the first episode of environment i is cut
+    /// (truncated) after round(i * stagger_period / N) steps (environment 0
+    /// is not cut), so N environments whose episodes last stagger_period
+    /// steps then run out of phase, and every rollout mixes early and late
+    /// steps of an episode. 0: every environment starts its first episode
+    /// together and they stay in lockstep.
+    Index stagger_period = 0;
 };
 
 /// N environments stepped in lockstep. Owns its environments (by value) and
@@ -107,6 +114,12 @@ public:
     int threads() const { return lanes_.threads(); }
     /// Takes effect for episodes that begin after the call.
     void set_record_episodes(bool on) { opt_.record_episodes = on; }
+    /// VecEnvOptions::stagger_period; takes effect at the next reset().
+    void set_stagger_period(Index period) {
+        if (period < 0) throw InvalidArgument("VecEnv: stagger_period must be >= 0, got " + std::to_string(period));
+        opt_.stagger_period = period;
+    }
+    Index stagger_period() const { return opt_.stagger_period; }
 
     /// Resets every environment, each with its own Rng split from `rng`, and
     /// returns the first observations (obs_dim x N). Discards episodes in
@@ -118,6 +131,7 @@ public:
             check_obs(o, i, "reset");
             obs_.col(i) = o;
             begin_episode(i);
+            progress_[static_cast<std::size_t>(i)].cut = stagger_cut(i);
         }
         started_ = true;
         return obs_;
@@ -174,6 +188,7 @@ public:
             w.write_bool(e + ".success", p.success);
             w.write_f64(e + ".return", p.ret);
             w.write_bool(e + ".recorded", p.recording);
+            w.write_i64(e + ".cut", p.cut);
             if (p.recording) {
                 w.write_array(e + ".obs", p.obs.leftCols(p.len + 1));
                 w.write_array(e + ".act", p.act.leftCols(p.len));
@@ -229,6 +244,9 @@ public:
             p.success = r.read_bool(e + ".success");
             p.ret = r.read_f64(e + ".return");
             p.recording = r.read_bool(e + ".recorded");
+            const auto cut = r.read_i64(e + ".cut");
+            if (cut < 0) r.fail(e + ".cut", "is negative");
+            p.cut = static_cast<Index>(cut);
             if (p.recording) {
                 p.obs = r.read_array<S>(e + ".obs", obs_dim_, p.len + 1);
                 p.act = r.read_array<S>(e + ".act", act_dim_, p.len);
@@ -278,6 +296,7 @@ private:
         Index task = -1;
         bool success = false;
         bool recording = false;  // record_episodes as it was when this episode began
+        Index cut = 0;           // > 0: this episode is truncated after this many steps (stagger_period)
         double ret = 0.0;
         // what step_one hands to record(): the raw result of the last step
         StepResult<S> result;
@@ -285,8 +304,17 @@ private:
         Vector<S> reset_obs;
     };
 
+    // The length the first episode of environment i is cut to (0: not cut).
+    Index stagger_cut(Index i) const {
+        if (opt_.stagger_period <= 0 || i == 0) return 0;
+        const Index n = num_envs();
+        return std::max<Index>(1, (i * opt_.stagger_period + n / 2) / n);
+    }
+
     void init() {
         if (envs_.empty()) throw InvalidArgument("VecEnv: needs at least one environment");
+        if (opt_.stagger_period < 0)
+            throw InvalidArgument("VecEnv: stagger_period must be >= 0, got " + std::to_string(opt_.stagger_period));
         obs_dim_ = static_cast<Index>(envs_.front().obs_dim());
         act_dim_ = static_cast<Index>(envs_.front().act_dim());
         if (obs_dim_ < 1 || act_dim_ < 1) throw InvalidArgument("VecEnv: obs_dim and act_dim must be >= 1");
@@ -327,6 +355,7 @@ private:
         check_obs(p.result.obs, i, "step");
         if (!std::isfinite(p.result.reward))
             throw NumericError("VecEnv: environment " + std::to_string(i) + " returned a non-finite reward");
+        if (p.cut > 0 && p.len + 1 >= p.cut && !p.result.terminated) p.result.truncated = true;
         p.reset_done = p.result.terminated || p.result.truncated;
         if (p.reset_done) {
             p.reset_obs = envs_[k].reset(rngs_[k]);
@@ -337,6 +366,7 @@ private:
     void begin_episode(Index i) {
         auto& p = progress_[static_cast<std::size_t>(i)];
         p.len = 0;
+        p.cut = 0;
         p.success = false;
         p.ret = 0.0;
         if constexpr (MultiTaskEnvironment<Env>)
