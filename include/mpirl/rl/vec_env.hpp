@@ -115,10 +115,7 @@ public:
     /// Takes effect for episodes that begin after the call.
     void set_record_episodes(bool on) { opt_.record_episodes = on; }
     /// VecEnvOptions::stagger_period; takes effect at the next reset().
-    void set_stagger_period(Index period) {
-        if (period < 0) throw InvalidArgument("VecEnv: stagger_period must be >= 0, got " + std::to_string(period));
-        opt_.stagger_period = period;
-    }
+    void set_stagger_period(Index period) { opt_.stagger_period = checked_stagger_period(period); }
     Index stagger_period() const { return opt_.stagger_period; }
 
     /// Resets every environment, each with its own Rng split from `rng`, and
@@ -304,6 +301,11 @@ private:
         Vector<S> reset_obs;
     };
 
+    static Index checked_stagger_period(Index period) {
+        if (period < 0) throw InvalidArgument("VecEnv: stagger_period must be >= 0, got " + std::to_string(period));
+        return period;
+    }
+
     // The length the first episode of environment i is cut to (0: not cut).
     Index stagger_cut(Index i) const {
         if (opt_.stagger_period <= 0 || i == 0) return 0;
@@ -313,8 +315,7 @@ private:
 
     void init() {
         if (envs_.empty()) throw InvalidArgument("VecEnv: needs at least one environment");
-        if (opt_.stagger_period < 0)
-            throw InvalidArgument("VecEnv: stagger_period must be >= 0, got " + std::to_string(opt_.stagger_period));
+        checked_stagger_period(opt_.stagger_period);
         obs_dim_ = static_cast<Index>(envs_.front().obs_dim());
         act_dim_ = static_cast<Index>(envs_.front().act_dim());
         if (obs_dim_ < 1 || act_dim_ < 1) throw InvalidArgument("VecEnv: obs_dim and act_dim must be >= 1");
