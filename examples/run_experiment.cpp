@@ -123,6 +123,7 @@ struct Settings {
     double ppo_adaptive_kl = kPpo.adaptive_kl;
     double ppo_adaptive_lr_start = kPpo.adaptive_lr_start;
     double ppo_adaptive_lr_max = kPpo.adaptive_lr_max;
+    double ppo_sigma_anneal = 1.0;  // sigma's factor at the end of each run (1: no annealing)
     Index ppo_epochs = kPpo.epochs;
     Index ppo_minibatch = kPpo.minibatch_size;
     double ppo_max_grad_norm = kPpo.max_grad_norm;
@@ -175,6 +176,7 @@ Json settings_json(const Settings& s) {
     j["ppo_adaptive_kl"] = s.ppo_adaptive_kl;
     j["ppo_adaptive_lr_start"] = s.ppo_adaptive_lr_start;
     j["ppo_adaptive_lr_max"] = s.ppo_adaptive_lr_max;
+    j["ppo_sigma_anneal"] = s.ppo_sigma_anneal;
     j["ppo_epochs"] = s.ppo_epochs;
     j["ppo_minibatch"] = s.ppo_minibatch;
     j["ppo_max_grad_norm"] = s.ppo_max_grad_norm;
@@ -381,6 +383,10 @@ mpirl::rl::PpoConfig ppo_config(const Settings& s, Index steps) {
     c.adaptive_kl = s.ppo_adaptive_kl;
     c.adaptive_lr_start = s.ppo_adaptive_lr_start;
     c.adaptive_lr_max = s.ppo_adaptive_lr_max;
+    if (s.ppo_sigma_anneal != 1.0) {
+        c.sigma_anneal_steps = std::max<Index>(steps, 1);
+        c.sigma_final_scale = s.ppo_sigma_anneal;
+    }
     c.epochs = s.ppo_epochs;
     c.minibatch_size = s.ppo_minibatch;
     c.max_grad_norm = s.ppo_max_grad_norm;
@@ -1385,6 +1391,11 @@ int main(int argc, char** argv) try {
         ->check(number_at_least(0, false));
     app.add_option("--ppo-adaptive-lr-max", s.ppo_adaptive_lr_max,
                    "the largest step size the adaptive-KL rule may give the actor")
+        ->capture_default_str()
+        ->check(number_at_least(0, true));
+    app.add_option("--ppo-sigma-anneal", s.ppo_sigma_anneal,
+                   "PPO samples with sigma times a factor falling log-linearly from 1 to this over each run's steps "
+                   "(1: off)")
         ->capture_default_str()
         ->check(number_at_least(0, true));
     app.add_option("--rollout-steps", s.rollout_steps,

@@ -566,6 +566,61 @@ TEST_CASE("PPO: checkpoints keep the reference policy, demonstrations and adapti
     REQUIRE(a.bc_weight() == b.bc_weight());
 }
 
+TEST_CASE("PPO: sigma annealing shrinks the sampling sigma on schedule, and the update sees the rollout's sigma",
+          "[rl][ppo][policy]") {
+    for (const auto mode : {rl::LogStdMode::StateDependent, rl::LogStdMode::StateIndependent}) {
+        INFO("state-dependent log-std: " << (mode == rl::LogStdMode::StateDependent));
+        PpoConfig c = point_config();
+        c.log_std_mode = mode;
+        c.action_mode = mode == rl::LogStdMode::StateDependent ? rl::ActionMode::TanhGaussian : rl::ActionMode::Clip;
+        c.init_log_std = -0.5;
+        c.sigma_anneal_steps = 1024;  // two rollouts of 512
+        c.sigma_final_scale = 0.25;
+        c.epochs = 1;
+        c.minibatch_size = 512;  // one minibatch: its KL is read before its own step
+        c.learning_rate = 1e-12; // ... and nothing moves, so the network's log-std stays put
+        c.normalizer.enabled = false;
+        Rng rng(21);
+        PointGoal<float> env;
+        Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
+        VecEnv<PointGoal<float>> vec(env, 4);
+        const MatrixF obs = random_matrix(env.obs_dim(), 20, rng).cast<float>();
+        const MatrixF ls0 = ppo.distribution(obs).second;
+        const double step = std::log(0.25) / 2;  // the log-factor gained per rollout
+        for (int k = 0; k < 3; ++k) {
+            INFO("rollout " << k);
+            auto r = labelled_rollout(ppo, vec, rng);
+            REQUIRE(r.log_std_offset == Approx(std::min(k, 2) * step));
+            // the stored log-probabilities are those of the annealed Gaussian
+            const auto [mean, ls] = ppo.distribution(r.obs);  // now at the next rollout's factor
+            const MatrixF drawn = ls.array() + static_cast<float>(r.log_std_offset - std::min(k + 1, 2) * step);
+            RowVector<float> logp = rl::gaussian_log_prob<float>(mean, drawn, r.actions);
+            if (c.action_mode == rl::ActionMode::TanhGaussian) logp -= rl::tanh_log_det<float>(r.actions);
+            for (Index j = 0; j < r.size(); j += 37) REQUIRE(logp(j) == Approx(r.log_probs(j)).margin(1e-3));
+            // the update evaluates the rollout with the sigma it was drawn with: ratio 1
+            const rl::PpoStats st = ppo.update(r, rng);
+            REQUIRE(st.approx_kl < 1e-6);
+            REQUIRE(st.clip_fraction == 0.0);
+        }
+        // after the schedule the factor stays at sigma_final_scale
+        const MatrixF ls_end = ppo.distribution(obs).second;
+        REQUIRE((ls_end - ls0).mean() == Approx(std::log(0.25)).margin(1e-4));
+        // the deterministic action does not depend on the factor
+        PpoConfig plain = c;
+        plain.sigma_anneal_steps = 0;
+        Rng rng_a(9), rng_b(9);
+        Ppo<float> annealed(env.obs_dim(), env.act_dim(), c, rng_a), fixed(env.obs_dim(), env.act_dim(), plain, rng_b);
+        VecEnv<PointGoal<float>> va(env, 4), vb(env, 4);
+        for (int k = 0; k < 2; ++k) {
+            annealed.collect(va, 512, rng_a);
+            fixed.collect(vb, 512, rng_b);
+        }
+        REQUIRE(annealed.act_deterministic(obs).isApprox(fixed.act_deterministic(obs)));
+        REQUIRE((annealed.distribution(obs).second - fixed.distribution(obs).second).mean() ==
+                Approx(std::log(0.25)).margin(1e-4));
+    }
+}
+
 TEST_CASE("PPO: bad fine-tuning options and a missing demonstration set are refused", "[rl][ppo][policy]") {
     Rng rng(4);
     auto make = [&](auto edit) {
@@ -588,6 +643,9 @@ TEST_CASE("PPO: bad fine-tuning options and a missing demonstration set are refu
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.lr_step_fraction = 0; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.critic_warmup_updates = -1; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.bc_batch_size = 0; }), InvalidArgument);
+    REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.sigma_anneal_steps = -1; }), InvalidArgument);
+    REQUIRE_THROWS_WITH(make([](PpoConfig& c) { c.sigma_final_scale = 0; }), Catch::Contains("sigma_final_scale"));
+    REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.sigma_final_scale = std::nan(""); }), InvalidArgument);
     PpoConfig c = point_config();
     c.bc_coef = 0.1;
     PointGoal<float> env;

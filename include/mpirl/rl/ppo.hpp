@@ -125,6 +125,15 @@ struct PpoConfig {
     LogStdMode log_std_mode = LogStdMode::StateIndependent;
     double log_std_min = -10.0;  ///< StateDependent: the bounds of log sigma (robot-learning's -10 and 2)
     double log_std_max = 2.0;
+    /// > 0: sigma annealing (ours). The sigma the policy samples with (and
+    /// that its log-probabilities, entropy and KL use) is the network's sigma
+    /// times a factor that falls log-linearly from 1 to sigma_final_scale
+    /// over this many environment steps, then stays there. The factor of a
+    /// rollout is fixed by the steps before it, so the surrogate's ratio
+    /// compares like with like. It makes the policy PPO trains converge to
+    /// the deterministic one that is evaluated. 0: off
+    Index sigma_anneal_steps = 0;
+    double sigma_final_scale = 0.1;  ///< the factor at the end of sigma_anneal_steps (> 0)
 
     // demonstration-regularised fine-tuning (ours; off by default). The
     // demonstrations come from set_demonstrations (the IRL methods pass the
@@ -281,8 +290,10 @@ public:
     static Index policy_out_dim(Index act_dim, const PpoConfig& c) {
         return c.log_std_mode == LogStdMode::StateDependent ? 2 * act_dim : act_dim;
     }
-    /// Mean and log-std of the Gaussian over u for raw observations (obs_dim x n each column).
+    /// Mean and log-std of the Gaussian over u for raw observations (obs_dim x n each column),
+    /// the log-std including sigma annealing's current factor.
     std::pair<Matrix<S>, Matrix<S>> distribution(const Matrix<S>& obs) {
+        log_std_offset_ = anneal_log_offset(total_steps_);
         Matrix<S> mean, log_std;
         distribution_of(normalizer_.normalize(checked_obs(obs, "Ppo::distribution")), mean, log_std);
         return {std::move(mean), std::move(log_std)};
@@ -332,6 +343,7 @@ public:
 
     /// Stochastic actions in [-1, 1] for raw observations (obs_dim x n).
     Matrix<S> act(const Matrix<S>& obs, Rng& rng) {
+        log_std_offset_ = anneal_log_offset(total_steps_);
         Matrix<S> mean, log_std, u;
         distribution_of(normalizer_.normalize(checked_obs(obs, "Ppo::act")), mean, log_std);
         sample_u(mean, log_std, rng, u);
@@ -369,6 +381,8 @@ public:
         const Index n = vec.num_envs();
         const Index steps = (n_steps + n - 1) / n;
         out.allocate(obs_dim_, act_dim_, n, steps);
+        log_std_offset_ = anneal_log_offset(total_steps_);
+        out.log_std_offset = log_std_offset_;
         std::vector<Matrix<S>> trunc_obs;
         Matrix<S> u, env_act, mean, log_std;
         RowVector<S> logp;
@@ -440,6 +454,7 @@ public:
     /// only the critic learns.
     PpoStats update(const Rollout<S>& rollout, Rng& rng) {
         check_rollout(rollout, "Ppo::update");
+        log_std_offset_ = rollout.log_std_offset;  // the sigma the rollout was drawn with
         GaeResult<S> gae = advantages(rollout, true);
         if (cfg_.advantage_norm == AdvantageNorm::Rollout) normalize_advantages(gae.advantages);
         PpoStats st;
@@ -526,7 +541,7 @@ public:
         st.ref_kl_weight = kl_w;
         st.actor_learning_rate = train_actor ? st.learning_rate * actor_lr_scale_ : 0.0;
         st.actor_updated = train_actor;
-        if (state_dependent() || cfg_.action_mode == ActionMode::TanhGaussian) {
+        if (generic_policy_path()) {
             st.entropy = ent / m;
             Matrix<S> mean, log_std;
             distribution_of(rollout.policy_obs, mean, log_std);
@@ -858,6 +873,9 @@ private:
         if (cfg_.bc_batch_size < 1) bad("bc_batch_size must be >= 1");
         if (cfg_.critic_warmup_updates < 0) bad("critic_warmup_updates must be >= 0");
         if (!(cfg_.target_kl >= 0)) bad("target_kl must be >= 0");
+        if (cfg_.sigma_anneal_steps < 0) bad("sigma_anneal_steps must be >= 0");
+        if (!(std::isfinite(cfg_.sigma_final_scale) && cfg_.sigma_final_scale > 0))
+            bad("sigma_final_scale must be finite and > 0");
     }
 
     template <class D>
@@ -894,6 +912,19 @@ private:
             log_std = log_std_form()(z.bottomRows(act_dim_));
         else
             log_std = shared.replicate(1, z.cols());
+        if (log_std_offset_ != 0) log_std.array() += static_cast<S>(log_std_offset_);
+    }
+    bool annealing() const { return cfg_.sigma_anneal_steps > 0; }
+    // The policies whose log-std is handled column by column (the head's own
+    // sampler and log-probability serve only a plain state-independent Gaussian).
+    bool generic_policy_path() const {
+        return state_dependent() || cfg_.action_mode == ActionMode::TanhGaussian || annealing();
+    }
+    // log of sigma annealing's factor after `steps` environment steps.
+    double anneal_log_offset(Index steps) const {
+        if (!annealing()) return 0.0;
+        const double frac = std::min(1.0, static_cast<double>(steps) / static_cast<double>(cfg_.sigma_anneal_steps));
+        return frac * std::log(cfg_.sigma_final_scale);
     }
     template <class DZ>
     void split_output(const DZ& z, Matrix<S>& mean, Matrix<S>& log_std) const {
@@ -907,7 +938,7 @@ private:
     // u = mean + sigma * eps, drawn column by column (the head's own sampler
     // for a state-independent log-std, so its draws are unchanged).
     void sample_u(const Matrix<S>& mean, const Matrix<S>& log_std, Rng& rng, Matrix<S>& u) const {
-        if (!state_dependent()) {
+        if (!state_dependent() && !annealing()) {
             head_.sample(mean, rng, u);
             return;
         }
@@ -918,7 +949,7 @@ private:
     }
     // log N(u; mean, sigma) per column.
     void log_prob_of(const Matrix<S>& mean, const Matrix<S>& log_std, const Matrix<S>& u, RowVector<S>& out) const {
-        if (!state_dependent())
+        if (!state_dependent() && !annealing())
             head_.log_prob(mean, u, out);
         else
             out = gaussian_log_prob<S>(mean, log_std, u);
@@ -1007,7 +1038,7 @@ private:
     // the log-std head.
     void policy_step(double bc_w, double kl_w) {
         const bool tanh_gauss = cfg_.action_mode == ActionMode::TanhGaussian;
-        const bool generic = state_dependent() || tanh_gauss || kl_w > 0;
+        const bool generic = generic_policy_path() || kl_w > 0;
         const Matrix<S>& z = policy_.forward(mb_obs_);
         if (!generic) {  // today's path: a state-independent head, no extra terms
             if (bounded())
@@ -1141,6 +1172,7 @@ private:
     Eigen::VectorXd return_state_;  // running discounted return per environment (normalize_reward)
     Index reg_updates_ = 0;         // actor updates so far (the decay of the BC and KL weights)
     double actor_lr_scale_ = 1.0;   // the adaptive-KL multiplier of the actor's step size
+    double log_std_offset_ = 0.0;   // sigma annealing: log of the factor in force (0 when off)
     Matrix<S> demo_obs_, demo_act_; // demonstrations of the BC term (raw observations)
     std::optional<PolicyNet> ref_policy_;  // the frozen reference of the KL term
     Vector<S> ref_log_std_;

@@ -44,6 +44,7 @@ struct Rollout {
     Vector<S> last_values;           ///< N entries: V(s_T), bootstraps the rollout's end
 
     bool labelled = false;
+    double log_std_offset = 0.0;  ///< PPO: the log of sigma annealing's factor the actions were drawn with
     std::vector<Episode<S>> episodes;         ///< whole episodes that finished during this rollout
     std::vector<EpisodeStats> episode_stats;  ///< their summaries
 
