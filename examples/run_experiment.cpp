@@ -39,12 +39,21 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
+#include <cctype>
+#include <cerrno>
 #include <chrono>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <fstream>
@@ -748,13 +757,82 @@ MethodStats stats_of(const std::vector<const RunState*>& runs) {
     return st;
 }
 
-bool have_gnuplot() { return std::system("command -v gnuplot > /dev/null 2>&1") == 0; }
+/// gnuplot on PATH (looked up directly, no shell).
+bool have_gnuplot() {
+    static const bool found = [] {
+        const char* path = std::getenv("PATH");
+        if (path == nullptr) return false;
+        std::stringstream ss(path);
+        std::string dir;
+        while (std::getline(ss, dir, ':')) {
+            const fs::path p = fs::path(dir.empty() ? "." : dir) / "gnuplot";
+            std::error_code ec;
+            if (::access(p.c_str(), X_OK) == 0 && !fs::is_directory(p, ec)) return true;
+        }
+        return false;
+    }();
+    return found;
+}
 
-void gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
-                  const std::map<std::string, MethodStats>& stats, const std::string& title, bool sqil_dashed) {
+/// Runs `gnuplot <script>` inside `dir` without a shell (fork and execvp with
+/// an argument vector), stdin from /dev/null, stdout and stderr to
+/// dir/gnuplot.log. The scripts name their files relative to `dir`, so no
+/// path is ever parsed as shell or gnuplot syntax, whatever --out holds.
+/// Returns the PNGs of `pngs` that gnuplot wrote (stale ones are removed
+/// first); reports a failure on stderr.
+std::vector<std::string> run_gnuplot(const fs::path& dir, const std::string& script, const std::vector<std::string>& pngs) {
+    for (const auto& f : pngs) {
+        std::error_code ec;
+        fs::remove(dir / f, ec);
+    }
+    const std::string d = dir.string();
+    const std::string log = (dir / "gnuplot.log").string();
+    std::fflush(nullptr);
+    const pid_t pid = ::fork();
+    const int fork_errno = errno;
+    int status = -1;
+    if (pid == 0) {
+        if (::chdir(d.c_str()) != 0) ::_exit(126);
+        const int in = ::open("/dev/null", O_RDONLY);
+        const int err = ::open("gnuplot.log", O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        if (in >= 0) ::dup2(in, 0);
+        if (err >= 0) {
+            ::dup2(err, 1);
+            ::dup2(err, 2);
+        }
+        char* argv[] = {const_cast<char*>("gnuplot"), const_cast<char*>(script.c_str()), nullptr};
+        ::execvp("gnuplot", argv);
+        ::_exit(127);
+    }
+    if (pid > 0)
+        while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+        }
+    std::vector<std::string> written;
+    for (const auto& f : pngs) {
+        std::error_code ec;
+        if (fs::is_regular_file(dir / f, ec) && fs::file_size(dir / f, ec) > 0) written.push_back(f);
+    }
+    const bool ok = pid > 0 && WIFEXITED(status) && WEXITSTATUS(status) == 0 && written.size() == pngs.size();
+    if (!ok) {
+        std::string why = pid < 0 ? std::string("cannot start it: ") + std::strerror(fork_errno)
+                          : WIFEXITED(status) ? "exit status " + std::to_string(WEXITSTATUS(status))
+                          : WIFSIGNALED(status) ? "killed by signal " + std::to_string(WTERMSIG(status))
+                                                : std::string("unknown status");
+        if (written.size() != pngs.size() && pid > 0 && WIFEXITED(status) && WEXITSTATUS(status) == 0)
+            why = "not every PNG was written";
+        std::fprintf(stderr, "run_experiment: gnuplot failed (%s; see %s): %zu of %zu PNGs written (the SVGs are complete)\n",
+                     why.c_str(), log.c_str(), written.size(), pngs.size());
+    }
+    return written;
+}
+
+/// curves.png and final.png through gnuplot; returns the PNGs written.
+std::vector<std::string> gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
+                                      const std::map<std::string, MethodStats>& stats, const std::string& title,
+                                      bool sqil_dashed) {
     std::ostringstream gp;
     gp << "set terminal pngcairo size 900,560 noenhanced\nset datafile separator ','\n";
-    gp << "set output '" << (out / "curves.png").string() << "'\n";
+    gp << "set output 'curves.png'\n";
     gp << "set title '" << title << "'\nset xlabel 'environment steps'\nset ylabel 'success rate'\n";
     gp << "set yrange [0:1]\nset key outside right\nset style fill transparent solid 0.2 noborder\n";
     gp << "plot ";
@@ -765,8 +843,8 @@ void gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
         const MethodStats& st = stats.at(name);
         std::ostringstream d;
         for (std::size_t k = 0; k < st.x.size(); ++k) d << st.x[k] << ',' << st.mean[k] << ',' << st.std[k] << '\n';
-        write_text(out / ("curve_" + name + ".dat"), d.str());
-        const std::string f = (out / ("curve_" + name + ".dat")).string();
+        const std::string f = "curve_" + name + ".dat";  // method names are from a fixed list
+        write_text(out / f, d.str());
         if (!first) gp << ", ";
         gp << "'" << f << "' using 1:($2-$3):($2+$3) with filledcurves lc " << idx << " notitle, '" << f
            << "' using 1:2 with lines lw 2 " << (name == "bc" || (name == "sqil" && sqil_dashed) ? "dt 2 " : "") << "lc " << idx << " title '" << name
@@ -774,23 +852,26 @@ void gnuplot_pngs(const fs::path& out, const std::vector<std::string>& methods,
         first = false;
         ++idx;
     }
-    gp << "\nset output '" << (out / "final.png").string() << "'\nset style fill solid 0.7\nset boxwidth 0.6\n";
+    gp << "\nset output 'final.png'\nset style fill solid 0.7\nset boxwidth 0.6\n";
     gp << "set xtics rotate by -30\nunset xlabel\nset ylabel 'final success rate'\n";
     std::ostringstream bars;
     for (const auto& name : methods)
         if (stats.count(name)) bars << name << ',' << stats.at(name).final_mean << ',' << stats.at(name).final_std << '\n';
     write_text(out / "final.dat", bars.str());
-    gp << "plot '" << (out / "final.dat").string()
-       << "' using 0:2:xtic(1) with boxes notitle, '' using 0:2:3 with yerrorbars lc black pt 0 notitle\n";
+    gp << "plot 'final.dat' using 0:2:xtic(1) with boxes notitle, '' using 0:2:3 with yerrorbars lc black pt 0 notitle\n";
     write_text(out / "plots.gp", gp.str());
-    const std::string cmd = "gnuplot '" + (out / "plots.gp").string() + "' 2> '" + (out / "gnuplot.log").string() + "'";
-    if (std::system(cmd.c_str()) != 0)
-        std::fprintf(stderr, "run_experiment: gnuplot failed (see %s); the SVG plots are written\n",
-                     (out / "gnuplot.log").string().c_str());
+    return run_gnuplot(out, "plots.gp", {"curves.png", "final.png"});
+}
+
+/// ",a.png,b.png" for the "wrote ..." line: only the PNGs that exist.
+std::string png_list(const std::vector<std::string>& pngs) {
+    std::string s;
+    for (const auto& p : pngs) s += "," + p;
+    return s;
 }
 
 std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s, const std::vector<std::unique_ptr<RunState>>& runs,
-                                                      double sweep_wall) {
+                                                      double sweep_wall, std::vector<std::string>& pngs) {
     const fs::path out(s.out);
     std::map<std::string, MethodStats> stats;
     for (const auto& m : s.methods) {
@@ -884,7 +965,8 @@ std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s, const 
     }
     mpirl::write_svg(out / "curves.svg", plot);
     mpirl::write_svg(out / "final.svg", bars);
-    if (have_gnuplot()) gnuplot_pngs(out, s.methods, stats, title, s.sqil_steps > 0 && s.sqil_steps < s.steps);
+    pngs.clear();
+    if (have_gnuplot()) pngs = gnuplot_pngs(out, s.methods, stats, title, s.sqil_steps > 0 && s.sqil_steps < s.steps);
     return stats;
 }
 
@@ -1155,7 +1237,8 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
             ++failed;
             std::fprintf(stderr, "run %s seed %d failed: %s\n", r->method.c_str(), r->seed, r->error.c_str());
         }
-    const auto stats = write_sweep_outputs(s, runs, wall);
+    std::vector<std::string> pngs;
+    const auto stats = write_sweep_outputs(s, runs, wall, pngs);
     if (stats_out) *stats_out = stats;
     std::printf("%s", [&] {
         std::ifstream in(out / "summary.md");
@@ -1164,7 +1247,7 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
         return b.str();
     }().c_str());
     std::printf("wrote %s/{summary.md,curves.svg,final.svg%s} and per-run curve.csv, summary.json, config.json\n",
-                s.out.c_str(), have_gnuplot() ? ",curves.png,final.png" : "");
+                s.out.c_str(), png_list(pngs).c_str());
     std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::format_duration(wall).c_str(), mpirl::peak_rss_mib());
     return failed == 0 ? 0 : 2;
 }
@@ -1279,29 +1362,26 @@ int run_analysis(const Settings& base, const std::string& vary, const std::vecto
        << " (this invocation).\n";
     write_text(out / "analysis.md", md.str());
     mpirl::write_svg(out / "analysis.svg", bars);
+    std::vector<std::string> pngs;
     if (have_gnuplot()) {
         write_text(out / "analysis.dat", dat.str());
         std::ostringstream gp;
         gp << "set terminal pngcairo size 1000,560 noenhanced\nset datafile separator ','\n";
-        gp << "set output '" << (out / "analysis.png").string() << "'\n";
+        gp << "set output 'analysis.png'\n";
         gp << "set title '" << bars.title << "'\nset ylabel 'final success rate'\nset xlabel '" << key << "'\n";
         gp << "set yrange [0:1]\nset style data histogram\nset style histogram errorbars gap 1 lw 1\n";
         gp << "set xtics rotate by -25 left\nset bmargin 6\n";
         gp << "set style fill solid 0.7 border -1\nset key outside right\nplot ";
         for (std::size_t k = 0; k < base.methods.size(); ++k)
-            gp << (k ? ", " : "") << "'" << (out / "analysis.dat").string() << "' using " << 2 + 2 * k << ':'
-               << 3 + 2 * k << (k == 0 ? ":xtic(1)" : "") << " title '" << base.methods[k] << "'";
+            gp << (k ? ", " : "") << "'analysis.dat' using " << 2 + 2 * k << ':' << 3 + 2 * k
+               << (k == 0 ? ":xtic(1)" : "") << " title '" << base.methods[k] << "'";
         gp << "\n";
         write_text(out / "analysis.gp", gp.str());
-        const std::string cmd =
-            "gnuplot '" + (out / "analysis.gp").string() + "' 2> '" + (out / "gnuplot.log").string() + "'";
-        if (std::system(cmd.c_str()) != 0)
-            std::fprintf(stderr, "run_experiment: gnuplot failed (see %s); the SVG chart is written\n",
-                         (out / "gnuplot.log").string().c_str());
+        pngs = run_gnuplot(out, "analysis.gp", {"analysis.png"});
     }
     std::printf("\n%s", md.str().c_str());
     std::printf("wrote %s/{analysis.md,analysis.svg%s} and one sweep folder per value\n", base.out.c_str(),
-                have_gnuplot() ? ",analysis.png" : "");
+                png_list(pngs).c_str());
     return status;
 }
 
