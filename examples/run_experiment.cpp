@@ -63,6 +63,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -408,6 +409,7 @@ struct RunState {
     std::string method;
     int seed = 0;
     fs::path dir;
+    std::string name;  // "<method>/seed<k>" (in an analysis "<key>-<label>/<method>/seed<k>"), as --fresh-run takes it
     std::atomic<Index> steps{0};
     std::atomic<double> latest{-1.0};
     std::atomic<int> status{0};  // 0 queued, 1 running, 2 done, 3 failed
@@ -508,7 +510,12 @@ Tasks resolve_tasks(const Settings& s, const typename Family::Env& env) {
     k.target = s.target.empty() ? Family::default_target(env)
                                 : resolve_task(s.target, env.num_tasks(), name_of, "--target");
     k.target_demos = s.target_demos > 0 ? s.target_demos : Family::default_target_demos(env, k.target);
-    for (const auto& p : s.pool_tasks) k.pool.push_back(resolve_task(p, env.num_tasks(), name_of, "--pool-tasks"));
+    for (const auto& p : s.pool_tasks) {
+        const Index t = resolve_task(p, env.num_tasks(), name_of, "--pool-tasks");
+        if (std::find(k.pool.begin(), k.pool.end(), t) != k.pool.end())
+            throw mpirl::InvalidArgument("--pool-tasks: task " + name_of(t) + " is listed twice");
+        k.pool.push_back(t);
+    }
     if (!s.no_pool && k.pool.empty()) k.pool = Family::default_pool(env, k.target);
     if (s.pool_count > 0) {
         if (s.pool_count > static_cast<Index>(k.pool.size()))
@@ -523,6 +530,20 @@ Tasks resolve_tasks(const Settings& s, const typename Family::Env& env) {
     if (k.pool.empty()) k.describe += " none";
     k.describe += " (" + std::to_string(s.pool_demos) + " demos each)";
     return k;
+}
+
+/// Resumes a run from its checkpoint if there is one. A checkpoint that
+/// cannot be read fails the run with a message naming the file and how to
+/// start that run over (the sweep's other runs are not affected).
+template <class Method>
+bool resume_or_explain(Method& m, const fs::path& checkpoint, const std::string& run_name) {
+    try {
+        return m.resume_if_present(checkpoint);
+    } catch (const mpirl::Error& e) {
+        throw mpirl::FormatError("cannot resume from the checkpoint '" + checkpoint.string() + "' (" + e.what() +
+                                 "); to start this run over, run the same command with --fresh-run " + run_name +
+                                 " (deletes this run's checkpoint and partial outputs, keeps every finished run)");
+    }
 }
 
 template <class Family>
@@ -560,7 +581,7 @@ void run_one(const Settings& s, RunState& run) {
     const fs::path diag_path = run.dir / "diagnostics.csv";
     DiagnosticsLog diag;
     auto go = [&](auto& m) {
-        if (m.resume_if_present(t.checkpoint_path)) {
+        if (resume_or_explain(m, t.checkpoint_path, run.name)) {
             run.steps = m.env_steps();
             diag.read(diag_path, m.env_steps());
         }
@@ -987,13 +1008,263 @@ CLI::Validator number_at_least(double lo, bool strict) {
         strict ? "> " + std::to_string(static_cast<long>(lo)) : ">= " + std::to_string(static_cast<long>(lo)));
 }
 
-std::vector<std::string> split_list(const std::string& text) {
+/// The items of a list flag ("a,b,c"); an empty list or an empty item
+/// ("a,,b", "a,") is an InvalidArgument naming the flag.
+std::vector<std::string> split_list(const std::string& text, const std::string& flag, char sep = ',') {
+    if (text.empty()) throw mpirl::InvalidArgument(flag + ": empty list");
     std::vector<std::string> out;
-    std::stringstream ss(text);
-    std::string item;
-    while (std::getline(ss, item, ','))
-        if (!item.empty()) out.push_back(item);
-    return out;
+    std::size_t start = 0;
+    for (;;) {
+        const std::size_t end = text.find(sep, start);
+        std::string item = text.substr(start, end == std::string::npos ? std::string::npos : end - start);
+        if (item.empty()) throw mpirl::InvalidArgument(flag + ": empty item in '" + text + "'");
+        out.push_back(std::move(item));
+        if (end == std::string::npos) return out;
+        start = end + 1;
+    }
+}
+
+/// The most runs in parallel --jobs accepts (0: one per core, at most this).
+constexpr int kMaxJobs = 256;
+
+/// An exclusive lock on an output folder: flock(LOCK_EX | LOCK_NB) on
+/// <dir>/.lock, which holds the owner's PID. Taken before the folder's
+/// settings are checked, so two runners never share a folder; released when
+/// the object dies, or by the kernel when the process does (kill -9 leaves
+/// no stale lock).
+class FolderLock {
+public:
+    explicit FolderLock(const fs::path& dir) {
+        const fs::path p = dir / ".lock";
+        fd_ = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+        if (fd_ < 0) throw mpirl::IoError("cannot open the lock file '" + p.string() + "': " + std::strerror(errno));
+        if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+            const int err = errno;
+            std::string holder;
+            for (int attempt = 0; attempt < 20 && holder.empty(); ++attempt) {  // the holder writes its PID just after locking
+                char buf[32] = {};
+                const ssize_t n = ::pread(fd_, buf, sizeof buf - 1, 0);
+                for (ssize_t k = 0; k < n; ++k)
+                    if (buf[k] >= '0' && buf[k] <= '9') holder += buf[k];
+                if (holder.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(25));
+            }
+            ::close(fd_);
+            fd_ = -1;
+            if (err != EWOULDBLOCK)
+                throw mpirl::IoError("cannot lock '" + p.string() + "': " + std::strerror(err));
+            throw mpirl::StateError("'" + dir.string() + "' is in use by another run_experiment (pid " +
+                                    (holder.empty() ? std::string("unknown") : holder) + ", lock file " + p.string() +
+                                    "); wait for it to finish, or use another --out");
+        }
+        const std::string pid = std::to_string(::getpid()) + "\n";
+        if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size()))
+            std::fprintf(stderr, "run_experiment: cannot write the PID into '%s' (the lock is held anyway)\n", p.c_str());
+    }
+    FolderLock(const FolderLock&) = delete;
+    FolderLock& operator=(const FolderLock&) = delete;
+    ~FolderLock() {
+        if (fd_ < 0) return;
+        if (::ftruncate(fd_, 0) != 0) {
+        }
+        ::close(fd_);
+    }
+
+private:
+    int fd_ = -1;
+};
+
+/// The fields the library's config checks name, and the flags that set them,
+/// so a config the library rejects is reported by flag.
+const std::vector<std::pair<std::string, std::string>> kFieldFlags = {
+    {"learning_rate", "--ppo-lr"},
+    {"ent_coef", "--ppo-ent"},
+    {"init_log_std", "--ppo-init-log-std"},
+    {"target_kl", "--ppo-target-kl"},
+    {"adaptive_kl", "--ppo-adaptive-kl"},
+    {"adaptive_lr_start", "--ppo-adaptive-lr-start"},
+    {"adaptive_lr_max", "--ppo-adaptive-lr-max"},
+    {"epochs", "--ppo-epochs"},
+    {"minibatch_size", "--ppo-minibatch"},
+    {"max_grad_norm", "--ppo-max-grad-norm"},
+    {"bc_coef", "--ppo-bc-coef"},
+    {"bc_coef_decay", "--ppo-bc-decay"},
+    {"ref_kl_coef", "--ppo-ref-kl"},
+    {"ref_kl_decay", "--ppo-ref-kl-decay"},
+    {"critic_warmup_updates", "--ppo-critic-warmup"},
+    {"gamma", "--ppo-gamma"},
+    {"gae_lambda", "--ppo-gae-lambda"},
+    {"lr_anneal_steps", "--ppo-lr-schedule"},
+    {"total_steps", "--steps"},
+    {"rollout_steps", "--rollout-steps"},
+    {"stagger_period", "--stagger-period"},
+    {"eval_interval", "--eval-interval"},
+    {"eval_episodes", "--eval-episodes"},
+    {"final_eval_episodes", "--final-eval-episodes"},
+    {"checkpoint_interval", "--checkpoint-interval"},
+    {"disc_updates", "--disc-updates"},
+    {"utd_ratio", "--sqil-utd"},
+};
+
+/// The flags whose fields a library message names ("--ppo-bc-decay, ..."), or "".
+std::string flags_named_in(const std::string& message) {
+    auto is_word = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_'; };
+    std::string flags;
+    for (const auto& [field, flag] : kFieldFlags)
+        for (std::size_t at = message.find(field); at != std::string::npos; at = message.find(field, at + 1)) {
+            const std::size_t end = at + field.size();
+            if ((at > 0 && is_word(message[at - 1])) || (end < message.size() && is_word(message[end]))) continue;
+            if (flags.find(flag) == std::string::npos) flags += (flags.empty() ? "" : ", ") + flag;
+            break;
+        }
+    return flags;
+}
+
+template <class Family>
+void check_configs_of(const Settings& s);
+
+/// Every run's configuration, assembled once from the flags and checked by
+/// the library's own validation before any run starts (and before anything is
+/// written), so a bad value fails at once, naming its flag, instead of in
+/// every run. Also the checks the library cannot make.
+void check_configs(const Settings& s) {
+    auto num = [](double x) {
+        std::ostringstream o;
+        o << x;
+        return o.str();
+    };
+    if (!std::isfinite(s.ppo_log_std))
+        throw mpirl::InvalidArgument("--ppo-init-log-std: must be a finite number, got " + num(s.ppo_log_std));
+    {
+        const mpirl::rl::PpoConfig c = ppo_config(s, s.steps);
+        if (c.log_std_mode == mpirl::rl::LogStdMode::StateDependent &&
+            !(c.init_log_std > c.log_std_min && c.init_log_std < c.log_std_max))
+            throw mpirl::InvalidArgument("--ppo-init-log-std: with --ppo-log-std-mode state it must lie strictly inside (" +
+                                         num(c.log_std_min) + ", " + num(c.log_std_max) + "), the state-dependent "
+                                         "log-std's bounds, got " + num(s.ppo_log_std));
+        if (!(c.init_log_std >= -20 && c.init_log_std <= 20))
+            throw mpirl::InvalidArgument("--ppo-init-log-std: must lie in [-20, 20] (sigma e^-20 to e^20), got " +
+                                         num(s.ppo_log_std));
+    }
+    if (s.first_seed > INT_MAX - (s.seeds - 1))
+        throw mpirl::InvalidArgument("--first-seed: " + std::to_string(s.first_seed) + " + " + std::to_string(s.seeds) +
+                                     " seeds exceeds the largest seed " + std::to_string(INT_MAX));
+    if (s.env == "maze2d") return check_configs_of<MazeFamily>(s);
+    if (s.env == "block-stacking") return check_configs_of<BlockFamily>(s);
+#if MPIRL_EXAMPLE_HAS_BOX2D
+    return check_configs_of<TabletopFamily>(s);
+#endif
+}
+
+/// The configurations run_one builds for each method (keep the two in step).
+template <class Family>
+void check_configs_of(const Settings& s) {
+    const typename Family::Env env = Family::make(s);
+    const double horizon = static_cast<double>(Family::horizon(env));
+    for (const auto& name : s.methods) {
+        try {
+            mpirl::irl::TrainOptions t;
+            t.total_steps = steps_of(s, name);
+            t.eval_interval = s.eval_interval;
+            t.eval_episodes = s.eval_episodes;
+            t.rollout_steps = s.rollout_steps;
+            t.stagger_period = s.stagger_period;
+            if (s.final_eval_episodes > 0) t.final_eval_episodes = s.final_eval_episodes;
+            t.checkpoint_path = "checkpoint.bin";
+            t.checkpoint_interval = s.checkpoint_interval;
+            mpirl::Rng rng(0);
+            if (name == "sqil") {
+                mpirl::irl::SqilConfig c;
+                c.train = t;
+                c.validate();
+                mpirl::rl::SacConfig sac;
+                sac.utd_ratio = s.sqil_utd;
+                mpirl::rl::Sac<S> probe(1, 1, sac, rng);  // its constructor validates the config
+                continue;
+            }
+            const mpirl::rl::PpoConfig ppo = ppo_config(s, steps_of(s, name));
+            mpirl::rl::Ppo<S> probe(1, 1, ppo, rng);  // its constructor validates the config
+            if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
+                mpirl::irl::MpirlConfig c;
+                c.train = t;
+                c.reward.lambda_prox = s.lambda;
+                c.proximity_data.gamma = 1.0 / horizon;
+                c.disc_updates = s.disc_updates;
+                c.validate();
+            } else if (name == "bc") {
+                mpirl::irl::BcConfig c;
+                c.train = t;
+                c.validate();
+            } else if (name == "gail") {
+                mpirl::irl::GailConfig c;
+                c.train = t;
+                c.disc_updates = s.disc_updates;
+                c.validate();
+            } else if (name == "dvd") {
+                mpirl::irl::DvdConfig c;
+                c.train = t;
+                c.validate();
+            } else if (name == "goalpro") {
+                mpirl::irl::GoalProConfig c;
+                c.train = t;
+                c.delta = std::exp(-1.0 / horizon);
+                c.validate();
+            } else if (name == "oracle") {
+                mpirl::irl::OracleConfig c;
+                c.train = t;
+                c.validate();
+            }
+        } catch (const mpirl::InvalidArgument& e) {
+            const std::string flags = flags_named_in(e.what());
+            throw mpirl::InvalidArgument((flags.empty() ? std::string("invalid settings") : flags) + ": " + e.what() +
+                                         " (checked for --methods " + name + " before any run started)");
+        }
+    }
+}
+
+/// The runs --fresh-run names, checked against the sweep(s) before anything
+/// runs; each sweep deletes the partial state of its own.
+struct FreshRuns {
+    std::set<std::string> names;
+};
+
+/// Deletes the partial state of the named runs of one sweep (checkpoint,
+/// curve, diagnostics, temporaries) so they start over; a finished run is
+/// refused (its results are kept).
+void start_runs_over(const Settings& s, const std::string& prefix, const FreshRuns& fresh) {
+    const fs::path out(s.out);
+    for (const auto& m : s.methods)
+        for (int k = 0; k < s.seeds; ++k) {
+            const int seed = s.first_seed + k;
+            const std::string name = prefix + m + "/seed" + std::to_string(seed);
+            if (!fresh.names.count(name)) continue;
+            RunState r;
+            r.dir = out / m / ("seed" + std::to_string(seed));
+            if (read_run_summary(r))
+                throw mpirl::InvalidArgument("--fresh-run " + name + ": that run is finished (" +
+                                             (r.dir / "summary.json").string() +
+                                             "); --fresh-run only restarts unfinished runs. To redo a finished run, "
+                                             "delete its folder " + r.dir.string());
+        }
+    for (const auto& m : s.methods)
+        for (int k = 0; k < s.seeds; ++k) {
+            const int seed = s.first_seed + k;
+            const std::string name = prefix + m + "/seed" + std::to_string(seed);
+            if (!fresh.names.count(name)) continue;
+            const fs::path dir = out / m / ("seed" + std::to_string(seed));
+            std::string removed;
+            std::error_code ec;
+            if (fs::is_directory(dir, ec))
+                for (const auto& e : fs::directory_iterator(dir)) {
+                    const std::string f = e.path().filename().string();
+                    const bool partial = f == "checkpoint.bin" || f == "curve.csv" || f == "diagnostics.csv" ||
+                                         f == "summary.json" || (f.size() > 4 && f.compare(f.size() - 4, 4, ".tmp") == 0);
+                    if (!partial) continue;
+                    fs::remove(e.path());
+                    removed += (removed.empty() ? "" : ", ") + f;
+                }
+            std::printf("--fresh-run %s: %s; it starts over\n", name.c_str(),
+                        removed.empty() ? "nothing to delete" : ("deleted " + removed).c_str());
+        }
 }
 
 }  // namespace
@@ -1038,9 +1309,10 @@ const std::vector<std::string> kVaryKeys = {"target", "target-demos", "pool-coun
 
 /// Parses --vary KEY=V1,V2,... (pool-tasks: task lists separated by '/')
 /// and --vary-labels; each variant's sweep goes to <out>/<key>-<label>.
-std::vector<Variant> variants_of(const Settings& base, const std::string& vary, const std::string& labels_text) {
-    if (vary.empty()) {
-        if (!labels_text.empty()) throw mpirl::InvalidArgument("--vary-labels needs --vary");
+std::vector<Variant> variants_of(const Settings& base, const std::string& vary, const std::string& labels_text,
+                                 bool vary_given, bool labels_given) {
+    if (!vary_given) {
+        if (labels_given) throw mpirl::InvalidArgument("--vary-labels needs --vary");
         return {};
     }
     const auto eq = vary.find('=');
@@ -1048,15 +1320,10 @@ std::vector<Variant> variants_of(const Settings& base, const std::string& vary, 
     if (eq == std::string::npos || std::find(kVaryKeys.begin(), kVaryKeys.end(), key) == kVaryKeys.end())
         throw mpirl::InvalidArgument("--vary: expected KEY=V1,V2,... with KEY one of target, target-demos, "
                                      "pool-count, pool-tasks, lambda; got '" + vary + "'");
-    std::vector<std::string> values;
-    {
-        std::stringstream ss(vary.substr(eq + 1));
-        std::string item;
-        while (std::getline(ss, item, key == "pool-tasks" ? '/' : ','))
-            if (!item.empty()) values.push_back(item);
-    }
-    if (values.empty()) throw mpirl::InvalidArgument("--vary " + key + ": no values");
-    std::vector<std::string> labels = split_list(labels_text);
+    const std::vector<std::string> values =
+        split_list(vary.substr(eq + 1), "--vary " + key, key == "pool-tasks" ? '/' : ',');
+    const std::vector<std::string> labels =
+        labels_given ? split_list(labels_text, "--vary-labels") : std::vector<std::string>{};
     if (!labels.empty() && labels.size() != values.size())
         throw mpirl::InvalidArgument("--vary-labels: " + std::to_string(labels.size()) + " labels for " +
                                      std::to_string(values.size()) + " values");
@@ -1084,10 +1351,14 @@ std::vector<Variant> variants_of(const Settings& base, const std::string& vary, 
         if (key == "lambda") v.s.lambda = number(0, false);
         if (key == "pool-tasks") {
             if (base.no_pool) throw mpirl::InvalidArgument("--vary pool-tasks and --no-pool exclude each other");
-            v.s.pool_tasks = split_list(x);
+            v.s.pool_tasks = split_list(x, "--vary pool-tasks");
         }
         if (v.label.find_first_of("/\\\\ ") != std::string::npos)
             throw mpirl::InvalidArgument("--vary-labels: '" + v.label + "' must not contain '/', '\\\\' or spaces");
+        for (const auto& other : out)
+            if (other.label == v.label)
+                throw mpirl::InvalidArgument(std::string(labels.empty() ? "--vary " + key : "--vary-labels") + ": '" +
+                                             v.label + "' is listed twice (each value gets its own folder)");
         v.s.out = (fs::path(base.out) / (key + "-" + v.label)).string();
         out.push_back(std::move(v));
     }
@@ -1096,12 +1367,17 @@ std::vector<Variant> variants_of(const Settings& base, const std::string& vary, 
 
 /// One sweep (methods x seeds) into s.out; fills *stats_out with the
 /// per-method results when given. Returns the exit status.
-int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) {
-    // Bad tasks are reported before anything is written or run.
+/// Runs are named "<prefix><method>/seed<k>" (the prefix: an analysis's
+/// "<key>-<label>/"); `fresh` names the ones to start over.
+int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out, const std::string& prefix = "",
+              const FreshRuns& fresh = {}) {
+    // Bad tasks and settings are reported before anything is written or run.
     const std::string task_line = describe_tasks(s);
+    check_configs(s);
 
     const fs::path out(s.out);
     fs::create_directories(out);
+    const FolderLock lock(out);  // before the settings check: one runner per folder
     // The config echo; a resumed sweep must be the same sweep.
     const Json cfg = settings_json(s);
     const fs::path cfg_path = out / "config.json";
@@ -1117,6 +1393,7 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
                                          "); use another --out");
     }
     write_text(cfg_path, cfg.dump(2) + "\n");
+    start_runs_over(s, prefix, fresh);
 
     std::vector<std::unique_ptr<RunState>> runs;
     for (const auto& m : s.methods)
@@ -1125,6 +1402,7 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
             r->method = m;
             r->seed = s.first_seed + k;
             r->dir = out / m / ("seed" + std::to_string(r->seed));
+            r->name = prefix + m + "/seed" + std::to_string(r->seed);
             fs::create_directories(r->dir);
             if (read_run_summary(*r)) {
                 r->status = 2;
@@ -1180,11 +1458,35 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
                 std::lock_guard<std::mutex> lock(err_mutex);
                 r.error = e.what();
                 r.status = 3;
+            } catch (...) {
+                std::lock_guard<std::mutex> lock(err_mutex);
+                r.error = "unknown error";
+                r.status = 3;
             }
         }
     };
+    // No more threads than runs to do; a thread that cannot be created
+    // (std::system_error: the system's thread limit) is reported, and the
+    // sweep goes on with the ones that were, or stops cleanly without any.
+    const int to_do = static_cast<int>(runs.size() - static_cast<std::size_t>(already));
+    const int want = std::min(s.jobs, to_do);
     std::vector<std::thread> pool;
-    for (int k = 0; k < s.jobs; ++k) pool.emplace_back(worker);
+    std::string thread_error;
+    for (int k = 0; k < want; ++k) {
+        try {
+            pool.emplace_back(worker);
+        } catch (const std::system_error& e) {
+            thread_error = e.what();
+            break;
+        }
+    }
+    if (!thread_error.empty()) {
+        if (pool.empty())
+            throw mpirl::StateError("cannot start a worker thread (" + thread_error + "); no run was started. "
+                                    "Lower --jobs or free system resources, then run the same command again");
+        std::fprintf(stderr, "run_experiment: started %zu of %d worker threads (%s); the sweep runs on %zu\n",
+                     pool.size(), want, thread_error.c_str(), pool.size());
+    }
 
     // Progress for the whole sweep.
     Index total = 0;
@@ -1235,7 +1537,7 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
     for (const auto& r : runs)
         if (r->status == 3) {
             ++failed;
-            std::fprintf(stderr, "run %s seed %d failed: %s\n", r->method.c_str(), r->seed, r->error.c_str());
+            std::fprintf(stderr, "run %s failed: %s\n", r->name.c_str(), r->error.c_str());
         }
     std::vector<std::string> pngs;
     const auto stats = write_sweep_outputs(s, runs, wall, pngs);
@@ -1255,10 +1557,15 @@ int run_sweep(const Settings& s, std::map<std::string, MethodStats>* stats_out) 
 
 /// The sweeps of an analysis (--vary), one after the other, then a table and a
 /// grouped bar chart of the final success per value and method (Figure 5).
-int run_analysis(const Settings& base, const std::string& vary, const std::vector<Variant>& variants) {
-    for (const auto& v : variants) describe_tasks(v.s);  // every value is checked before the first sweep
+int run_analysis(const Settings& base, const std::string& vary, const std::vector<Variant>& variants,
+                 const FreshRuns& fresh) {
+    for (const auto& v : variants) {  // every value is checked before the first sweep
+        describe_tasks(v.s);
+        check_configs(v.s);
+    }
     const fs::path out(base.out);
     fs::create_directories(out);
+    const FolderLock lock(out);  // each sweep also locks its own folder
     Json cfg = settings_json(base);
     cfg["vary"] = vary;
     {
@@ -1285,7 +1592,7 @@ int run_analysis(const Settings& base, const std::string& vary, const std::vecto
     for (const auto& v : variants) {
         std::printf("\n== %s: %s ==\n", vary.substr(0, vary.find('=')).c_str(), v.label.c_str());
         std::map<std::string, MethodStats> st;
-        status = std::max(status, run_sweep(v.s, &st));
+        status = std::max(status, run_sweep(v.s, &st, fs::path(v.s.out).filename().string() + "/", fresh));
         results.push_back(std::move(st));
     }
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -1525,29 +1832,57 @@ int main(int argc, char** argv) try {
                    "KEY=V1,V2,... with KEY target, target-demos, pool-count, lambda, or pool-tasks (task lists "
                    "separated by '/')");
     app.add_option("--vary-labels", vary_labels_text, "comma-separated names of the --vary values (folders, axis)");
-    app.add_option("--jobs", s.jobs, "runs in parallel (default: the number of cores)")->check(number_at_least(0, false));
-    app.add_option("--out", s.out, "output folder")->capture_default_str();
+    app.add_option("--jobs", s.jobs, "runs in parallel, at most " + std::to_string(kMaxJobs) +
+                                         " (default 0: the number of cores)")
+        ->check(CLI::Range(0, kMaxJobs));
+    app.add_option("--out", s.out, "output folder (one runner at a time: <out>/.lock)")->capture_default_str();
+    std::vector<std::string> fresh_runs;
+    app.add_option("--fresh-run", fresh_runs,
+                   "start this unfinished run over, deleting its checkpoint and partial outputs first: NAME as the "
+                   "runner prints it (<method>/seed<k>; in an analysis <key>-<label>/<method>/seed<k>); repeatable "
+                   "or comma-separated")
+        ->delimiter(',');
     app.add_option("--kill-after-steps", s.kill_after_steps, "testing aid: exit abruptly once a run passes this step")
         ->group("");
     CLI11_PARSE(app, argc, argv);
-    if (!methods_text.empty()) {
-        s.methods.clear();
-        std::stringstream ss(methods_text);
-        std::string m;
-        while (std::getline(ss, m, ','))
-            if (!m.empty()) s.methods.push_back(m);
-    }
-    for (const auto& m : s.methods)
+    // Every flag is checked here, before anything is written or run.
+    if (app.count("--methods")) s.methods = split_list(methods_text, "--methods");
+    for (std::size_t i = 0; i < s.methods.size(); ++i) {
+        const auto& m = s.methods[i];
         if (std::find(kMethods.begin(), kMethods.end(), m) == kMethods.end())
             throw mpirl::InvalidArgument("--methods: unknown method '" + m + "' (known: mpirl, mpirl-disc-only, "
                                          "mpirl-prox-only, bc, gail, dvd, sqil, goalpro, oracle)");
+        if (std::find(s.methods.begin(), s.methods.begin() + static_cast<std::ptrdiff_t>(i), m) !=
+            s.methods.begin() + static_cast<std::ptrdiff_t>(i))
+            throw mpirl::InvalidArgument("--methods: '" + m + "' is listed twice");
+    }
     if (s.methods.empty()) throw mpirl::InvalidArgument("--methods: no method given");
-    s.pool_tasks = split_list(pool_text);
+    if (app.count("--pool-tasks")) s.pool_tasks = split_list(pool_text, "--pool-tasks");
     if (s.no_pool && !s.pool_tasks.empty()) throw mpirl::InvalidArgument("--no-pool and --pool-tasks exclude each other");
-    if (s.jobs == 0) s.jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    const std::vector<Variant> variants = variants_of(s, vary_text, vary_labels_text);
-    if (variants.empty()) return run_sweep(s, nullptr);
-    return run_analysis(s, vary_text, variants);
+    if (s.out.empty()) throw mpirl::InvalidArgument("--out: empty path");
+    if (s.jobs == 0) s.jobs = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, unsigned(kMaxJobs)));
+    const std::vector<Variant> variants =
+        variants_of(s, vary_text, vary_labels_text, app.count("--vary") > 0, app.count("--vary-labels") > 0);
+    FreshRuns fresh;
+    {
+        std::set<std::string> known;
+        auto add_runs = [&known](const Settings& v, const std::string& prefix) {
+            for (const auto& m : v.methods)
+                for (int k = 0; k < v.seeds; ++k) known.insert(prefix + m + "/seed" + std::to_string(v.first_seed + k));
+        };
+        if (variants.empty()) add_runs(s, "");
+        for (const auto& v : variants) add_runs(v.s, fs::path(v.s.out).filename().string() + "/");
+        for (const auto& name : fresh_runs) {
+            if (name.empty()) throw mpirl::InvalidArgument("--fresh-run: empty run name");
+            if (!known.count(name))
+                throw mpirl::InvalidArgument("--fresh-run: no run '" + name + "' in this " +
+                                             (variants.empty() ? "sweep" : "analysis") + " (runs are named like '" +
+                                             *known.begin() + "', as the runner prints them)");
+            fresh.names.insert(name);
+        }
+    }
+    if (variants.empty()) return run_sweep(s, nullptr, "", fresh);
+    return run_analysis(s, vary_text, variants, fresh);
 } catch (const std::exception& e) {
     std::fprintf(stderr, "run_experiment: %s\n", e.what());
     return 1;
