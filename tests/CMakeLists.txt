@@ -212,6 +212,90 @@ if(MPIRL_BUILD_EXAMPLES)
            -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/resume.cmake)
   set_tests_properties("runner: resume after a kill reproduces the uninterrupted sweep" PROPERTIES LABELS runner)
 
+  # Bad input fails at once: a clean error exit naming the flag (never an
+  # abort), before anything is written. Items of the command are separated by '|'.
+  set(flags_out ${CMAKE_CURRENT_BINARY_DIR}/runner_flags)
+  function(mpirl_expect_error name cmd regex)
+    add_test(NAME "${name}" COMMAND ${CMAKE_COMMAND} "-DCMD=${cmd}" "-DREGEX=${regex}" ${ARGN}
+             -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/expect_error.cmake)
+  endfunction()
+  set(r "${runner}|--layout|umaze|--steps|100|--out|${flags_out}")
+  mpirl_expect_error("runner: --jobs 100000 is a clean error" "${r}|--jobs|100000" "--jobs: Value 100000 not in range 0 to 256"
+                     -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: empty --methods is refused" "${r}|--methods|<empty>" "--methods: empty list" -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: empty item in --methods is refused" "${r}|--methods|bc,,gail" "--methods: empty item in 'bc,,gail'"
+                     -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: empty --pool-tasks is refused" "${r}|--pool-tasks|<empty>" "--pool-tasks: empty list"
+                     -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: --first-seed -1 is refused" "${r}|--first-seed|-1" "--first-seed: must be a number >= 0"
+                     -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: --first-seed 2^64 is refused" "${r}|--first-seed|18446744073709551616"
+                     "--first-seed = 18446744073709551616" -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: --first-seed past the last seed is refused" "${r}|--first-seed|2147483647|--seeds|2"
+                     "--first-seed: 2147483647 \\+ 2 seeds exceeds" -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: --ppo-init-log-std nan is refused" "${r}|--ppo-init-log-std|nan"
+                     "--ppo-init-log-std: must be a finite number" -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: --ppo-init-log-std outside the state bounds is refused" "${r}|--ppo-init-log-std|5"
+                     "--ppo-init-log-std: with --ppo-log-std-mode state it must lie strictly inside \\(-10, 2\\)"
+                     -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: a PPO value the library rejects names its flag" "${r}|--ppo-bc-decay|0"
+                     "--ppo-bc-decay.*bc_coef_decay.*before any run started" -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: --fresh-run of an unknown run is refused" "${r}|--methods|bc|--fresh-run|bc/seed7"
+                     "--fresh-run: no run 'bc/seed7'" -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: duplicate --vary-labels are refused" "${r}|--vary|target=1,2|--vary-labels|a,a"
+                     "--vary-labels: 'a' is listed twice" -DNOT_CREATED=${flags_out})
+  set_tests_properties("runner: --jobs 100000 is a clean error" "runner: empty --methods is refused"
+    "runner: empty item in --methods is refused" "runner: empty --pool-tasks is refused"
+    "runner: --first-seed -1 is refused" "runner: --first-seed 2^64 is refused"
+    "runner: --first-seed past the last seed is refused" "runner: --ppo-init-log-std nan is refused"
+    "runner: --ppo-init-log-std outside the state bounds is refused"
+    "runner: a PPO value the library rejects names its flag" "runner: --fresh-run of an unknown run is refused"
+    "runner: duplicate --vary-labels are refused" PROPERTIES LABELS runner)
+
+  # A thread the runner cannot create (the system's thread limit, simulated
+  # by an LD_PRELOAD shim): with none it stops cleanly, with fewer than
+  # --jobs it runs on the ones it has. Never std::terminate.
+  if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
+    add_library(mpirl_thread_limit MODULE runner/thread_limit.cpp)
+    target_link_libraries(mpirl_thread_limit PRIVATE ${CMAKE_DL_LIBS})
+    set(limited "env|LD_PRELOAD=$<TARGET_FILE:mpirl_thread_limit>")
+    set(r2 "${runner}|--layout|umaze|--horizon|100|--pool-demos|5|--eval-episodes|2|--final-eval-episodes|2|--methods|bc|--seeds|2|--steps|2000|--eval-interval|1000|--jobs|2")
+    mpirl_expect_error("runner: no worker thread is a clean error" "${limited}|MPIRL_THREAD_LIMIT=0|${r2}|--out|${flags_out}"
+                       "cannot start a worker thread .*no run was started")
+    add_test(NAME "runner: fewer worker threads than --jobs still run the sweep"
+             COMMAND env LD_PRELOAD=$<TARGET_FILE:mpirl_thread_limit> MPIRL_THREAD_LIMIT=1
+                     ${runner} --layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --final-eval-episodes 2
+                     --methods bc --seeds 2 --steps 2000 --eval-interval 1000 --jobs 2
+                     --out ${CMAKE_CURRENT_BINARY_DIR}/runner_threads)
+    set_tests_properties("runner: no worker thread is a clean error"
+      "runner: fewer worker threads than --jobs still run the sweep" PROPERTIES LABELS runner)
+    set_tests_properties("runner: fewer worker threads than --jobs still run the sweep" PROPERTIES
+      PASS_REGULAR_EXPRESSION "started 1 of 2 worker threads [^\n]*the sweep runs on 1.*runs 2/2 done"
+      FAIL_REGULAR_EXPRESSION "failed:")
+  endif()
+
+  set(runner_quick "--layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --final-eval-episodes 2 --jobs 1 --seeds 1 --steps 4000 --rollout-steps 1000 --eval-interval 2000 --checkpoint-interval 1000")
+  # An --out path with quotes and a shell command runs no command; the PNG claim is honest.
+  add_test(NAME "runner: a quoted --out runs no command and claims only written PNGs"
+           COMMAND ${CMAKE_COMMAND} -DRUNNER=${runner} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/runner_quote
+           "-DARGS=${runner_quick} --methods bc" -DPNG=${want_png} -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/quote_path.cmake)
+  set_tests_properties("runner: a quoted --out runs no command and claims only written PNGs" PROPERTIES LABELS runner)
+  # One runner per --out: a second one refuses at once, naming the first one's PID.
+  find_program(MPIRL_FLOCK flock)
+  if(MPIRL_FLOCK)
+    add_test(NAME "runner: a locked --out is refused with the holder's PID"
+             COMMAND ${CMAKE_COMMAND} -DRUNNER=${runner} -DFLOCK=${MPIRL_FLOCK} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/runner_lock
+             "-DARGS=${runner_quick} --methods bc" -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/lock.cmake)
+    set_tests_properties("runner: a locked --out is refused with the holder's PID" PROPERTIES LABELS runner)
+  else()
+    message(STATUS "flock(1) not found: the runner's lock test is skipped")
+  endif()
+  # A corrupt checkpoint names its file; --fresh-run starts that run over.
+  add_test(NAME "runner: a corrupt checkpoint is named and --fresh-run recovers"
+           COMMAND ${CMAKE_COMMAND} -DRUNNER=${runner} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/runner_fresh
+           "-DARGS=${runner_quick}" -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/fresh_run.cmake)
+  set_tests_properties("runner: a corrupt checkpoint is named and --fresh-run recovers" PROPERTIES LABELS runner)
+
   # collect_demos (examples/collect_demos.cpp): writes a demo file, refuses to
   # replace it without --overwrite, replaces it with --overwrite. It is built
   # when HDF5 is (examples/ is configured after tests/, so if(TARGET) cannot

@@ -1,0 +1,53 @@
+# A corrupt checkpoint: the rerun fails naming the run, the checkpoint file
+# and --fresh-run; --fresh-run NAME deletes that run's partial state and the
+# run starts over, keeping every finished run; a finished run is not
+# restarted by --fresh-run.
+#   cmake -DRUNNER=<run_experiment> -DWORK=<folder> -DARGS="..." -P fresh_run.cmake
+cmake_policy(SET CMP0012 NEW)  # if(ON) in the macro below
+separate_arguments(args UNIX_COMMAND "${ARGS}")
+file(REMOVE_RECURSE "${WORK}")
+macro(run expect_ok)
+  execute_process(COMMAND ${RUNNER} ${args} ${ARGN} --out ${WORK} RESULT_VARIABLE rc OUTPUT_VARIABLE out
+                  ERROR_VARIABLE err TIMEOUT 300)
+  if(NOT rc MATCHES "^[0-9]+$")
+    message(FATAL_ERROR "the runner crashed (${rc}):\n${out}\n${err}")
+  endif()
+  if(${expect_ok} AND NOT rc EQUAL 0)
+    message(FATAL_ERROR "the runner failed (${rc}) on ${ARGN}:\n${out}\n${err}")
+  endif()
+  if(NOT ${expect_ok} AND rc EQUAL 0)
+    message(FATAL_ERROR "the runner was expected to fail on ${ARGN}:\n${out}\n${err}")
+  endif()
+endmacro()
+run(ON --methods bc)  # a finished run of another name
+file(READ "${WORK}/bc/seed0/summary.json" bc_before)
+run(OFF --methods bc,gail --kill-after-steps 2000)  # gail/seed0 is left with a checkpoint
+set(ckpt "${WORK}/gail/seed0/checkpoint.bin")
+if(NOT EXISTS "${ckpt}")
+  message(FATAL_ERROR "the killed run left no checkpoint ${ckpt}")
+endif()
+file(WRITE "${ckpt}" "this is not a checkpoint")
+run(OFF --methods bc,gail)
+if(NOT err MATCHES "run gail/seed0 failed: cannot resume from the checkpoint '[^']*gail/seed0/checkpoint\\.bin'.*--fresh-run gail/seed0")
+  message(FATAL_ERROR "the failure does not name the run, the checkpoint and --fresh-run:\n${err}")
+endif()
+run(ON --methods bc,gail --fresh-run gail/seed0)
+if(NOT out MATCHES "--fresh-run gail/seed0: deleted [^\n]*checkpoint\\.bin")
+  message(FATAL_ERROR "--fresh-run did not say what it deleted:\n${out}")
+endif()
+if(NOT EXISTS "${WORK}/gail/seed0/summary.json")
+  message(FATAL_ERROR "the restarted run did not finish")
+endif()
+file(READ "${WORK}/bc/seed0/summary.json" bc_after)
+if(NOT bc_before STREQUAL bc_after)
+  message(FATAL_ERROR "--fresh-run gail/seed0 touched the finished run bc/seed0")
+endif()
+run(OFF --methods bc,gail --fresh-run bc/seed0)
+if(NOT err MATCHES "--fresh-run bc/seed0: that run is finished")
+  message(FATAL_ERROR "--fresh-run of a finished run was not refused clearly:\n${err}")
+endif()
+file(READ "${WORK}/bc/seed0/summary.json" bc_after)
+if(NOT bc_before STREQUAL bc_after)
+  message(FATAL_ERROR "the refused --fresh-run touched bc/seed0")
+endif()
+message(STATUS "a corrupt checkpoint is named, and --fresh-run starts that run over")
