@@ -32,6 +32,8 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <charconv>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <exception>
@@ -39,6 +41,7 @@
 #include <functional>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <utility>
 #include <vector>
 
@@ -85,6 +88,23 @@ struct ResetAndActOnEnv {
     }
 };
 
+/// --seed: decimal digits only, within [0, 2^64 - 1] (CLI11 alone would wrap
+/// "-1" and saturate "18446744073709551616" to 2^64 - 1 without a word).
+const CLI::Validator kSeed(
+    [](std::string& in) -> std::string {
+        std::uint64_t v = 0;
+        const char* end = in.data() + in.size();
+        const auto r = std::from_chars(in.data(), end, v);
+        if (!in.empty() && std::all_of(in.begin(), in.end(), [](char c) { return c >= '0' && c <= '9'; }) &&
+            r.ec == std::errc() && r.ptr == end)
+            return {};
+        return "must be an integer in [0, 18446744073709551615], got '" + in + "'";
+    },
+    "UINT64");
+
+/// The most demos per task --count accepts.
+constexpr Index kMaxCount = 1'000'000;
+
 std::vector<Index> parse_tasks(const std::string& spec, Index num_tasks, const std::vector<Index>& paper,
                                const std::function<std::string(Index)>& name) {
     if (spec == "all") {
@@ -95,7 +115,10 @@ std::vector<Index> parse_tasks(const std::string& spec, Index num_tasks, const s
     if (spec == "paper") return paper;
     std::vector<Index> out;
     std::stringstream ss(spec);
+    if (spec.empty()) throw mpirl::InvalidArgument("--tasks: empty list");
+    if (spec.back() == ',') throw mpirl::InvalidArgument("--tasks: empty item in '" + spec + "'");
     for (std::string item; std::getline(ss, item, ',');) {
+        if (item.empty()) throw mpirl::InvalidArgument("--tasks: empty item in '" + spec + "'");
         Index task = -1;
         for (Index t = 0; t < num_tasks; ++t)
             if (name(t) == item) task = t;
@@ -188,13 +211,35 @@ int main(int argc, char** argv) try {
                    "maze2d, block_stacking, box2d_stacking or tabletop (the last two need a build with Box2D)")
         ->check(CLI::IsMember({"maze2d", "block_stacking", "box2d_stacking", "tabletop"}))
         ->capture_default_str();
-    app.add_option("--layout", args.layout, "Maze2D layout: umaze, medium or large")->capture_default_str();
+    app.add_option("--layout", args.layout, "Maze2D layout: umaze, medium or large")
+        ->check(CLI::IsMember({"umaze", "medium", "large"}))
+        ->capture_default_str();
     app.add_option("--tasks", args.tasks, "all, paper, or a comma-separated list of indices or names")
         ->capture_default_str();
-    app.add_option("--count", args.count, "demos per task")->check(CLI::PositiveNumber)->capture_default_str();
-    app.add_option("--seed", args.seed, "seed of the whole collection")->capture_default_str();
+    app.add_option("--count", args.count, "demos per task, 1 to " + std::to_string(kMaxCount))
+        ->check(CLI::Validator(
+            [](std::string& in) -> std::string {
+                long long v = 0;
+                const char* end = in.data() + in.size();
+                const auto r = std::from_chars(in.data(), end, v);
+                if (r.ec == std::errc() && r.ptr == end && v >= 1 && v <= kMaxCount) return {};
+                return "must be an integer in [1, " + std::to_string(kMaxCount) + "], got '" + in + "'";
+            },
+            "1.." + std::to_string(kMaxCount)))
+        ->capture_default_str();
+    app.add_option("--seed", args.seed, "seed of the whole collection")->check(kSeed)->capture_default_str();
     app.add_option("--noise", args.noise, "std of the expert's Gaussian action noise")
-        ->check(CLI::NonNegativeNumber)
+        ->check(CLI::Validator(
+            [](std::string& in) -> std::string {
+                try {
+                    std::size_t used = 0;
+                    const double v = std::stod(in, &used);
+                    if (used == in.size() && std::isfinite(v) && v >= 0) return {};
+                } catch (const std::exception&) {
+                }
+                return "must be a finite number >= 0, got '" + in + "'";
+            },
+            ">= 0"))
         ->capture_default_str();
     app.add_option("--out", args.out, "output HDF5 file")->required();
     app.add_option("--dataset-id", args.dataset_id, "Minari dataset id (default <env>-expert-v0)");
@@ -213,6 +258,14 @@ int main(int argc, char** argv) try {
     }
 #endif
 
+    if (args.out.empty()) {
+        std::fprintf(stderr, "error: --out: empty path\n");
+        return 1;
+    }
+    if (std::filesystem::is_directory(args.out)) {
+        std::fprintf(stderr, "error: --out '%s' is a folder; give a file name\n", args.out.c_str());
+        return 1;
+    }
     // Refuse before spending minutes collecting; save_demos checks again.
     if (!args.overwrite && std::filesystem::exists(args.out)) {
         std::fprintf(stderr, "error: '%s' exists; pass --overwrite to replace it\n", args.out.c_str());

@@ -320,6 +320,18 @@ if(MPIRL_BUILD_EXAMPLES)
     set_tests_properties("collect_demos: replaces the file with --overwrite" PROPERTIES FIXTURES_REQUIRED collect_file
                          DEPENDS "collect_demos: refuses an existing file;collect_demos: refusal exits non-zero"
                          PASS_REGULAR_EXPRESSION "${collect_wrote}" LABELS examples)
+    # Bad flags fail at once with a short, clear message.
+    set(c "${collect}|--env|block_stacking|--out|${CMAKE_CURRENT_BINARY_DIR}/collect_demos_bad.hdf5")
+    mpirl_expect_error("collect_demos: --seed -1 is refused" "${c}|--seed|-1"
+                       "--seed: must be an integer in \\[0, 18446744073709551615\\], got '-1'")
+    mpirl_expect_error("collect_demos: --seed 2^64 is refused" "${c}|--seed|18446744073709551616"
+                       "--seed: must be an integer in \\[0, 18446744073709551615\\], got '18446744073709551616'")
+    mpirl_expect_error("collect_demos: --count 0 is refused with a short message" "${c}|--count|0"
+                       "--count: must be an integer in \\[1, 1000000\\], got '0'" "-DFORBID=[0-9][0-9][0-9][0-9][0-9][0-9][0-9][0-9]")
+    mpirl_expect_error("collect_demos: --noise nan is refused" "${c}|--noise|nan" "--noise: must be a finite number >= 0")
+    set_tests_properties("collect_demos: --seed -1 is refused" "collect_demos: --seed 2^64 is refused"
+      "collect_demos: --count 0 is refused with a short message" "collect_demos: --noise nan is refused"
+      PROPERTIES LABELS examples)
     if(NOT MPIRL_WITH_BOX2D)
       add_test(NAME "collect_demos: Box2D envs are refused without Box2D" COMMAND ${collect} --env tabletop
                --out ${CMAKE_CURRENT_BINARY_DIR}/collect_demos_tabletop.hdf5)
