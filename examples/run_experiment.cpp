@@ -987,7 +987,8 @@ std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s, const 
     mpirl::write_svg(out / "curves.svg", plot);
     mpirl::write_svg(out / "final.svg", bars);
     pngs.clear();
-    if (have_gnuplot()) pngs = gnuplot_pngs(out, s.methods, stats, title, s.sqil_steps > 0 && s.sqil_steps < s.steps);
+    if (have_gnuplot() && !stats.empty())  // nothing to plot when every run failed
+        pngs = gnuplot_pngs(out, s.methods, stats, title, s.sqil_steps > 0 && s.sqil_steps < s.steps);
     return stats;
 }
 
