@@ -262,6 +262,7 @@ if(MPIRL_BUILD_EXAMPLES)
     set(r2 "${runner}|--layout|umaze|--horizon|100|--pool-demos|5|--eval-episodes|2|--final-eval-episodes|2|--methods|bc|--seeds|2|--steps|2000|--eval-interval|1000|--jobs|2")
     mpirl_expect_error("runner: no worker thread is a clean error" "${limited}|MPIRL_THREAD_LIMIT=0|${r2}|--out|${flags_out}"
                        "cannot start a worker thread .*no run was started")
+    add_test(NAME "runner: fewer worker threads: clean" COMMAND ${CMAKE_COMMAND} -E rm -rf ${CMAKE_CURRENT_BINARY_DIR}/runner_threads)
     add_test(NAME "runner: fewer worker threads than --jobs still run the sweep"
              COMMAND env LD_PRELOAD=$<TARGET_FILE:mpirl_thread_limit> MPIRL_THREAD_LIMIT=1
                      ${runner} --layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --final-eval-episodes 2
@@ -269,7 +270,9 @@ if(MPIRL_BUILD_EXAMPLES)
                      --out ${CMAKE_CURRENT_BINARY_DIR}/runner_threads)
     set_tests_properties("runner: no worker thread is a clean error"
       "runner: fewer worker threads than --jobs still run the sweep" PROPERTIES LABELS runner)
+    set_tests_properties("runner: fewer worker threads: clean" PROPERTIES FIXTURES_SETUP runner_threads_clean LABELS runner)
     set_tests_properties("runner: fewer worker threads than --jobs still run the sweep" PROPERTIES
+      FIXTURES_REQUIRED runner_threads_clean
       PASS_REGULAR_EXPRESSION "started 1 of 2 worker threads [^\n]*the sweep runs on 1.*runs 2/2 done"
       FAIL_REGULAR_EXPRESSION "failed:")
   endif()

@@ -11,7 +11,10 @@
 
 namespace {
 std::atomic<int> created{0};
-}
+
+// Only this process is limited: programs it starts (gnuplot) do not load the shim.
+[[gnu::constructor]] void keep_to_this_process() { unsetenv("LD_PRELOAD"); }
+}  // namespace
 
 extern "C" int pthread_create(pthread_t* thread, const pthread_attr_t* attr, void* (*start)(void*), void* arg) {
     using Fn = int (*)(pthread_t*, const pthread_attr_t*, void* (*)(void*), void*);
