@@ -1090,6 +1090,8 @@ const std::vector<std::pair<std::string, std::string>> kFieldFlags = {
     {"adaptive_kl", "--ppo-adaptive-kl"},
     {"adaptive_lr_start", "--ppo-adaptive-lr-start"},
     {"adaptive_lr_max", "--ppo-adaptive-lr-max"},
+    {"sigma_final_scale", "--ppo-sigma-anneal"},
+    {"sigma_anneal_steps", "--ppo-sigma-anneal"},
     {"epochs", "--ppo-epochs"},
     {"minibatch_size", "--ppo-minibatch"},
     {"max_grad_norm", "--ppo-max-grad-norm"},
