@@ -22,13 +22,12 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <string>
-#include <system_error>
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/file.hpp"
 #include "mpirl/core/types.hpp"
 
 #ifndef INCLUDE_STB_IMAGE_WRITE_H
@@ -376,31 +375,13 @@ inline std::vector<unsigned char> encode_png(const Image& img) {
     return bytes;
 }
 
-/// Writes `img` as a PNG file. The file is written to `<path>.tmp` and renamed
-/// into place, so readers never see a half-written image; IoError (naming the
-/// path) if the folder does not exist or is not writable.
+/// Writes `img` as a PNG file with write_file_atomic (temporary, fsync,
+/// rename), so readers never see a half-written image; IoError naming the
+/// path and the system's reason if the folder does not exist, is not
+/// writable or the disk is full.
 inline void write_png(const std::filesystem::path& path, const Image& img) {
     const std::vector<unsigned char> bytes = encode_png(img);
-    const std::filesystem::path tmp = path.string() + ".tmp";
-    {
-        std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-        if (!out) throw IoError("write_png: cannot open '" + tmp.string() + "' for writing");
-        out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-        out.flush();
-        if (!out) {
-            out.close();
-            std::error_code ec;
-            std::filesystem::remove(tmp, ec);
-            throw IoError("write_png: failed writing '" + tmp.string() + "'");
-        }
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) {
-        std::error_code ignored;
-        std::filesystem::remove(tmp, ignored);
-        throw IoError("write_png: cannot move '" + tmp.string() + "' to '" + path.string() + "': " + ec.message());
-    }
+    write_file_atomic(path, bytes.data(), bytes.size(), "write_png");
 }
 
 }  // namespace mpirl

@@ -11,8 +11,9 @@
 // Readers reject a wrong magic, an unsupported version, a truncated file, a
 // checksum mismatch, a record with an unexpected name, type or shape, and any
 // non-finite stored value, each with a FormatError naming the file and field.
-// Writers build the payload in memory and publish it atomically (temporary
-// file + rename), so a failed save never leaves a half-written file.
+// Writers build the payload in memory and publish it with write_file_atomic
+// (temporary file, fsync, rename), so a failed save never leaves a
+// half-written file and its error names the reason.
 #pragma once
 
 #include <Eigen/Core>
@@ -28,6 +29,7 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/file.hpp"
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/types.hpp"
 
@@ -121,35 +123,14 @@ public:
 
     const std::vector<unsigned char>& payload() const { return buf_; }
 
-    /// Writes magic, version, payload and checksum to `path` through a
-    /// temporary file in the same folder, renamed into place on success.
+    /// Writes magic, version, payload and checksum to `path` with
+    /// write_file_atomic (temporary file, fsync, rename): a failed save
+    /// leaves the previous file as it was, and its IoError gives the reason.
     void save(const std::filesystem::path& path, std::string_view magic, std::uint32_t version) const {
         if (magic.size() != 8) throw InvalidArgument("ArchiveWriter::save: magic must be 8 characters");
-        const std::filesystem::path tmp = path.string() + ".tmp";
-        {
-            std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-            if (!out) throw IoError("cannot open '" + tmp.string() + "' for writing");
-            const std::uint64_t size = buf_.size();
-            const std::uint64_t sum = detail::fnv1a(buf_.data(), buf_.size());
-            out.write(magic.data(), 8);
-            out.write(reinterpret_cast<const char*>(&version), 4);
-            out.write(reinterpret_cast<const char*>(&size), 8);
-            out.write(reinterpret_cast<const char*>(buf_.data()), static_cast<std::streamsize>(buf_.size()));
-            out.write(reinterpret_cast<const char*>(&sum), 8);
-            out.flush();
-            if (!out) {
-                out.close();
-                std::error_code ec;
-                std::filesystem::remove(tmp, ec);
-                throw IoError("failed writing '" + tmp.string() + "'");
-            }
-        }
-        std::error_code ec;
-        std::filesystem::rename(tmp, path, ec);
-        if (ec) {
-            std::filesystem::remove(tmp, ec);
-            throw IoError("cannot move '" + tmp.string() + "' to '" + path.string() + "'");
-        }
+        const std::uint64_t size = buf_.size();
+        const std::uint64_t sum = detail::fnv1a(buf_.data(), buf_.size());
+        write_file_atomic(path, {{magic.data(), 8}, {&version, 4}, {&size, 8}, {buf_.data(), buf_.size()}, {&sum, 8}});
     }
 
 private:

@@ -3,6 +3,7 @@
 // flushed whole, so a killed run leaves a valid prefix of the file.
 #pragma once
 
+#include <cerrno>
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/file.hpp"
 
 namespace mpirl {
 
@@ -35,7 +37,7 @@ public:
             out_.open(path, std::ios::trunc);
             if (out_) out_ << header << '\n' << std::flush;
         }
-        if (!out_) throw IoError("cannot open '" + path.string() + "' for writing");
+        if (!out_) throw IoError("cannot open '" + path.string() + "' for writing" + detail::os_reason(errno));
     }
 
     /// Writes one row; the number of values must match the header.
@@ -46,8 +48,10 @@ public:
         std::ostringstream line;
         line << std::setprecision(std::numeric_limits<double>::max_digits10);
         for (std::size_t i = 0; i < values.size(); ++i) line << (i ? "," : "") << values[i];
+        errno = 0;
         out_ << line.str() << '\n' << std::flush;
-        if (!out_) throw IoError("failed writing '" + path_.string() + "'");
+        // The stream keeps no reason; the failed write(2) left it in errno.
+        if (!out_) throw IoError("failed writing '" + path_.string() + "'" + detail::os_reason(errno));
     }
     void row(std::initializer_list<double> values) { row(std::vector<double>(values)); }
 

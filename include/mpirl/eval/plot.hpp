@@ -7,13 +7,13 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/file.hpp"
 
 namespace mpirl {
 
@@ -93,20 +93,7 @@ inline std::string tick_label(double v) {
 }
 
 inline void write_text_file(const std::filesystem::path& path, const std::string& text) {
-    const std::filesystem::path tmp = path.string() + ".tmp";
-    {
-        std::ofstream out(tmp, std::ios::trunc);
-        if (!out) throw IoError("cannot open '" + tmp.string() + "' for writing");
-        out << text;
-        out.flush();
-        if (!out) throw IoError("failed writing '" + tmp.string() + "'");
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) {
-        std::filesystem::remove(tmp, ec);
-        throw IoError("cannot move '" + tmp.string() + "' to '" + path.string() + "'");
-    }
+    write_file_atomic(path, text);
 }
 
 struct Frame {
