@@ -3,9 +3,14 @@
 
 #include <mpirl/core/serialize.hpp>
 
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <new>
+#include <stdexcept>
+#include <utility>
+#include <vector>
 
 namespace fs = std::filesystem;
 using namespace mpirl;
@@ -124,4 +129,147 @@ TEST_CASE("Archive: a failed save leaves no file behind", "[core][serialize]") {
     w.write_u64("x", 1);
     REQUIRE_THROWS_AS(w.save(fs::path("/nonexistent-dir-for-mpirl/x.bin"), "MPIRLTST", 1), IoError);
     REQUIRE_THROWS_AS(w.save(temp_file("x.bin"), "SHORT", 1), InvalidArgument);
+}
+
+// ------------------------------------------------------------ crafted files
+//
+// Archives built byte by byte, as a corrupted or malicious file would be:
+// every size and count in them must be refused before it sizes anything.
+
+namespace {
+
+struct Payload {
+    std::vector<unsigned char> bytes;
+    template <class T>
+    Payload& put(const T& v) {
+        const auto* p = reinterpret_cast<const unsigned char*>(&v);
+        bytes.insert(bytes.end(), p, p + sizeof(T));
+        return *this;
+    }
+    Payload& record(const std::string& name, std::uint8_t type) {
+        put(static_cast<std::uint32_t>(name.size()));
+        bytes.insert(bytes.end(), name.begin(), name.end());
+        return put(type);
+    }
+};
+
+constexpr std::uint8_t kF32Array = 5, kU64 = 1, kI64 = 2, kString = 4;
+
+// Writes magic, version, `size` (the payload's own unless given), payload
+// and its checksum.
+void write_crafted(const fs::path& p, const Payload& payload, std::uint64_t size = ~std::uint64_t{0}) {
+    if (size == ~std::uint64_t{0}) size = payload.bytes.size();
+    Payload file;
+    for (char c : std::string("MPIRLTST")) file.put(c);
+    file.put(std::uint32_t{1}).put(size);
+    file.bytes.insert(file.bytes.end(), payload.bytes.begin(), payload.bytes.end());
+    file.put(detail::fnv1a(payload.bytes.data(), payload.bytes.size()));
+    std::ofstream out(p, std::ios::binary | std::ios::trunc);
+    out.write(reinterpret_cast<const char*>(file.bytes.data()), static_cast<std::streamsize>(file.bytes.size()));
+}
+
+Payload array_record(std::uint64_t rows, std::uint64_t cols) {
+    Payload p;
+    p.record("w", kF32Array).put(rows).put(cols);
+    for (int i = 0; i < 8; ++i) p.put(1.0f);  // a few values, far fewer than claimed
+    return p;
+}
+
+}  // namespace
+
+TEST_CASE("Archive: an empty array claiming 7e16 columns is refused at once", "[core][serialize]") {
+    // 0 rows made the old size check pass: the finiteness check then ran
+    // over 7e16 empty columns for minutes.
+    const auto p = temp_file("crafted_empty.bin");
+    for (const auto& [rows, cols] : {std::pair<std::uint64_t, std::uint64_t>{0, 70'000'000'000'000'000ULL},
+                                     {70'000'000'000'000'000ULL, 0}}) {
+        write_crafted(p, array_record(rows, cols));
+        ArchiveReader r(p, "MPIRLTST", 1, 1);
+        REQUIRE_THROWS_MATCHES(r.read_array<float>("w"), FormatError,
+                               Catch::Matchers::Message(p.string() + ": field 'w' has an impossible shape " +
+                                                        std::to_string(rows) + " x " + std::to_string(cols) +
+                                                        " (corrupted file)"));
+    }
+}
+
+TEST_CASE("Archive: a negative array shape is a FormatError, never an Eigen assertion", "[core][serialize]") {
+    const auto p = temp_file("crafted_negative.bin");
+    const std::uint64_t minus_one = ~std::uint64_t{0}, minus_three = ~std::uint64_t{2};
+    for (const auto& [rows, cols] : {std::pair{minus_one, std::uint64_t{0}}, std::pair{std::uint64_t{0}, minus_one},
+                                     std::pair{minus_three, minus_one}, std::pair{std::uint64_t{2}, minus_one}}) {
+        write_crafted(p, array_record(rows, cols));
+        ArchiveReader r(p, "MPIRLTST", 1, 1);
+        REQUIRE_THROWS_WITH(r.read_array<float>("w"), Catch::Contains("impossible shape") && Catch::Contains("-1"));
+    }
+    // Within the extent limit but more values than the file holds.
+    write_crafted(p, array_record(1u << 20, 1u << 20));
+    ArchiveReader r(p, "MPIRLTST", 1, 1);
+    REQUIRE_THROWS_WITH(r.read_array<float>("w"), Catch::Contains("'w' is truncated"));
+}
+
+TEST_CASE("Archive: a size field that overflows the size check is a FormatError", "[core][serialize]") {
+    // A file of 20..27 bytes whose size field is its length - 28 modulo 2^64:
+    // the old check 20 + size + 8 == file size wrapped around and passed,
+    // and std::length_error escaped from the copy that followed.
+    const auto p = temp_file("crafted_size.bin");
+    for (std::uint64_t extra = 0; extra < 8; ++extra) {
+        Payload file;
+        for (char c : std::string("MPIRLTST")) file.put(c);
+        file.put(std::uint32_t{1}).put(20 + extra - 28);  // wraps to 2^64 - 8 + extra
+        for (std::uint64_t i = 0; i < extra; ++i) file.put(std::uint8_t{0});
+        std::ofstream(p, std::ios::binary | std::ios::trunc)
+            .write(reinterpret_cast<const char*>(file.bytes.data()), static_cast<std::streamsize>(file.bytes.size()));
+        REQUIRE_THROWS_MATCHES(ArchiveReader(p, "MPIRLTST", 1, 1), FormatError,
+                               Catch::Matchers::Message(p.string() +
+                                                        ": file size does not match its header (truncated or appended to)"));
+    }
+}
+
+TEST_CASE("Archive: counts and lengths are bounded by the bytes that follow", "[core][serialize]") {
+    const auto p = temp_file("crafted_count.bin");
+    Payload payload;
+    payload.record("n", kU64).put(std::uint64_t{20'000'000});
+    payload.record("x", kU64).put(std::uint64_t{1});
+    write_crafted(p, payload);
+    {
+        ArchiveReader r(p, "MPIRLTST", 1, 1);
+        REQUIRE_THROWS_WITH(r.read_count("n", 7), Catch::Contains("'n' claims 20000000 items but only"));
+    }
+    Payload negative;
+    negative.record("n", kI64).put(std::int64_t{-5});
+    write_crafted(p, negative);
+    {
+        ArchiveReader r(p, "MPIRLTST", 1, 1);
+        REQUIRE_THROWS_WITH(r.read_count("n"), Catch::Contains("'n' is negative (-5)"));
+    }
+    Payload small;
+    small.record("n", kI64).put(std::int64_t{1});
+    small.record("x", kU64).put(std::uint64_t{1});
+    write_crafted(p, small);
+    {
+        ArchiveReader r(p, "MPIRLTST", 1, 1);
+        REQUIRE(r.read_count("n") == 1);
+        REQUIRE(r.read_u64("x") == 1);
+    }
+    Payload text;
+    text.record("s", kString).put(~std::uint64_t{0} - 3);
+    write_crafted(p, text);
+    ArchiveReader r(p, "MPIRLTST", 1, 1);
+    REQUIRE_THROWS_WITH(r.read_string("s"), Catch::Contains("'s' is truncated"));
+}
+
+TEST_CASE("Archive: standard exceptions inside a loader become errors naming the file", "[core][serialize]") {
+    auto load = [](auto thrower) {
+        try {
+            thrower();
+        } catch (...) {
+            detail::rethrow_as_file_error("/data/run/checkpoint.bin");
+        }
+    };
+    REQUIRE_THROWS_MATCHES(load([] { throw std::bad_alloc(); }), IoError,
+                           Catch::Matchers::Message("/data/run/checkpoint.bin: not enough memory to load it"));
+    REQUIRE_THROWS_MATCHES(load([] { throw std::length_error("vector::_M_default_append"); }), FormatError,
+                           Catch::Matchers::Message("/data/run/checkpoint.bin: cannot be loaded (vector::_M_default_append)"));
+    REQUIRE_THROWS_MATCHES(load([] { throw ShapeError("kept as it is"); }), ShapeError,
+                           Catch::Matchers::Message("kept as it is"));
 }

@@ -3,6 +3,8 @@
 // non-finite value the library detects is reported as an mpirl::Error.
 #pragma once
 
+#include <exception>
+#include <new>
 #include <stdexcept>
 #include <string>
 
@@ -52,5 +54,25 @@ class StateError : public Error {
 public:
     explicit StateError(const std::string& what) : Error(what) {}
 };
+
+namespace detail {
+
+/// Inside a catch block of a loader: rethrows an mpirl::Error unchanged and
+/// turns a standard exception (bad_alloc, length_error, out_of_range...)
+/// into an mpirl error naming the file, so no std:: exception escapes a load
+/// with the file's name lost. Anything else propagates as it is.
+[[noreturn]] inline void rethrow_as_file_error(const std::string& file) {
+    try {
+        throw;
+    } catch (const Error&) {
+        throw;
+    } catch (const std::bad_alloc&) {
+        throw IoError(file + ": not enough memory to load it");
+    } catch (const std::exception& e) {
+        throw FormatError(file + ": cannot be loaded (" + std::string(e.what()) + ")");
+    }
+}
+
+}  // namespace detail
 
 }  // namespace mpirl

@@ -11,6 +11,8 @@
 // Readers reject a wrong magic, an unsupported version, a truncated file, a
 // checksum mismatch, a record with an unexpected name, type or shape, and any
 // non-finite stored value, each with a FormatError naming the file and field.
+// Every size, shape and count read from a file is bounded (ArchiveLimits and
+// the bytes the file still holds) before anything is allocated from it.
 // Writers build the payload in memory and publish it with write_file_atomic
 // (temporary file, fsync, rename), so a failed save never leaves a
 // half-written file and its error names the reason.
@@ -18,11 +20,17 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
+#include <new>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <type_traits>
@@ -149,6 +157,24 @@ private:
     std::vector<unsigned char> buf_;
 };
 
+/// What an ArchiveReader accepts from a file, whatever the file claims.
+/// Every size and count read from a file is checked against these and
+/// against the bytes the file still holds *before* anything is allocated,
+/// so a crafted or corrupted file costs at most its own size in memory.
+struct ArchiveLimits {
+    /// Largest archive read (the whole payload is held in memory). Far above
+    /// any mpirl checkpoint; a larger size field is corruption.
+    static constexpr std::uint64_t max_file_bytes = std::uint64_t{1} << 40;  // 1 TiB
+    /// Largest array extent (rows or cols) and record count: no mpirl object
+    /// has a dimension near 2^31, and the bound keeps every size derived
+    /// from one (rows * cols, len + 1, ...) far from overflow.
+    static constexpr std::uint64_t max_extent = (std::uint64_t{1} << 31) - 1;
+    /// Fewest bytes one record takes (name length u32, a 1-byte name, type
+    /// byte, 8-byte value): a count of records can never exceed the bytes
+    /// left divided by this.
+    static constexpr std::uint64_t min_record_bytes = 4 + 1 + 1 + 8;
+};
+
 /// Reads an archive written by ArchiveWriter, checking everything it reads.
 class ArchiveReader {
 public:
@@ -157,25 +183,11 @@ public:
     ArchiveReader(const std::filesystem::path& path, std::string_view magic, std::uint32_t min_version,
                   std::uint32_t max_version)
         : source_(path.string()) {
-        std::ifstream in(path, std::ios::binary);
-        if (!in) throw IoError("cannot open '" + source_ + "' for reading");
-        std::vector<unsigned char> all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-        if (all.size() < 20) throw FormatError(source_ + ": file too short to be an mpirl archive (truncated?)");
-        if (std::memcmp(all.data(), magic.data(), 8) != 0)
-            throw FormatError(source_ + ": wrong magic (expected '" + std::string(magic) + "'), not this kind of mpirl file");
-        std::memcpy(&version_, all.data() + 8, 4);
-        if (version_ < min_version || version_ > max_version)
-            throw FormatError(source_ + ": unsupported format version " + std::to_string(version_) + " (supported " +
-                              std::to_string(min_version) + ".." + std::to_string(max_version) + ")");
-        std::uint64_t size = 0;
-        std::memcpy(&size, all.data() + 12, 8);
-        if (all.size() != 20 + size + 8)
-            throw FormatError(source_ + ": file size does not match its header (truncated or appended to)");
-        buf_.assign(all.begin() + 20, all.begin() + 20 + static_cast<std::ptrdiff_t>(size));
-        std::uint64_t sum = 0;
-        std::memcpy(&sum, all.data() + 20 + size, 8);
-        if (sum != detail::fnv1a(buf_.data(), buf_.size()))
-            throw FormatError(source_ + ": checksum mismatch (corrupted file)");
+        try {
+            open(path, magic, min_version, max_version);
+        } catch (...) {
+            detail::rethrow_as_file_error(source_);
+        }
     }
 
     std::uint32_t version() const { return version_; }
@@ -199,21 +211,38 @@ public:
     }
     std::string read_string(std::string_view name) {
         header(name, detail::RecordType::String);
-        std::uint64_t n;
-        raw(&n, 8, name);
-        if (n > remaining()) fail(name, "is truncated");
+        const std::size_t n = read_length(name);
         std::string s(n, '\0');
         raw(s.data(), n, name);
         return s;
     }
     std::vector<unsigned char> read_bytes(std::string_view name) {
         header(name, detail::RecordType::Bytes);
-        std::uint64_t n;
-        raw(&n, 8, name);
-        if (n > remaining()) fail(name, "is truncated");
+        const std::size_t n = read_length(name);
         std::vector<unsigned char> v(n);
         raw(v.data(), n, name);
         return v;
+    }
+
+    /// A count of items that follow in the file (saved with write_u64 or
+    /// write_i64), each made of at least `records_per_item` records. The
+    /// count is checked before the caller sizes anything by it: >= 0, at
+    /// most ArchiveLimits::max_extent, and no more than the remaining bytes
+    /// can hold (ArchiveLimits::min_record_bytes per record).
+    std::size_t read_count(std::string_view name, std::size_t records_per_item = 1) {
+        const auto t = header_of(name, {detail::RecordType::U64, detail::RecordType::I64});
+        std::uint64_t v;
+        raw(&v, 8, name);
+        if (t == detail::RecordType::I64 && static_cast<std::int64_t>(v) < 0)
+            fail(name, "is negative (" + std::to_string(static_cast<std::int64_t>(v)) + ")");
+        if (v > ArchiveLimits::max_extent)
+            fail(name, "is " + std::to_string(v) + ", above the limit of " + std::to_string(ArchiveLimits::max_extent));
+        const std::uint64_t per_item =
+            ArchiveLimits::min_record_bytes * std::max<std::uint64_t>(1, records_per_item);  // both small: no overflow
+        if (v > remaining() / per_item)
+            fail(name, "claims " + std::to_string(v) + " items but only " + std::to_string(remaining()) +
+                           " bytes follow (truncated or corrupted file)");
+        return static_cast<std::size_t>(v);
     }
 
     /// Reads an array of any shape into a new matrix (checked finite).
@@ -223,10 +252,16 @@ public:
         std::uint64_t rows, cols;
         raw(&rows, 8, name);
         raw(&cols, 8, name);
-        if (rows != 0 && cols > remaining() / sizeof(S) / rows) fail(name, "is truncated");
-        Matrix<S> m(static_cast<Index>(rows), static_cast<Index>(cols));
-        raw(m.data(), sizeof(S) * rows * cols, name);
-        if (!m.allFinite()) fail(name, "holds a non-finite value");
+        check_shape(name, rows, cols, sizeof(S));
+        Matrix<S> m;
+        try {
+            m.resize(static_cast<Index>(rows), static_cast<Index>(cols));
+        } catch (const std::bad_alloc&) {
+            fail(name, "needs " + detail::shape_string(static_cast<Index>(rows), static_cast<Index>(cols)) +
+                           " values: not enough memory");
+        }
+        raw(m.data(), sizeof(S) * static_cast<std::size_t>(rows * cols), name);
+        if (m.size() != 0 && !m.allFinite()) fail(name, "holds a non-finite value");
         return m;
     }
 
@@ -272,6 +307,49 @@ public:
     }
 
 private:
+    void open(const std::filesystem::path& path, std::string_view magic, std::uint32_t min_version,
+              std::uint32_t max_version) {
+        if (magic.size() != 8) throw InvalidArgument("ArchiveReader: magic must be 8 characters");
+        std::ifstream in(path, std::ios::binary);
+        if (!in) throw IoError("cannot open '" + source_ + "' for reading" + detail::os_reason(errno));
+        // The header first: its size field is checked against the file's
+        // real size (and the cap) before the payload buffer is allocated.
+        constexpr std::uint64_t kHeader = 20, kTrailer = 8;
+        unsigned char head[kHeader];
+        in.read(reinterpret_cast<char*>(head), kHeader);
+        if (in.gcount() != static_cast<std::streamsize>(kHeader))
+            throw FormatError(source_ + ": file too short to be an mpirl archive (truncated?)");
+        if (std::memcmp(head, magic.data(), 8) != 0)
+            throw FormatError(source_ + ": wrong magic (expected '" + std::string(magic) + "'), not this kind of mpirl file");
+        std::memcpy(&version_, head + 8, 4);
+        if (version_ < min_version || version_ > max_version)
+            throw FormatError(source_ + ": unsupported format version " + std::to_string(version_) + " (supported " +
+                              std::to_string(min_version) + ".." + std::to_string(max_version) + ")");
+        std::uint64_t size = 0;
+        std::memcpy(&size, head + 12, 8);
+        std::error_code ec;
+        const std::uintmax_t file_size = std::filesystem::file_size(path, ec);
+        if (ec) throw IoError("cannot read the size of '" + source_ + "': " + ec.message());
+        // Subtract from the real size (at least 20 here) rather than add to
+        // the claimed one, which could wrap around.
+        if (file_size < kHeader + kTrailer || size != file_size - kHeader - kTrailer)
+            throw FormatError(source_ + ": file size does not match its header (truncated or appended to)");
+        if (size > ArchiveLimits::max_file_bytes)
+            throw FormatError(source_ + ": payload of " + std::to_string(size) + " bytes is above the limit of " +
+                              std::to_string(ArchiveLimits::max_file_bytes));
+        try {
+            buf_.resize(static_cast<std::size_t>(size));
+        } catch (const std::bad_alloc&) {
+            throw IoError(source_ + ": not enough memory to load its " + std::to_string(size) + " bytes");
+        }
+        std::uint64_t sum = 0;
+        in.read(reinterpret_cast<char*>(buf_.data()), static_cast<std::streamsize>(size));
+        in.read(reinterpret_cast<char*>(&sum), 8);
+        if (!in) throw FormatError(source_ + ": file too short for its header (truncated while reading?)");
+        if (sum != detail::fnv1a(buf_.data(), buf_.size()))
+            throw FormatError(source_ + ": checksum mismatch (corrupted file)");
+    }
+
     std::size_t remaining() const { return buf_.size() - pos_; }
     void raw(void* out, std::size_t n, std::string_view name) {
         if (n > remaining()) fail(name, "is truncated");
@@ -279,7 +357,28 @@ private:
         std::memcpy(out, buf_.data() + pos_, n);
         pos_ += n;
     }
-    void header(std::string_view name, detail::RecordType expected) {
+    /// The u64 length of a string or byte record, checked against the bytes left.
+    std::size_t read_length(std::string_view name) {
+        std::uint64_t n;
+        raw(&n, 8, name);
+        if (n > remaining()) fail(name, "is truncated (claims " + std::to_string(n) + " bytes)");
+        return static_cast<std::size_t>(n);
+    }
+    /// rows, cols are extents read from the file: each within
+    /// ArchiveLimits::max_extent (so they are valid, non-negative Index
+    /// values and rows * cols cannot overflow), and rows * cols values of
+    /// `elem` bytes must fit in what is left, checked by division. This
+    /// holds for every shape, empty ones included: a 0 x 7e16 record is as
+    /// corrupt as a 7e16 x 1 one.
+    void check_shape(std::string_view name, std::uint64_t rows, std::uint64_t cols, std::size_t elem) const {
+        if (rows > ArchiveLimits::max_extent || cols > ArchiveLimits::max_extent)
+            fail(name, "has an impossible shape " + std::to_string(static_cast<std::int64_t>(rows)) + " x " +
+                           std::to_string(static_cast<std::int64_t>(cols)) + " (corrupted file)");
+        if (rows * cols > remaining() / elem) fail(name, "is truncated");
+    }
+    void header(std::string_view name, detail::RecordType expected) { header_of(name, {expected}); }
+    /// Checks the next record's name and that its type is one of `allowed`.
+    detail::RecordType header_of(std::string_view name, std::initializer_list<detail::RecordType> allowed) {
         std::uint32_t len;
         raw(&len, 4, name);
         if (len > remaining()) fail(name, "record header is corrupt");
@@ -288,8 +387,9 @@ private:
         if (got != name) fail(name, "expected here, found '" + got + "' (file written by a different model?)");
         std::uint8_t t;
         raw(&t, 1, name);
-        if (t != static_cast<std::uint8_t>(expected))
-            fail(name, std::string("has the wrong type, expected ") + detail::type_name(expected));
+        for (const auto a : allowed)
+            if (t == static_cast<std::uint8_t>(a)) return a;
+        fail(name, std::string("has the wrong type, expected ") + detail::type_name(*allowed.begin()));
     }
 
     std::string source_;
