@@ -7,8 +7,15 @@
 #include <mpirl/rl/trajectory.hpp>
 #include <mpirl/rl/vec_env.hpp>
 
+#include <algorithm>
+#include <cstdint>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <limits>
+#include <string>
+#include <vector>
 
 using namespace mpirl;
 using envs::PointGoal;
@@ -251,4 +258,62 @@ TEST_CASE("VecEnv: stagger_period cuts the first episodes so the copies run out 
     rl::VecEnvOptions bad;
     bad.stagger_period = -2;
     REQUIRE_THROWS_AS(VecEnv<PointGoal<float>>(PointGoal<float>(), 2, bad), InvalidArgument);
+}
+
+namespace {
+
+// Rewrites the i64 value of record `name` in an archive file and re-signs
+// it, as a crafted checkpoint would be.
+void patch_i64(const std::filesystem::path& p, const std::string& name, std::int64_t value) {
+    std::vector<unsigned char> bytes;
+    {
+        std::ifstream in(p, std::ios::binary);
+        bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
+    // A record starts with its name's length (u32) and the name.
+    const auto len = static_cast<std::uint32_t>(name.size());
+    std::vector<unsigned char> key(reinterpret_cast<const unsigned char*>(&len),
+                                   reinterpret_cast<const unsigned char*>(&len) + 4);
+    key.insert(key.end(), name.begin(), name.end());
+    REQUIRE(bytes.size() > 28);
+    const auto at = std::search(bytes.begin() + 20, bytes.end() - 8, key.begin(), key.end());
+    REQUIRE(at != bytes.end() - 8);
+    std::memcpy(&*(at + static_cast<std::ptrdiff_t>(key.size()) + 1), &value, 8);
+    const std::uint64_t sum = detail::fnv1a(bytes.data() + 20, bytes.size() - 28);
+    std::memcpy(bytes.data() + bytes.size() - 8, &sum, 8);
+    std::ofstream(p, std::ios::binary | std::ios::trunc)
+        .write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+}
+
+}  // namespace
+
+TEST_CASE("VecEnv: a checkpoint claiming 2e7 pending episodes is refused before anything is allocated",
+          "[rl][vecenv]") {
+    // The claim used to size a vector of 2e7 episodes (1.7 GB) before the
+    // first missing record was noticed; larger claims ended in bad_alloc.
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_test_rl_vecenv_crafted.bin";
+    VecEnv<PointGoal<float>> a(PointGoal<float>(short_episodes(6)), 2);
+    Rng rng(5);
+    a.reset(rng);
+    for (int t = 0; t < 8; ++t) a.step(fixed_actions(2, t));
+    for (const std::int64_t claim : {std::int64_t{20'000'000}, std::int64_t{1} << 62, std::int64_t{-3}}) {
+        for (const char* field : {"vec.pending_episodes", "vec.pending_stats"}) {
+            {
+                ArchiveWriter w;
+                a.save(w, "vec");
+                w.save(path, "MPIRLTST", 1);
+            }
+            patch_i64(path, field, claim);
+            VecEnv<PointGoal<float>> b(PointGoal<float>(short_episodes(6)), 2);
+            ArchiveReader r(path, "MPIRLTST", 1, 1);
+            INFO(field << " = " << claim);
+            REQUIRE_THROWS_MATCHES(b.load(r, "vec"), FormatError,
+                                   Catch::Matchers::Predicate<FormatError>([&](const FormatError& e) {
+                                       const std::string m = e.what();
+                                       return m.find(path.string()) != std::string::npos &&
+                                              m.find(std::string("'") + field + "'") != std::string::npos;
+                                   }, "names the file and the field"));
+        }
+    }
+    std::filesystem::remove(path);
 }

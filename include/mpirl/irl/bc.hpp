@@ -200,13 +200,13 @@ public:
 
     /// Restores what save() wrote into an object built with the same
     /// configuration and target demos; FormatError names what differs.
-    void load(const std::filesystem::path& path) {
+    void load(const std::filesystem::path& path) try {
         ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
         const std::string m = r.read_string("method");
         if (m != name) r.fail("method", "is '" + m + "', this is " + std::string(name));
         const bool cloned = r.read_bool("pretrained");
         const double wall = r.read_f64("wall");
-        const auto n = r.read_u64("history.size");
+        const std::size_t n = r.read_count("history.size", 4);  // 4 records per evaluation
         if (n > 1) r.fail("history.size", "BC has at most one evaluation");
         std::vector<EvalPoint> history;
         for (std::size_t k = 0; k < n; ++k) {
@@ -230,6 +230,8 @@ public:
         history_ = std::move(history);
         rng_ = rng;
         loss_ = loss;
+    } catch (...) {
+        mpirl::detail::rethrow_as_file_error(path.string());
     }
 
     /// Loads `path` if it exists (resuming a run); returns whether it did.

@@ -443,7 +443,7 @@ public:
 
     /// Restores what save() wrote into a method built with the same
     /// configuration and demonstrations; FormatError names what differs.
-    void load(const std::filesystem::path& path) {
+    void load(const std::filesystem::path& path) try {
         ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
         const std::string m = r.read_string("method");
         if (m != Derived::name)
@@ -454,7 +454,7 @@ public:
         next_eval_ = r.read_i64("next_eval");
         next_checkpoint_ = r.read_i64("next_checkpoint");
         evaluations_ = r.read_i64("evaluations");
-        const auto n = r.read_u64("history.size");
+        const std::size_t n = r.read_count("history.size", 4);  // 4 records per evaluation
         if (n > (1u << 24)) r.fail("history.size", "is implausibly large");
         history_.clear();
         for (std::size_t k = 0; k < n; ++k) {
@@ -474,6 +474,8 @@ public:
                              ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
         self().load_state(r);
         r.expect_end();
+    } catch (...) {
+        mpirl::detail::rethrow_as_file_error(path.string());
     }
 
     /// Loads `path` if it exists (resuming a run); returns whether it did.

@@ -48,18 +48,20 @@ void save_network(const std::filesystem::path& path, const Net& net, const Opt& 
 /// mismatch, a non-finite value or trailing records; IoError if the file
 /// cannot be opened. `net` is unchanged when an error is thrown.
 template <detail::Saveable Net>
-void load_network(const std::filesystem::path& path, Net& net) {
+void load_network(const std::filesystem::path& path, Net& net) try {
     ArchiveReader r(path, kNetworkMagic, 1, kNetworkFormatVersion);
     Net tmp = net;
     tmp.load(r, "net");
     r.expect_end();
     net = std::move(tmp);
+} catch (...) {
+    mpirl::detail::rethrow_as_file_error(path.string());
 }
 
 /// Reads a checkpoint written by save_network(path, net, opt). Both objects
 /// are unchanged when an error is thrown.
 template <detail::Saveable Net, detail::Saveable Opt>
-void load_network(const std::filesystem::path& path, Net& net, Opt& opt) {
+void load_network(const std::filesystem::path& path, Net& net, Opt& opt) try {
     ArchiveReader r(path, kNetworkMagic, 1, kNetworkFormatVersion);
     Net tmp_net = net;
     Opt tmp_opt = opt;
@@ -68,6 +70,8 @@ void load_network(const std::filesystem::path& path, Net& net, Opt& opt) {
     r.expect_end();
     net = std::move(tmp_net);
     opt = std::move(tmp_opt);
+} catch (...) {
+    mpirl::detail::rethrow_as_file_error(path.string());
 }
 
 }  // namespace mpirl::nn

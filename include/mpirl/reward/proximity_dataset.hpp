@@ -245,9 +245,9 @@ public:
         if (static_cast<Index>(r.read_u64(p + ".obs_dim")) != obs_dim_ ||
             static_cast<Index>(r.read_u64(p + ".act_dim")) != act_dim_)
             r.fail(p, "was saved with different observation/action dimensions");
-        const auto count = r.read_u64(p + ".count");
+        const std::size_t count = r.read_count(p + ".count", 5);  // 5 records per trajectory
         std::deque<Trajectory> loaded;
-        for (std::uint64_t i = 0; i < count; ++i) {
+        for (std::size_t i = 0; i < count; ++i) {
             const std::string q = p + ".traj" + std::to_string(i);
             Trajectory tr;
             const auto src = r.read_u64(q + ".source");

@@ -59,12 +59,14 @@ void save_training_state(const std::filesystem::path& path, const Agent& agent, 
 /// Restores what save_training_state wrote into objects built with the same
 /// configuration. FormatError names the file and field on any mismatch.
 template <class Agent, class VecEnvT>
-void load_training_state(const std::filesystem::path& path, Agent& agent, VecEnvT& vec, Rng& rng) {
+void load_training_state(const std::filesystem::path& path, Agent& agent, VecEnvT& vec, Rng& rng) try {
     ArchiveReader r(path, kTrainingStateMagic, 1, kTrainingStateVersion);
     agent.load(r, "agent");
     vec.load(r, "vec_env");
     r.read_rng("rng", rng);
     r.expect_end();
+} catch (...) {
+    mpirl::detail::rethrow_as_file_error(path.string());
 }
 
 }  // namespace mpirl::rl

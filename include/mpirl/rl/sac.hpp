@@ -375,10 +375,12 @@ public:
         save(w, "sac");
         w.save(path, kFileMagic, kFileVersion);
     }
-    void load(const std::filesystem::path& path) {
+    void load(const std::filesystem::path& path) try {
         ArchiveReader r(path, kFileMagic, 1, kFileVersion);
         load(r, "sac");
         r.expect_end();
+    } catch (...) {
+        mpirl::detail::rethrow_as_file_error(path.string());
     }
 
 private:

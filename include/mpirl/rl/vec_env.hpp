@@ -236,6 +236,8 @@ public:
             r.read_rng(e + ".rng", rngs_[static_cast<std::size_t>(i)]);
             const auto len = r.read_i64(e + ".len");
             if (len < 0) r.fail(e + ".len", "is negative");
+            // len + 1 is an array extent below: keep it a valid one.
+            if (static_cast<std::uint64_t>(len) >= ArchiveLimits::max_extent) r.fail(e + ".len", "is implausibly large");
             p.len = static_cast<Index>(len);
             p.task = static_cast<Index>(r.read_i64(e + ".task"));
             p.success = r.read_bool(e + ".success");
@@ -254,9 +256,9 @@ public:
                 p.rew.resize(0);
             }
         }
-        const auto ns = r.read_i64(b + ".pending_stats");
-        if (ns < 0) r.fail(b + ".pending_stats", "is negative");
-        std::vector<EpisodeStats> stats(static_cast<std::size_t>(ns));
+        // Counts are bounded by the bytes left in the file before they size
+        // anything (5 records per stats entry, 7 per episode).
+        std::vector<EpisodeStats> stats(r.read_count(b + ".pending_stats", 5));
         for (std::size_t k = 0; k < stats.size(); ++k) {
             const std::string e = b + ".stats" + std::to_string(k);
             stats[k].env_return = r.read_f64(e + ".return");
@@ -265,9 +267,7 @@ public:
             stats[k].terminated = r.read_bool(e + ".terminated");
             stats[k].env_index = static_cast<Index>(r.read_i64(e + ".env"));
         }
-        const auto ne = r.read_i64(b + ".pending_episodes");
-        if (ne < 0) r.fail(b + ".pending_episodes", "is negative");
-        std::vector<Episode<S>> eps(static_cast<std::size_t>(ne));
+        std::vector<Episode<S>> eps(r.read_count(b + ".pending_episodes", 7));
         for (std::size_t k = 0; k < eps.size(); ++k) {
             const std::string e = b + ".episode" + std::to_string(k);
             eps[k].obs = r.read_array<S>(e + ".obs", obs_dim_, -1);
