@@ -40,6 +40,14 @@ mpirl_add_test_layer(rl)
 mpirl_add_test_layer(envs)
 if(MPIRL_WITH_HDF5)
   mpirl_add_test_layer(data LIBS mpirl::hdf5)
+  # A host program that catches a failed demo save (a write failing in the
+  # kernel, see tests/fault/) must exit with status 0: the crash this guards
+  # against happened in HDF5's shutdown at exit, so it needs its own process.
+  add_executable(mpirl_fault_demo_save fault/demo_save_exit.cpp)
+  target_link_libraries(mpirl_fault_demo_save PRIVATE mpirl::hdf5 mpirl_dev_flags)
+  add_test(NAME "data: a host program exits cleanly after a failed demo save"
+           COMMAND mpirl_fault_demo_save ${CMAKE_CURRENT_BINARY_DIR}/fault_demo_save)
+  set_tests_properties("data: a host program exits cleanly after a failed demo save" PROPERTIES LABELS data)
 endif()
 
 # Python users can open our demo files: a Catch2 case writes one, then h5py

@@ -15,6 +15,7 @@
 
 #include <unistd.h>
 
+#include "../fault/file_size_limit.hpp"
 #include "point_env.hpp"
 
 namespace fs = std::filesystem;
@@ -503,6 +504,29 @@ TEST_CASE("HDF5: integer flags and a signed seed, as other writers store them, l
     REQUIRE(d.episodes[0].seed() == 77);
     REQUIRE(d.episodes[0].task_id() == 0);
     REQUIRE_FALSE(d.episodes[0].success());
+}
+
+TEST_CASE("HDF5: a demo save that fails on write names the reason and keeps the previous file",
+          "[data][hdf5][fault]") {
+    const fs::path p = write_sample("full_disk.hdf5");
+    const auto before = read_bytes(p);
+    std::vector<Trajectory<float>> many;
+    for (int k = 0; k < 40; ++k) many.push_back(make_trajectory<float>(50, k % 2, static_cast<std::uint64_t>(k)));
+    const auto r = mpirl_test::run_with_file_size_limit(static_cast<rlim_t>(before.size()), [&] {
+        try {
+            DemoSaveOptions o;
+            o.overwrite = true;
+            save_demos(p, many, sample_meta(), o);
+        } catch (const IoError& e) {
+            return std::string(e.what());
+        }
+        return std::string("no error");
+    });
+    REQUIRE(r.exit_code == 0);
+    CHECK(r.text == "save_demos: failed writing '" + p.string() + ".tmp': File too large");
+    CHECK(read_bytes(p) == before);
+    CHECK_FALSE(fs::exists(p.string() + ".tmp"));
+    CHECK(load_demos<float>(p).episodes.size() == 3);
 }
 
 // Writes the file that tests/data/check_h5py.py reads with h5py (the ctest

@@ -22,8 +22,10 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <string>
 #include <type_traits>
@@ -31,6 +33,7 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/file.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/data/trajectory.hpp"
@@ -102,16 +105,20 @@ public:
 
     hid_t get() const { return id_; }
     explicit operator bool() const { return id_ >= 0; }
-    void reset() {
-        if (id_ >= 0 && closer_) closer_(id_);
-        id_ = H5I_INVALID_HID;
-    }
+    /// Closes the id (if any) on every path, errors ignored: used on unwind.
+    void reset() noexcept { (void)close(); }
     /// Closes now and reports whether the close succeeded (a file's close
-    /// flushes, so a failed close means a failed write).
-    bool close() {
-        const herr_t r = (id_ >= 0 && closer_) ? closer_(id_) : 0;
-        id_ = H5I_INVALID_HID;
-        return r >= 0;
+    /// flushes, so a failed close means a failed write). The handle is empty
+    /// afterwards either way, and a failed close is never retried: in HDF5
+    /// 1.10 a file whose H5Fclose failed stays registered on freed state, so
+    /// any further call on it (H5Fclose again, H5Idec_ref) crashes, and so
+    /// does the library's shutdown at exit. Closes that can fail that way
+    /// are kept away from the disk instead: save_demos builds its file in
+    /// memory (MemoryImage) and writes the bytes itself.
+    bool close() noexcept {
+        const hid_t id = std::exchange(id_, H5I_INVALID_HID);
+        if (id < 0 || !closer_) return true;
+        return closer_(id) >= 0;
     }
 
 private:
@@ -175,6 +182,103 @@ inline Id vlen_string_type() {
         throw IoError("HDF5: cannot create the string type" + last_error());
     return t;
 }
+
+/// The bytes of one HDF5 file built in memory by the core driver (no
+/// backing store), handed over at H5Fclose through the file-image callbacks.
+/// With it the HDF5 library never writes to disk, so a full disk can never
+/// make one of its closes fail (see Id::close); the finished bytes are
+/// published with write_file_atomic, which reports the system's reason.
+/// H5Fget_file_image is not used: in HDF5 1.10 it corrupts the checksum of
+/// the 1.10-format superblock. Must outlive every id of the file and every
+/// property list it was attached to.
+class MemoryImage {
+public:
+    MemoryImage() = default;
+    MemoryImage(const MemoryImage&) = delete;
+    MemoryImage& operator=(const MemoryImage&) = delete;
+    ~MemoryImage() { std::free(mem_); }
+
+    /// Makes files created with `fapl` live in this image. False on failure.
+    bool attach(hid_t fapl) {
+        H5FD_file_image_callbacks_t cb{};
+        cb.image_malloc = &on_malloc;
+        cb.image_memcpy = &on_memcpy;
+        cb.image_realloc = &on_realloc;
+        cb.image_free = &on_free;
+        cb.udata_copy = &udata_copy;
+        cb.udata_free = &udata_free;
+        cb.udata = this;
+        // The increment only sets how often the driver asks to grow; on_realloc
+        // grows geometrically, so a large file costs few copies.
+        return H5Pset_fapl_core(fapl, std::size_t{1} << 20, false) >= 0 && H5Pset_file_image_callbacks(fapl, &cb) >= 0;
+    }
+
+    /// The finished file, valid once H5Fclose has succeeded: the image up to
+    /// the end-of-file address recorded in the superblock (the driver's
+    /// buffer is rounded up to its increment). Throws IoError naming `file`
+    /// if the image is not a complete HDF5 file.
+    std::pair<const unsigned char*, std::size_t> bytes(const std::string& file) const {
+        // Superblock versions 2 and 3 (what the 1.10 format writes):
+        // signature (8), version, size of offsets, size of lengths, flags,
+        // then base address, extension address, end-of-file address (8 each).
+        static constexpr unsigned char signature[8] = {0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n'};
+        std::uint64_t base = 0, eof = 0;
+        if (!closed_ || !mem_ || size_ < 48 || std::memcmp(mem_, signature, 8) != 0 || (mem_[8] != 2 && mem_[8] != 3) ||
+            mem_[9] != 8)
+            throw IoError("save_demos: HDF5 produced no complete file image for '" + file + "'");
+        std::memcpy(&base, mem_ + 12, 8);
+        std::memcpy(&eof, mem_ + 28, 8);
+        if (base != 0 || eof < 48 || eof > size_)
+            throw IoError("save_demos: HDF5 produced an inconsistent file image for '" + file + "'");
+        return {mem_, static_cast<std::size_t>(eof)};
+    }
+
+private:
+    static MemoryImage& self(void* u) { return *static_cast<MemoryImage*>(u); }
+    // Asked only to load an existing file: before creating, HDF5 first tries
+    // to open a file of the same name on disk ("tentative open"). Refusing
+    // makes that attempt fail before it reads anything; HDF5 then creates
+    // the file as asked.
+    static void* on_malloc(std::size_t, H5FD_file_image_op_t, void*) { return nullptr; }
+    static void* on_memcpy(void* dst, const void* src, std::size_t n, H5FD_file_image_op_t, void*) {
+        return std::memcpy(dst, src, n);
+    }
+    static void* on_realloc(void* p, std::size_t n, H5FD_file_image_op_t, void* u) {
+        MemoryImage& m = self(u);
+        if (p != m.mem_ || m.closed_) return nullptr;  // one file per image
+        if (n > m.cap_) {
+            const std::size_t cap = std::max(n, m.cap_ > std::numeric_limits<std::size_t>::max() / 2 ? n : 2 * m.cap_);
+            void* q = std::realloc(m.mem_, cap);
+            if (!q) return nullptr;  // HDF5 reports the failed write
+            m.mem_ = static_cast<unsigned char*>(q);
+            m.cap_ = cap;
+        }
+        m.size_ = n;  // the driver zero-fills what it adds
+        return m.mem_;
+    }
+    static herr_t on_free(void* p, H5FD_file_image_op_t op, void* u) {
+        MemoryImage& m = self(u);
+        // At the file's close the buffer is the finished file: keep it.
+        if (p == m.mem_ && op == H5FD_FILE_IMAGE_OP_FILE_CLOSE) {
+            m.closed_ = true;
+            return 0;
+        }
+        std::free(p);  // every buffer the driver holds came from on_realloc
+        if (p == m.mem_) {
+            m.mem_ = nullptr;
+            m.cap_ = m.size_ = 0;
+        }
+        return 0;
+    }
+    // Property-list copies share the one image (it outlives them all).
+    static void* udata_copy(void* u) { return u; }
+    static herr_t udata_free(void*) { return 0; }
+
+    unsigned char* mem_ = nullptr;
+    std::size_t cap_ = 0;
+    std::size_t size_ = 0;
+    bool closed_ = false;
+};
 
 // ---------------------------------------------------------------- writing
 
@@ -537,10 +641,12 @@ inline bool starts_with(const char* s, const char* prefix) { return std::strncmp
 
 }  // namespace detail::h5
 
-/// Writes episodes to `path` in Minari's HDF5 layout. The data go to
-/// `<path>.tmp`, which is renamed over `path` only once complete, so a
-/// failed save leaves no partial file. Throws IoError if `path` exists and
-/// `options.overwrite` is false or on a write failure; ShapeError,
+/// Writes episodes to `path` in Minari's HDF5 layout. The file is built in
+/// memory (about its own size), then published with write_file_atomic
+/// (`<path>.tmp`, fsync, rename), so a failed save leaves no partial file
+/// and the previous `path` intact, and the process can go on using HDF5.
+/// Throws IoError if `path` exists and `options.overwrite` is false or on a
+/// write failure (naming the system's reason); ShapeError,
 /// NumericError or InvalidArgument (naming the episode) on invalid episodes,
 /// before anything is written. Returns the metadata as written (dims and
 /// totals filled in).
@@ -575,23 +681,25 @@ DemoFileMetadata save_demos(const std::filesystem::path& path, const std::vector
     meta.total_steps = 0;
     for (const auto& e : episodes) meta.total_steps += e.length();
 
-    const fs::path tmp = file + ".tmp";
     const detail::h5::ErrorSilencer silence;
-    try {
-        detail::h5::Writer w(tmp.string());
+    // Built in memory, published by write_file_atomic: see MemoryImage.
+    detail::h5::MemoryImage image;
+    {
+        detail::h5::Writer w(file);
         using detail::h5::Id;
         Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
         // The HDF5 1.10 file format checksums every metadata block and
         // indexes a single-chunk dataset without a B-tree (smaller files);
         // any reader built on HDF5 >= 1.10 (h5py, Minari) opens it.
         if (!fapl || H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) < 0 ||
-            H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110) < 0)
+            H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110) < 0 || !image.attach(fapl.get()))
             w.fail("file access properties");
         // No modification times in object headers: the same demos give the
         // same bytes, so files can be compared and hashed.
         Id fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
         if (!fcpl || H5Pset_obj_track_times(fcpl.get(), false) < 0) w.fail("file creation properties");
-        Id f(H5Fcreate(tmp.string().c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
+        // The name only labels the in-memory file; nothing is created on disk.
+        Id f(H5Fcreate(file.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
         if (!f) w.fail("the file (cannot create it)");
         w.attr_string(f.get(), "dataset_id", meta.dataset_id);
         w.attr_i64(f.get(), "total_episodes", meta.total_episodes);
@@ -604,16 +712,10 @@ DemoFileMetadata save_demos(const std::filesystem::path& path, const std::vector
         w.attr_i64(f.get(), "mpirl_format_version", 1);
         if (!meta.task_names.empty()) w.attr_strings(f.get(), "task_names", meta.task_names);
         for (std::size_t i = 0; i < episodes.size(); ++i) detail::h5::write_episode(w, f.get(), i, episodes[i]);
-        if (H5Fflush(f.get(), H5F_SCOPE_GLOBAL) < 0 || !f.close()) w.fail("the file (flush/close failed)");
-    } catch (...) {
-        fs::remove(tmp, ec);
-        throw;
+        if (!f.close()) w.fail("the file (closing it failed)");
     }
-    fs::rename(tmp, path, ec);
-    if (ec) {
-        fs::remove(tmp, ec);
-        throw IoError("save_demos: cannot move '" + tmp.string() + "' to '" + file + "'");
-    }
+    const auto [data, size] = image.bytes(file);
+    write_file_atomic(path, data, size, "save_demos");
     return meta;
 }
 
