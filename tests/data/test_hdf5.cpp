@@ -506,6 +506,67 @@ TEST_CASE("HDF5: integer flags and a signed seed, as other writers store them, l
     REQUIRE_FALSE(d.episodes[0].success());
 }
 
+TEST_CASE("HDF5: a dataset declaring 1e8 steps in a small file is a FormatError naming the file", "[data][hdf5]") {
+    // Declared, not written: the file stays small, and the loader used to
+    // size 1e8-step matrices from the claim (std::bad_alloc, no file name).
+    const hsize_t T = 100'000'000;
+    expect_format_error("huge_declared_t",
+                        [&](hid_t f) {
+                            replace_dataset(f, "episode_0/actions", {T, 2}, H5T_NATIVE_FLOAT, nullptr);
+                            replace_dataset(f, "episode_0/observations", {T + 1, 4}, H5T_NATIVE_FLOAT, nullptr);
+                            set_int_attr(f, "episode_0", "total_steps", static_cast<std::int64_t>(T));
+                        },
+                        {"episode_0/actions", "declares 200000000 values of 4 bytes", "can hold"});
+    // Beyond the extent limit, whatever the file size.
+    expect_format_error("huge_extent",
+                        [&](hid_t f) {
+                            replace_dataset(f, "episode_1/actions", {hsize_t{1} << 40, 2}, H5T_NATIVE_FLOAT, nullptr);
+                        },
+                        {"episode_1/actions", "declares an extent of 1099511627776"});
+}
+
+TEST_CASE("HDF5: a dataset declared but never written is a FormatError, not zeros", "[data][hdf5]") {
+    for (const char* name : {"rewards", "observations"}) {
+        const std::string link = std::string("episode_2/") + name;
+        const std::vector<hsize_t> dims = std::string(name) == "rewards" ? std::vector<hsize_t>{4}
+                                                                         : std::vector<hsize_t>{5, 4};
+        INFO(link);
+        expect_format_error(std::string("unwritten_") + name,
+                            [&](hid_t f) { replace_dataset(f, link, dims, H5T_NATIVE_FLOAT, nullptr); },
+                            {link, "never written"});
+    }
+    // Chunked, with one of its two chunks written.
+    expect_format_error("partly_written",
+                        [](hid_t f) {
+                            REQUIRE(H5Ldelete(f, "episode_2/rewards", H5P_DEFAULT) >= 0);
+                            const hsize_t n = 4, chunk = 2, start = 0;
+                            const hid_t space = H5Screate_simple(1, &n, nullptr);
+                            const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+                            REQUIRE(H5Pset_chunk(dcpl, 1, &chunk) >= 0);
+                            const hid_t d = H5Dcreate2(f, "episode_2/rewards", H5T_NATIVE_FLOAT, space, H5P_DEFAULT,
+                                                       dcpl, H5P_DEFAULT);
+                            REQUIRE(d >= 0);
+                            const float half[2] = {1.f, 2.f};
+                            const hid_t mem = H5Screate_simple(1, &chunk, nullptr);
+                            REQUIRE(H5Sselect_hyperslab(space, H5S_SELECT_SET, &start, nullptr, &chunk, nullptr) >= 0);
+                            REQUIRE(H5Dwrite(d, H5T_NATIVE_FLOAT, mem, space, H5P_DEFAULT, half) >= 0);
+                            H5Sclose(mem);
+                            H5Dclose(d);
+                            H5Pclose(dcpl);
+                            H5Sclose(space);
+                        },
+                        {"episode_2/rewards", "only partly written: 1 of 2 chunks"});
+}
+
+TEST_CASE("HDF5: a negative or zero root obs_dim or act_dim is rejected", "[data][hdf5]") {
+    for (const std::int64_t v : {std::int64_t{-3}, std::int64_t{0}}) {
+        expect_format_error("negative_obs_dim", [&](hid_t f) { set_int_attr(f, "/", "obs_dim", v); },
+                            {"/obs_dim", "must be >= 1, got " + std::to_string(v)});
+        expect_format_error("negative_act_dim", [&](hid_t f) { set_int_attr(f, "/", "act_dim", v); },
+                            {"/act_dim", "must be >= 1, got " + std::to_string(v)}, expect_dims(4, 2));
+    }
+}
+
 TEST_CASE("HDF5: a demo save that fails on write names the reason and keeps the previous file",
           "[data][hdf5][fault]") {
     const fs::path p = write_sample("full_disk.hdf5");

@@ -75,6 +75,17 @@ struct DemoLoadOptions {
     std::string expected_env_name;
 };
 
+/// What load_demos accepts from a file before it allocates anything.
+struct DemoFileLimits {
+    /// Largest extent of a dataset (steps, dims): far above any demo file;
+    /// it keeps T + 1 and every byte count derived from extents exact.
+    static constexpr std::uint64_t max_extent = (std::uint64_t{1} << 31) - 1;
+    /// A dataset's declared bytes may exceed the file's size only through
+    /// compression; deflate, the strongest filter HDF5 ships, stays under
+    /// 1032:1. A dataset declaring more is corrupt, whatever its filters.
+    static constexpr std::uintmax_t max_expansion = 1032;
+};
+
 /// A whole demo file: metadata and episodes in file order.
 template <class S>
 struct DemoFile {
@@ -402,7 +413,9 @@ void write_episode(const Writer& w, hid_t file, std::size_t index, const Traject
 /// and the object.
 class Reader {
 public:
-    explicit Reader(std::string file) : file_(std::move(file)) {}
+    /// `file_bytes`: the size of the file on disk, which bounds what any
+    /// dataset or attribute in it can really hold (see DemoFileLimits).
+    Reader(std::string file, std::uintmax_t file_bytes) : file_(std::move(file)), file_bytes_(file_bytes) {}
 
     [[noreturn]] void fail(const std::string& where, const std::string& why) const {
         throw FormatError(file_ + ": " + where + ": " + why + last_error());
@@ -423,6 +436,11 @@ public:
         if (!space) fail(where, "attribute has no dataspace");
         const hssize_t n = H5Sget_simple_extent_npoints(space.get());
         if (n < 0) fail(where, "attribute has an unreadable dataspace");
+        // Attributes are stored uncompressed: more values than the file has
+        // bytes is a corrupt header, refused before a buffer is sized by it.
+        if (static_cast<std::uintmax_t>(n) > file_bytes_)
+            fail(where, "attribute claims " + std::to_string(n) + " values, more than the file's " +
+                            std::to_string(file_bytes_) + " bytes");
         return n;
     }
 
@@ -498,6 +516,8 @@ public:
         } else {
             const std::size_t size = H5Tget_size(t.get());
             if (size == 0) fail(w, "attribute has a zero-size string type");
+            if (n > 0 && size > file_bytes_ / static_cast<std::uintmax_t>(n))
+                fail(w, "attribute claims more string bytes than the file holds");
             std::vector<char> buf(size * static_cast<std::size_t>(n) + 1, '\0');
             Id mem(H5Tcopy(t.get()), H5Tclose);
             if (n > 0 && (!mem || H5Aread(a.get(), mem.get(), buf.data()) < 0)) fail(w, "attribute cannot be read");
@@ -531,7 +551,59 @@ public:
                         (rank == 2 ? " (steps x dim)" : " (one value per step)"));
         std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
         if (H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr) < 0) fail(w, "has unreadable dims");
+        check_declared_size(d.get(), dims, w);
         return {std::move(d), std::move(dims)};
+    }
+
+    /// What a dataset declares is checked before anything is allocated from
+    /// it: every extent within DemoFileLimits::max_extent (so sizes derived
+    /// from them cannot overflow), the declared bytes no more than the file
+    /// could hold even fully compressed, and data actually written (HDF5
+    /// reads a dataset that was declared but never written as fill values,
+    /// i.e. zeros, without complaint).
+    void check_declared_size(hid_t d, const std::vector<hsize_t>& dims, const std::string& w) const {
+        hsize_t values = 1;
+        for (hsize_t n : dims) {
+            if (n > DemoFileLimits::max_extent)
+                fail(w, "declares an extent of " + std::to_string(n) + ", above the limit of " +
+                            std::to_string(DemoFileLimits::max_extent) + " (corrupted file?)");
+            values *= n;  // rank <= 2 and n < 2^31: no overflow
+        }
+        Id t(H5Dget_type(d), H5Tclose);
+        const std::size_t elem = t ? H5Tget_size(t.get()) : 0;
+        if (elem == 0 || elem > 16) fail(w, "has an unsupported element type");
+        const std::uintmax_t room = file_bytes_ > std::numeric_limits<std::uintmax_t>::max() / DemoFileLimits::max_expansion
+                                        ? std::numeric_limits<std::uintmax_t>::max()
+                                        : file_bytes_ * DemoFileLimits::max_expansion;
+        if (values > room / elem)
+            fail(w, "declares " + std::to_string(values) + " values of " + std::to_string(elem) + " bytes, more than a " +
+                        std::to_string(file_bytes_) + "-byte file can hold (truncated or corrupted file)");
+        if (values == 0) return;
+        H5D_space_status_t status{};
+        if (H5Dget_space_status(d, &status) < 0) fail(w, "storage status cannot be read");
+        if (status == H5D_SPACE_STATUS_NOT_ALLOCATED || H5Dget_storage_size(d) == 0)
+            fail(w, "is declared but its data were never written (it would read as zeros)");
+        // A chunked dataset may miss some chunks. H5Dget_space_status cannot
+        // tell (it compares allocated bytes with the raw size, which a
+        // checksum or compression filter changes), so count the chunks.
+        Id dcpl(H5Dget_create_plist(d), H5Pclose);
+        if (!dcpl) fail(w, "creation properties cannot be read");
+        if (H5Pget_layout(dcpl.get()) == H5D_CHUNKED) {
+            std::vector<hsize_t> chunk(dims.size(), 0);
+            if (H5Pget_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()) != static_cast<int>(chunk.size()))
+                fail(w, "chunk layout cannot be read");
+            hsize_t expected = 1;
+            for (std::size_t i = 0; i < dims.size(); ++i) {
+                if (chunk[i] == 0) fail(w, "has a zero chunk size");
+                expected *= (dims[i] + chunk[i] - 1) / chunk[i];  // at most `values` chunks: no overflow
+            }
+            Id space(H5Dget_space(d), H5Sclose);
+            hsize_t written = 0;
+            if (!space || H5Dget_num_chunks(d, space.get(), &written) < 0) fail(w, "chunks cannot be counted");
+            if (written < expected)
+                fail(w, "is only partly written: " + std::to_string(written) + " of " + std::to_string(expected) +
+                            " chunks (the missing ones would read as zeros)");
+        }
     }
 
     template <class S>
@@ -571,6 +643,7 @@ public:
 
 private:
     std::string file_;
+    std::uintmax_t file_bytes_ = 0;
 };
 
 template <class S>
@@ -744,15 +817,17 @@ DemoFileMetadata save_demos(const std::filesystem::path& path, const MultiTaskDa
 /// flags other than 0/1, totals that disagree with the episodes. Float
 /// arrays stored as float64 are converted to S on read.
 template <class S = float>
-DemoFile<S> load_demos(const std::filesystem::path& path, const DemoLoadOptions& options = {}) {
+DemoFile<S> load_demos(const std::filesystem::path& path, const DemoLoadOptions& options = {}) try {
     namespace fs = std::filesystem;
     using detail::h5::Id;
     const std::string file = path.string();
     std::error_code ec;
     if (!fs::exists(path, ec)) throw IoError("load_demos: '" + file + "' does not exist");
     if (!fs::is_regular_file(path, ec)) throw IoError("load_demos: '" + file + "' is not a regular file");
+    const std::uintmax_t file_bytes = fs::file_size(path, ec);
+    if (ec) throw IoError("load_demos: cannot read the size of '" + file + "': " + ec.message());
     const detail::h5::ErrorSilencer silence;
-    const detail::h5::Reader r(file);
+    const detail::h5::Reader r(file, file_bytes);
     const htri_t is_h5 = H5Fis_hdf5(file.c_str());
     if (is_h5 == 0) throw FormatError(file + ": not an HDF5 file");
     if (is_h5 < 0) throw IoError(file + ": cannot be read" + detail::h5::last_error());
@@ -774,15 +849,26 @@ DemoFile<S> load_demos(const std::filesystem::path& path, const DemoLoadOptions&
     const std::int64_t total_episodes = r.attr_int(f.get(), "total_episodes", "/");
     const std::int64_t total_steps = r.attr_int(f.get(), "total_steps", "/");
     if (total_episodes < 1) r.fail("/total_episodes", "must be >= 1, got " + std::to_string(total_episodes));
+    if (static_cast<std::uint64_t>(total_episodes) > DemoFileLimits::max_extent)
+        r.fail("/total_episodes", "is " + std::to_string(total_episodes) + ", above the limit of " +
+                                      std::to_string(DemoFileLimits::max_extent));
     meta.algorithm_name = r.has_attr(f.get(), "algorithm_name") ? r.attr_string(f.get(), "algorithm_name", "/") : "";
     meta.env_name = r.has_attr(f.get(), "env_name") ? r.attr_string(f.get(), "env_name", "/") : "";
     if (r.has_attr(f.get(), "task_names")) meta.task_names = r.attr_strings(f.get(), "task_names", "/");
     if (!options.expected_env_name.empty() && meta.env_name != options.expected_env_name)
         r.fail("/env_name", "is '" + meta.env_name + "', expected '" + options.expected_env_name + "'");
 
-    Index obs_dim = -1, act_dim = -1;
-    if (r.has_attr(f.get(), "obs_dim")) obs_dim = static_cast<Index>(r.attr_int(f.get(), "obs_dim", "/"));
-    if (r.has_attr(f.get(), "act_dim")) act_dim = static_cast<Index>(r.attr_int(f.get(), "act_dim", "/"));
+    // Optional, but when present a dim must be one: a negative value is not
+    // "unknown", it is a corrupt or foreign file.
+    auto root_dim = [&](const char* name) -> Index {
+        if (!r.has_attr(f.get(), name)) return -1;
+        const std::int64_t v = r.attr_int(f.get(), name, "/");
+        if (v < 1 || static_cast<std::uint64_t>(v) > DemoFileLimits::max_extent)
+            r.fail(std::string("/") + name, "must be >= 1, got " + std::to_string(v));
+        return static_cast<Index>(v);
+    };
+    Index obs_dim = root_dim("obs_dim");
+    Index act_dim = root_dim("act_dim");
     if (options.expected_obs_dim >= 0 && obs_dim >= 0 && obs_dim != options.expected_obs_dim)
         r.fail("/obs_dim", "is " + std::to_string(obs_dim) + ", but the environment has obs_dim " +
                                std::to_string(options.expected_obs_dim));
@@ -828,6 +914,8 @@ DemoFile<S> load_demos(const std::filesystem::path& path, const DemoLoadOptions&
     meta.total_episodes = static_cast<Index>(total_episodes);
     meta.total_steps = static_cast<Index>(total_steps);
     return out;
+} catch (...) {
+    detail::rethrow_as_file_error(path.string());
 }
 
 /// The root metadata of a demo file (the whole file is validated).
