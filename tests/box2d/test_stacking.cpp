@@ -503,6 +503,19 @@ TEST_CASE("Box2D stacking: bad actions, tasks, options and states are rejected",
     o = {};
     o.max_step = std::numeric_limits<double>::quiet_NaN();
     CHECK_THROWS_AS(Env(o), mpirl::InvalidArgument);
+    // Finite doubles that are inf or zero as the floats Box2D computes with.
+    o = {};
+    o.control_dt = 1e39;
+    CHECK_THROWS_WITH(Env(o), Catch::Contains("control_dt") && Catch::Contains("as a float"));
+    o = {};
+    o.arm_force = 1e38;  // a float, but not once scaled to Box2D units
+    CHECK_THROWS_WITH(Env(o), Catch::Contains("arm_force (in Box2D units)"));
+    o = {};
+    o.gravity = 1e39;
+    CHECK_THROWS_WITH(Env(o), Catch::Contains("gravity"));
+    o = {};
+    o.block_mass = 1e-300;
+    CHECK_THROWS_WITH(Env(o), Catch::Contains("block_mass"));
 
     Box2DStackingState s = spread_layout();
     s.block_z[3] = std::numeric_limits<double>::quiet_NaN();

@@ -565,6 +565,47 @@ TEST_CASE("Tabletop: bad input is reported", "[box2d][tabletop]") {
     REQUIRE_THROWS_WITH(full.reset(rng), Catch::Contains("could not place distractor"));
 }
 
+TEST_CASE("Tabletop: options that overflow or flush to zero as a float are rejected", "[box2d][tabletop]") {
+    // 1e39 is a finite double but inf as a float: it used to pass and the
+    // environment then returned NaN observations without an error.
+    auto rejects = [](TabletopOptions o, const std::string& field) {
+        INFO(field);
+        REQUIRE_THROWS_MATCHES(TabletopEnv("push", o), InvalidArgument,
+                               Catch::Matchers::Predicate<InvalidArgument>([&](const InvalidArgument& e) {
+                                   return std::string(e.what()).find(field) != std::string::npos &&
+                                          std::string(e.what()).find("as a float") != std::string::npos;
+                               }, "names the option and the float range"));
+    };
+    for (const double v : {1e39, 7e38, 1e-300, -1e39}) {
+        TabletopOptions o;
+        o.step_seconds = v;
+        rejects(o, "step_seconds");
+        o = {};
+        o.grip_rate = v;
+        rejects(o, "grip_rate");
+        o = {};
+        o.grasp_range = v;
+        rejects(o, "grasp_range");
+    }
+    TabletopOptions o;
+    o.step_seconds = 1e-37;  // a normal float, but not once split into substeps
+    o.substeps = 1000;
+    rejects(o, "step_seconds / substeps");
+    o = {};
+    o.substeps = 1'000'000;
+    REQUIRE_THROWS_WITH(TabletopEnv("push", o), Catch::Contains("substeps must be <= 1000"));
+    o = {};
+    o.factors.mass.values = std::size_t{1} << 40;
+    REQUIRE_THROWS_WITH(TabletopEnv("push", o), Catch::Contains("mass.values must be <="));
+    // Still fine: a long step as a float.
+    o = {};
+    o.step_seconds = 0.5;
+    TabletopEnv ok("push", o);
+    Rng rng(1);
+    ok.reset(rng);
+    REQUIRE(ok.step(action(1, 1, 0)).obs.allFinite());
+}
+
 TEST_CASE("Tabletop: renders every task to PNG", "[box2d][tabletop]") {
     const std::filesystem::path dir = std::filesystem::temp_directory_path() / "mpirl_tabletop_render_test";
     std::filesystem::create_directories(dir);

@@ -31,6 +31,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -508,12 +509,30 @@ private:
     // moved-from environment (whose World is then empty).
     bool built() const { return world_ && world_->valid(); }
 
+    // Box2D masses follow from density times the core area (the skin does
+    // not count), so choose densities that give the masses asked for.
+    static double density_for(double mass, double hx, double hy, double k) {
+        const double skin = b2_polygonRadius;
+        return mass / ((2.0 * hx * k - 2.0 * skin) * (2.0 * hy * k - 2.0 * skin));
+    }
+
     static void validate(const Options& o) {
         const auto need = [](bool ok, const std::string& msg) {
             if (!ok) throw InvalidArgument("Box2DStackingOptions: " + msg);
         };
+        const auto number = [](double v) {
+            char buf[32];
+            std::snprintf(buf, sizeof buf, "%g", v);
+            return std::string(buf);
+        };
+        // Every option here reaches Box2D as a float: finite and positive as
+        // a float (see finite_as_float), not only as a double.
         const auto positive = [&](double v, const char* name) {
-            need(std::isfinite(v) && v > 0.0, std::string(name) + " must be finite and > 0, got " + std::to_string(v));
+            need(mpirl::detail::positive_as_float(v),
+                 std::string(name) + " must be finite and > 0 as a float (in [1.2e-38, 3.4e38]), got " + number(v));
+        };
+        const auto finite = [&](double v, const char* name) {
+            need(mpirl::detail::finite_as_float(v), std::string(name) + " must be finite as a float, got " + number(v));
         };
         need(o.horizon >= 1, "horizon must be >= 1, got " + std::to_string(o.horizon));
         positive(o.max_step, "max_step");
@@ -534,6 +553,18 @@ private:
         positive(o.grip_force, "grip_force");
         positive(o.arm_force, "arm_force");
         need(o.arm_correction > 0.0 && o.arm_correction <= 1.0, "arm_correction must be in (0, 1]");
+        // The values build() and simulate() hand to Box2D, in its units.
+        const double k = o.length_scale;
+        positive(o.control_dt / o.substeps, "control_dt / substeps");
+        finite(o.gravity * k, "gravity (in Box2D units)");
+        positive(0.5 * o.finger_speed * k, "finger_speed (in Box2D units)");
+        positive(o.grip_force * k, "grip_force (in Box2D units)");
+        positive(o.arm_force * k, "arm_force (in Box2D units)");
+        finite(o.block_friction, "block_friction");
+        finite(o.finger_friction, "finger_friction");
+        positive(density_for(o.block_mass, BlockStacking::block_half, BlockStacking::block_half, k), "block_mass (as a density)");
+        positive(density_for(o.palm_mass, palm_half_width, palm_height / 2, k), "palm_mass (as a density)");
+        positive(density_for(o.finger_mass, finger_thickness / 2, finger_length / 2, k), "finger_mass (as a density)");
     }
 
     static void check_state(const State& s) {
@@ -653,10 +684,8 @@ private:
         done_ = false;
         grip_command_ = s.grip_command;
 
-        // Box2D masses follow from density times the core area (the skin does
-        // not count), so choose densities that give the masses asked for.
         const auto density = [&](double mass, double hx, double hy) {
-            return static_cast<float>(mass / ((2.0 * hx * k - 2.0 * skin) * (2.0 * hy * k - 2.0 * skin)));
+            return static_cast<float>(density_for(mass, hx, hy, k));
         };
         const auto box = [&](b2Body* body, double hx, double hy, const mpirl::detail::FixtureParams& f, double cy = 0.0) {
             mpirl::detail::World::add_box(body, m(hx) - skin, m(hy) - skin, f, b2Vec2(0.0f, m(cy)));

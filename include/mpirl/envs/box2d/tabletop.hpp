@@ -30,6 +30,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <string>
 #include <string_view>
@@ -98,6 +99,11 @@ public:
         if (opt_.max_step > 0.1) throw InvalidArgument("TabletopEnv: max_step must be <= 0.1 m, got " + std::to_string(opt_.max_step));
         if (opt_.substeps < 1 || opt_.velocity_iterations < 1 || opt_.position_iterations < 1)
             throw InvalidArgument("TabletopEnv: substeps and solver iterations must be >= 1");
+        if (opt_.substeps > 1000)
+            throw InvalidArgument("TabletopEnv: substeps must be <= 1000, got " + std::to_string(opt_.substeps));
+        // What reaches Box2D as floats, derived from the options above.
+        check_positive(opt_.step_seconds / opt_.substeps, "step_seconds / substeps");
+        check_positive(opt_.grasp_range * detail::tabletop::kScale, "grasp_range (in Box2D units)");
         if (opt_.tasks.empty())
             for (const auto& t : detail::tabletop::kTasks) tasks_.push_back(t.id);
         else
@@ -332,9 +338,17 @@ private:
         o.tasks = {std::move(task)};
         return o;
     }
+    // Every option here ends up in float arithmetic (Box2D's or the step's):
+    // checked finite and positive as a float, not only as a double.
     static void check_positive(double v, const char* what) {
-        if (!(std::isfinite(v) && v > 0.0))
-            throw InvalidArgument(std::string("TabletopEnv: ") + what + " must be finite and > 0, got " + std::to_string(v));
+        if (!mpirl::detail::positive_as_float(v))
+            throw InvalidArgument(std::string("TabletopEnv: ") + what +
+                                  " must be finite and > 0 as a float (in [1.2e-38, 3.4e38]), got " + number(v));
+    }
+    static std::string number(double v) {
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%g", v);
+        return buf;
     }
     static std::string join(const std::vector<std::string>& names) {
         std::string s;

@@ -189,9 +189,20 @@ inline void check_resample(const Resample& r, const std::string& what) {
         throw InvalidArgument("FactorConfig: " + what + ".resample.every must be >= 1, got " + std::to_string(r.every));
 }
 
+// A value set is drawn and held in memory at construction: bounded so a
+// mistyped size is an InvalidArgument, not a bad_alloc.
+inline constexpr std::size_t kMaxFactorValues = 1'000'000;
+
+inline void check_values(std::size_t values, const std::string& what) {
+    if (values > kMaxFactorValues)
+        throw InvalidArgument("FactorConfig: " + what + ".values must be <= " + std::to_string(kMaxFactorValues) +
+                              ", got " + std::to_string(values));
+}
+
 template <std::size_t N>
 void check_factor(const RangeFactor<N>& f, const std::string& name, const std::array<Interval, N>& limits) {
     static const char* dims[] = {"[0]", "[1]", "[2]"};
+    check_values(f.values, name);
     for (std::size_t d = 0; d < N; ++d) {
         check_interval(f.train[d], name + ".train" + dims[d], limits[d].lo, limits[d].hi);
         check_interval(f.eval[d], name + ".eval" + dims[d], limits[d].lo, limits[d].hi);
@@ -221,6 +232,7 @@ inline void validate(const FactorConfig& f) {
     check_distractor_ranges(f.distractors.train, "distractors.train");
     check_distractor_ranges(f.distractors.eval, "distractors.eval");
     check_resample(f.distractors.resample, "distractors");
+    check_values(f.distractors.values, "distractors");
     if (f.distractors.max_tries < 1)
         throw InvalidArgument("FactorConfig: distractors.max_tries must be >= 1");
 }

@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <span>
 #include <string>
@@ -22,6 +23,20 @@
 #include "mpirl/core/error.hpp"
 
 namespace mpirl::detail {
+
+/// Box2D computes in float, options are doubles: a double that passes
+/// std::isfinite can still become inf as a float (|v| > 3.4e38) or flush to
+/// zero (0 < v < 1.2e-38), and either turns the simulation into NaN without
+/// an error. Every option (or value derived from options) that reaches
+/// Box2D is validated with these, not with std::isfinite alone.
+inline bool finite_as_float(double v) {
+    return std::isfinite(v) && std::abs(v) <= static_cast<double>(std::numeric_limits<float>::max());
+}
+/// Finite as a float and at least the smallest normal float (so > 0 after
+/// the cast, and no denormal arithmetic).
+inline bool positive_as_float(double v) {
+    return finite_as_float(v) && v >= static_cast<double>(std::numeric_limits<float>::min());
+}
 
 /// Material and collision filtering of one fixture. Units: density kg/m^2
 /// (Box2D units), friction and restitution are Box2D's coefficients.
