@@ -21,6 +21,7 @@
 // Environments: maze2d (LARGE by default; tasks 0-3 are the goal balls),
 // block-stacking (tasks by index or name, e.g. purple_on_blue) and, in builds
 // with Box2D, tabletop (tasks by index or name, e.g. button-press-wall).
+#include <mpirl/core/file.hpp>
 #include <mpirl/data/collect.hpp>
 #include <mpirl/envs/block_stacking.hpp>
 #include <mpirl/envs/block_stacking_expert.hpp>
@@ -206,20 +207,10 @@ Json settings_json(const Settings& s) {
     return j;
 }
 
-/// Writes a whole file atomically (temporary + rename): a killed sweep never
-/// leaves a half-written curve or summary behind.
-void write_text(const fs::path& path, const std::string& text) {
-    const fs::path tmp = path.string() + ".tmp";
-    {
-        std::ofstream o(tmp, std::ios::binary | std::ios::trunc);
-        o << text;
-        o.flush();
-        if (!o) throw mpirl::IoError("cannot write '" + tmp.string() + "'");
-    }
-    std::error_code ec;
-    fs::rename(tmp, path, ec);
-    if (ec) throw mpirl::IoError("cannot move '" + tmp.string() + "' to '" + path.string() + "': " + ec.message());
-}
+/// Writes a whole file atomically and durably (temporary, fsync, rename,
+/// fsync of the folder): a killed sweep never leaves a half-written curve or
+/// summary behind, and a failed write says why.
+void write_text(const fs::path& path, const std::string& text) { mpirl::write_file_atomic(path, text); }
 
 // ------------------------------------------------------------ environments
 
