@@ -4,11 +4,13 @@
 #include <mpirl/core/serialize.hpp>
 
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <new>
 #include <stdexcept>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -272,4 +274,46 @@ TEST_CASE("Archive: standard exceptions inside a loader become errors naming the
                            Catch::Matchers::Message("/data/run/checkpoint.bin: cannot be loaded (vector::_M_default_append)"));
     REQUIRE_THROWS_MATCHES(load([] { throw ShapeError("kept as it is"); }), ShapeError,
                            Catch::Matchers::Message("kept as it is"));
+}
+
+TEST_CASE("Archive: a reader over bytes in memory applies the file reader's checks", "[core][serialize]") {
+    const auto p = temp_file("in_memory.bin");
+    write_sample(p);
+    const auto file = read_all(p);
+    const std::vector<unsigned char> good(file.begin(), file.end());
+    {
+        ArchiveReader r(good, "sample", "MPIRLTST", 1, 2);
+        REQUIRE(r.version() == 2);
+        REQUIRE(r.source() == "sample");
+        REQUIRE(r.read_u64("count") == 3);
+        REQUIRE(r.read_f64("lr") == 1e-3);
+        REQUIRE(r.read_string("name") == "policy");
+        REQUIRE(r.read_array<float>("weights", 2, 3)(1, 2) == 6.0f);
+        Rng rng(0);
+        r.read_rng("rng", rng);
+        r.expect_end();
+    }
+    auto refused = [](const std::vector<unsigned char>& bytes, const std::string& why) {
+        REQUIRE_THROWS_AS(ArchiveReader(bytes, "sample", "MPIRLTST", 1, 2), FormatError);
+        REQUIRE_THROWS_WITH(ArchiveReader(bytes, "sample", "MPIRLTST", 1, 2),
+                            Catch::StartsWith("sample: ") && Catch::Contains(why));
+    };
+    refused({}, "too short");
+    refused(std::vector<unsigned char>(good.begin(), good.begin() + 19), "too short");
+    refused(std::vector<unsigned char>(good.begin(), good.begin() + 27), "does not match its header");
+    refused(std::vector<unsigned char>(good.begin(), good.end() - 1), "does not match its header");
+    auto longer = good;
+    longer.push_back(0);
+    refused(longer, "does not match its header");
+    auto corrupt = good;
+    corrupt[30] ^= 0x5A;
+    refused(corrupt, "checksum");
+    auto foreign = good;
+    foreign[0] = 'X';
+    refused(foreign, "wrong magic");
+    // The size field that wraps the naive check (see above) is refused too.
+    std::vector<unsigned char> wrap(good.begin(), good.begin() + 20);
+    const std::uint64_t size = ~std::uint64_t{0} - 7;
+    std::memcpy(wrap.data() + 12, &size, 8);
+    refused(wrap, "does not match its header");
 }

@@ -30,10 +30,12 @@
 #include <fstream>
 #include <initializer_list>
 #include <new>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <string_view>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "mpirl/core/error.hpp"
@@ -190,6 +192,24 @@ public:
         }
     }
 
+    /// The same checks on a whole archive already in memory (the bytes a
+    /// file would hold: header, payload, checksum); `source` names it in
+    /// errors. The bytes are copied, so `bytes` need not outlive the reader.
+    ArchiveReader(std::span<const unsigned char> bytes, std::string source, std::string_view magic,
+                  std::uint32_t min_version, std::uint32_t max_version)
+        : source_(std::move(source)) {
+        try {
+            if (magic.size() != 8) throw InvalidArgument("ArchiveReader: magic must be 8 characters");
+            const std::uint64_t size = check_header(bytes.data(), bytes.size(), magic, min_version, max_version);
+            buf_.assign(bytes.data() + kHeaderBytes, bytes.data() + kHeaderBytes + size);
+            std::uint64_t sum = 0;
+            std::memcpy(&sum, bytes.data() + kHeaderBytes + size, 8);
+            check_sum(sum);
+        } catch (...) {
+            detail::rethrow_as_file_error(source_);
+        }
+    }
+
     std::uint32_t version() const { return version_; }
     const std::string& source() const { return source_; }
     bool at_end() const { return pos_ == buf_.size(); }
@@ -307,6 +327,8 @@ public:
     }
 
 private:
+    static constexpr std::uint64_t kHeaderBytes = 20, kTrailerBytes = 8;
+
     void open(const std::filesystem::path& path, std::string_view magic, std::uint32_t min_version,
               std::uint32_t max_version) {
         if (magic.size() != 8) throw InvalidArgument("ArchiveReader: magic must be 8 characters");
@@ -314,29 +336,14 @@ private:
         if (!in) throw IoError("cannot open '" + source_ + "' for reading" + detail::os_reason(errno));
         // The header first: its size field is checked against the file's
         // real size (and the cap) before the payload buffer is allocated.
-        constexpr std::uint64_t kHeader = 20, kTrailer = 8;
-        unsigned char head[kHeader];
-        in.read(reinterpret_cast<char*>(head), kHeader);
-        if (in.gcount() != static_cast<std::streamsize>(kHeader))
+        unsigned char head[kHeaderBytes];
+        in.read(reinterpret_cast<char*>(head), kHeaderBytes);
+        if (in.gcount() != static_cast<std::streamsize>(kHeaderBytes))
             throw FormatError(source_ + ": file too short to be an mpirl archive (truncated?)");
-        if (std::memcmp(head, magic.data(), 8) != 0)
-            throw FormatError(source_ + ": wrong magic (expected '" + std::string(magic) + "'), not this kind of mpirl file");
-        std::memcpy(&version_, head + 8, 4);
-        if (version_ < min_version || version_ > max_version)
-            throw FormatError(source_ + ": unsupported format version " + std::to_string(version_) + " (supported " +
-                              std::to_string(min_version) + ".." + std::to_string(max_version) + ")");
-        std::uint64_t size = 0;
-        std::memcpy(&size, head + 12, 8);
         std::error_code ec;
         const std::uintmax_t file_size = std::filesystem::file_size(path, ec);
         if (ec) throw IoError("cannot read the size of '" + source_ + "': " + ec.message());
-        // Subtract from the real size (at least 20 here) rather than add to
-        // the claimed one, which could wrap around.
-        if (file_size < kHeader + kTrailer || size != file_size - kHeader - kTrailer)
-            throw FormatError(source_ + ": file size does not match its header (truncated or appended to)");
-        if (size > ArchiveLimits::max_file_bytes)
-            throw FormatError(source_ + ": payload of " + std::to_string(size) + " bytes is above the limit of " +
-                              std::to_string(ArchiveLimits::max_file_bytes));
+        const std::uint64_t size = check_header(head, file_size, magic, min_version, max_version);
         try {
             buf_.resize(static_cast<std::size_t>(size));
         } catch (const std::bad_alloc&) {
@@ -346,6 +353,35 @@ private:
         in.read(reinterpret_cast<char*>(buf_.data()), static_cast<std::streamsize>(size));
         in.read(reinterpret_cast<char*>(&sum), 8);
         if (!in) throw FormatError(source_ + ": file too short for its header (truncated while reading?)");
+        check_sum(sum);
+    }
+
+    /// Checks the 20-byte header `head` of an archive of `total` bytes
+    /// (magic, version, payload size) and returns the payload size. The size
+    /// is checked against the real total (and the cap) before anything is
+    /// allocated from it. `head` must hold 20 bytes if total >= 20.
+    std::uint64_t check_header(const unsigned char* head, std::uintmax_t total, std::string_view magic,
+                               std::uint32_t min_version, std::uint32_t max_version) {
+        if (total < kHeaderBytes) throw FormatError(source_ + ": file too short to be an mpirl archive (truncated?)");
+        if (std::memcmp(head, magic.data(), 8) != 0)
+            throw FormatError(source_ + ": wrong magic (expected '" + std::string(magic) + "'), not this kind of mpirl file");
+        std::memcpy(&version_, head + 8, 4);
+        if (version_ < min_version || version_ > max_version)
+            throw FormatError(source_ + ": unsupported format version " + std::to_string(version_) + " (supported " +
+                              std::to_string(min_version) + ".." + std::to_string(max_version) + ")");
+        std::uint64_t size = 0;
+        std::memcpy(&size, head + 12, 8);
+        // Subtract from the real size (at least 20 here) rather than add to
+        // the claimed one, which could wrap around.
+        if (total < kHeaderBytes + kTrailerBytes || size != total - kHeaderBytes - kTrailerBytes)
+            throw FormatError(source_ + ": file size does not match its header (truncated or appended to)");
+        if (size > ArchiveLimits::max_file_bytes)
+            throw FormatError(source_ + ": payload of " + std::to_string(size) + " bytes is above the limit of " +
+                              std::to_string(ArchiveLimits::max_file_bytes));
+        return size;
+    }
+
+    void check_sum(std::uint64_t sum) const {
         if (sum != detail::fnv1a(buf_.data(), buf_.size()))
             throw FormatError(source_ + ": checksum mismatch (corrupted file)");
     }
