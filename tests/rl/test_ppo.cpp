@@ -10,7 +10,10 @@
 #include <mpirl/rl/ppo.hpp>
 
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <limits>
+#include <vector>
 
 using namespace mpirl;
 using envs::KeyDoor;
@@ -172,6 +175,19 @@ TEST_CASE("PPO: save mid-training, restore, finish bit-identical to an uninterru
     Rng rng_c(0);
     rl::load_training_state(path, c2, vec_c, rng_c);
     REQUIRE(c2.total_steps() == 512);
+    {  // the same bytes loaded from memory give the same state, and the same checks apply
+        std::ifstream in(path, std::ios::binary);
+        const std::vector<unsigned char> bytes{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+        Ppo<float> m(env.obs_dim(), env.act_dim(), c, other);
+        VecEnv<PointGoal<float>> vec_m(env, 4);
+        Rng rng_m(1);
+        rl::load_training_state(bytes, "in memory", m, vec_m, rng_m);
+        REQUIRE(same_agent(m, c2));
+        REQUIRE(rng_m == rng_c);
+        const std::vector<unsigned char> cut(bytes.begin(), bytes.end() - 1);
+        REQUIRE_THROWS_WITH(rl::load_training_state(cut, "in memory", m, vec_m, rng_m),
+                            Catch::StartsWith("in memory: ") && Catch::Contains("does not match its header"));
+    }
     c2.learn(vec_c, 512, reward, rng_c);
     REQUIRE(c2.total_steps() == a.total_steps());
     REQUIRE(same_agent(a, c2));

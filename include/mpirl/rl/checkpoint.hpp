@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -40,6 +41,15 @@ void load_any_network(ArchiveReader& r, N& net, std::string_view prefix) {
     }
 }
 
+/// The records of a training state, in the order save_training_state writes them.
+template <class Agent, class VecEnvT>
+void load_training_records(ArchiveReader& r, Agent& agent, VecEnvT& vec, Rng& rng) {
+    agent.load(r, "agent");
+    vec.load(r, "vec_env");
+    r.read_rng("rng", rng);
+    r.expect_end();
+}
+
 }  // namespace detail
 
 inline constexpr std::string_view kTrainingStateMagic = "MPIRLRUN";
@@ -61,12 +71,20 @@ void save_training_state(const std::filesystem::path& path, const Agent& agent, 
 template <class Agent, class VecEnvT>
 void load_training_state(const std::filesystem::path& path, Agent& agent, VecEnvT& vec, Rng& rng) try {
     ArchiveReader r(path, kTrainingStateMagic, 1, kTrainingStateVersion);
-    agent.load(r, "agent");
-    vec.load(r, "vec_env");
-    r.read_rng("rng", rng);
-    r.expect_end();
+    detail::load_training_records(r, agent, vec, rng);
 } catch (...) {
     mpirl::detail::rethrow_as_file_error(path.string());
+}
+
+/// The same from the bytes of a training-state file already in memory;
+/// `source` names them in errors.
+template <class Agent, class VecEnvT>
+void load_training_state(std::span<const unsigned char> bytes, const std::string& source, Agent& agent, VecEnvT& vec,
+                         Rng& rng) try {
+    ArchiveReader r(bytes, source, kTrainingStateMagic, 1, kTrainingStateVersion);
+    detail::load_training_records(r, agent, vec, rng);
+} catch (...) {
+    mpirl::detail::rethrow_as_file_error(source);
 }
 
 }  // namespace mpirl::rl

@@ -807,10 +807,12 @@ public:
         save(w, "ppo");
         w.save(path, kFileMagic, kFileVersion);
     }
-    void load(const std::filesystem::path& path) {
+    void load(const std::filesystem::path& path) try {
         ArchiveReader r(path, kFileMagic, 1, kFileVersion);
         load(r, "ppo");
         r.expect_end();
+    } catch (...) {
+        mpirl::detail::rethrow_as_file_error(path.string());
     }
 
 private:
