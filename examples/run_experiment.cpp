@@ -58,6 +58,7 @@
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -1692,9 +1693,24 @@ int run_analysis(const Settings& base, const std::string& vary, const std::vecto
     return status;
 }
 
-int main(int argc, char** argv) try {
+/// The command line, parsed and checked flag by flag (nothing written or run yet).
+struct CommandLine {
     Settings s;
-    std::string methods_text, pool_text, vary_text, vary_labels_text;
+    std::string vary_text;
+    std::vector<Variant> variants;
+    FreshRuns fresh;
+};
+
+/// Parses the flags into `cl`. Returns the exit status when CLI11 ends the
+/// program (--help, a malformed flag: reported on `out` / `err`), else
+/// nullopt. A bad value is an mpirl::InvalidArgument naming its flag. The
+/// checks that build environments and configurations (describe_tasks,
+/// check_configs) come after, in run_sweep and run_analysis.
+std::optional<int> parse_command_line(int argc, const char* const* argv, CommandLine& cl, std::ostream& out,
+                                      std::ostream& err) {
+    Settings& s = cl.s;
+    std::string& vary_text = cl.vary_text;
+    std::string methods_text, pool_text, vary_labels_text;
     CLI::App app{"Run a sweep of IRL methods x seeds on one environment (paper section 6)"};
     app.set_config("--config", "", "read options from a config file (INI/TOML, keys as the long flags)");
     app.add_option("--env", s.env, "environment: maze2d, block-stacking or tabletop (builds with Box2D)")
@@ -1849,7 +1865,11 @@ int main(int argc, char** argv) try {
         ->delimiter(',');
     app.add_option("--kill-after-steps", s.kill_after_steps, "testing aid: exit abruptly once a run passes this step")
         ->group("");
-    CLI11_PARSE(app, argc, argv);
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        return app.exit(e, out, err);
+    }
     // Every flag is checked here, before anything is written or run.
     if (app.count("--methods")) s.methods = split_list(methods_text, "--methods");
     for (std::size_t i = 0; i < s.methods.size(); ++i) {
@@ -1866,9 +1886,9 @@ int main(int argc, char** argv) try {
     if (s.no_pool && !s.pool_tasks.empty()) throw mpirl::InvalidArgument("--no-pool and --pool-tasks exclude each other");
     if (s.out.empty()) throw mpirl::InvalidArgument("--out: empty path");
     if (s.jobs == 0) s.jobs = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, unsigned(kMaxJobs)));
-    const std::vector<Variant> variants =
-        variants_of(s, vary_text, vary_labels_text, app.count("--vary") > 0, app.count("--vary-labels") > 0);
-    FreshRuns fresh;
+    cl.variants = variants_of(s, vary_text, vary_labels_text, app.count("--vary") > 0, app.count("--vary-labels") > 0);
+    const std::vector<Variant>& variants = cl.variants;
+    FreshRuns& fresh = cl.fresh;
     {
         std::set<std::string> known;
         auto add_runs = [&known](const Settings& v, const std::string& prefix) {
@@ -1886,9 +1906,17 @@ int main(int argc, char** argv) try {
             fresh.names.insert(name);
         }
     }
-    if (variants.empty()) return run_sweep(s, nullptr, "", fresh);
-    return run_analysis(s, vary_text, variants, fresh);
+    return std::nullopt;
+}
+
+#ifndef MPIRL_RUN_EXPERIMENT_NO_MAIN  // defined by tests/fuzz, which calls parse_command_line
+int main(int argc, char** argv) try {
+    CommandLine cl;
+    if (const auto status = parse_command_line(argc, argv, cl, std::cout, std::cerr)) return *status;
+    if (cl.variants.empty()) return run_sweep(cl.s, nullptr, "", cl.fresh);
+    return run_analysis(cl.s, cl.vary_text, cl.variants, cl.fresh);
 } catch (const std::exception& e) {
     std::fprintf(stderr, "run_experiment: %s\n", e.what());
     return 1;
 }
+#endif
