@@ -1146,9 +1146,6 @@ void check_configs(const Settings& s) {
             throw mpirl::InvalidArgument("--ppo-init-log-std: must lie in [-20, 20] (sigma e^-20 to e^20), got " +
                                          num(s.ppo_log_std));
     }
-    if (s.first_seed > INT_MAX - (s.seeds - 1))
-        throw mpirl::InvalidArgument("--first-seed: " + std::to_string(s.first_seed) + " + " + std::to_string(s.seeds) +
-                                     " seeds exceeds the largest seed " + std::to_string(INT_MAX));
     if (s.env == "maze2d") return check_configs_of<MazeFamily>(s);
     if (s.env == "block-stacking") return check_configs_of<BlockFamily>(s);
 #if MPIRL_EXAMPLE_HAS_BOX2D
@@ -1870,7 +1867,11 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
     } catch (const CLI::ParseError& e) {
         return app.exit(e, out, err);
     }
-    // Every flag is checked here, before anything is written or run.
+    // Every flag is checked here, before anything is written or run. The
+    // seeds first: run names (--fresh-run below) count up from --first-seed.
+    if (s.first_seed > INT_MAX - (s.seeds - 1))
+        throw mpirl::InvalidArgument("--first-seed: " + std::to_string(s.first_seed) + " + " + std::to_string(s.seeds) +
+                                     " seeds exceeds the largest seed " + std::to_string(INT_MAX));
     if (app.count("--methods")) s.methods = split_list(methods_text, "--methods");
     for (std::size_t i = 0; i < s.methods.size(); ++i) {
         const auto& m = s.methods[i];

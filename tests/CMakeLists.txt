@@ -241,6 +241,10 @@ if(MPIRL_BUILD_EXAMPLES)
                      "--first-seed = 18446744073709551616" -DNOT_CREATED=${flags_out})
   mpirl_expect_error("runner: --first-seed past the last seed is refused" "${r}|--first-seed|2147483647|--seeds|2"
                      "--first-seed: 2147483647 \\+ 2 seeds exceeds" -DNOT_CREATED=${flags_out})
+  # Checked before the --fresh-run names are built from the seeds (that sum overflowed an int).
+  mpirl_expect_error("runner: --first-seed past the last seed is refused before --fresh-run"
+                     "${r}|--first-seed|2147483647|--seeds|2|--fresh-run|bc/seed0"
+                     "--first-seed: 2147483647 \\+ 2 seeds exceeds" -DNOT_CREATED=${flags_out})
   mpirl_expect_error("runner: --ppo-init-log-std nan is refused" "${r}|--ppo-init-log-std|nan"
                      "--ppo-init-log-std: must be a finite number" -DNOT_CREATED=${flags_out})
   mpirl_expect_error("runner: --ppo-init-log-std outside the state bounds is refused" "${r}|--ppo-init-log-std|5"
@@ -255,7 +259,8 @@ if(MPIRL_BUILD_EXAMPLES)
   set_tests_properties("runner: --jobs 100000 is a clean error" "runner: empty --methods is refused"
     "runner: empty item in --methods is refused" "runner: empty --pool-tasks is refused"
     "runner: --first-seed -1 is refused" "runner: --first-seed 2^64 is refused"
-    "runner: --first-seed past the last seed is refused" "runner: --ppo-init-log-std nan is refused"
+    "runner: --first-seed past the last seed is refused"
+    "runner: --first-seed past the last seed is refused before --fresh-run" "runner: --ppo-init-log-std nan is refused"
     "runner: --ppo-init-log-std outside the state bounds is refused"
     "runner: a PPO value the library rejects names its flag" "runner: --fresh-run of an unknown run is refused"
     "runner: duplicate --vary-labels are refused" PROPERTIES LABELS runner)
