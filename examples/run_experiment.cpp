@@ -1176,10 +1176,15 @@ void check_configs_of(const Settings& s) {
                 c.validate();
                 mpirl::rl::SacConfig sac;
                 sac.utd_ratio = s.sqil_utd;
-                mpirl::rl::Sac<S> probe(1, 1, sac, rng);  // its constructor validates the config
+                // Its constructor validates the config; the runner sets neither the
+                // widths nor the capacity, so a tiny probe checks the same.
+                sac.hidden = {1};
+                sac.buffer_capacity = 1;
+                mpirl::rl::Sac<S> probe(1, 1, sac, rng);
                 continue;
             }
-            const mpirl::rl::PpoConfig ppo = ppo_config(s, steps_of(s, name));
+            mpirl::rl::PpoConfig ppo = ppo_config(s, steps_of(s, name));
+            ppo.hidden = {1};  // as for SAC: the runner keeps the default widths
             mpirl::rl::Ppo<S> probe(1, 1, ppo, rng);  // its constructor validates the config
             if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
                 mpirl::irl::MpirlConfig c;
