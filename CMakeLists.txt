@@ -14,6 +14,7 @@ option(MPIRL_WITH_BOX2D "Provide mpirl::box2d_envs (needs Box2D 2.4)" ON)
 option(MPIRL_WITH_HDF5 "Provide mpirl::hdf5 for demo files in Minari's HDF5 layout" ON)
 option(MPIRL_USE_BLAS "Route Eigen's large products to OpenBLAS (EIGEN_USE_BLAS)" OFF)
 option(MPIRL_FAST_TESTS_ONLY "Register only tests not tagged [slow]" OFF)
+option(MPIRL_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang; see the fuzz preset)" OFF)
 
 if(PROJECT_IS_TOP_LEVEL AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   find_program(MPIRL_CCACHE ccache)
@@ -82,7 +83,7 @@ install(FILES ${PROJECT_BINARY_DIR}/mpirlConfig.cmake ${PROJECT_BINARY_DIR}/mpir
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mpirl)
 
 # ---- our own programs: warnings here only, never on users ----
-if(MPIRL_BUILD_TESTS OR MPIRL_BUILD_EXAMPLES OR MPIRL_BUILD_BENCHMARKS)
+if(MPIRL_BUILD_TESTS OR MPIRL_BUILD_EXAMPLES OR MPIRL_BUILD_BENCHMARKS OR MPIRL_BUILD_FUZZERS)
   add_library(mpirl_dev_flags INTERFACE)
   target_compile_options(mpirl_dev_flags INTERFACE -Wall -Wextra -Wpedantic -Wno-deprecated-enum-enum-conversion)
 endif()
@@ -96,4 +97,12 @@ if(MPIRL_BUILD_EXAMPLES)
 endif()
 if(MPIRL_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+if(MPIRL_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "MPIRL_BUILD_FUZZERS needs clang (libFuzzer ships with it), not "
+                        "${CMAKE_CXX_COMPILER_ID}: configure with the fuzz preset (cmake --preset fuzz) "
+                        "or -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_subdirectory(tests/fuzz)
 endif()
