@@ -317,3 +317,50 @@ TEST_CASE("VecEnv: a checkpoint claiming 2e7 pending episodes is refused before 
     }
     std::filesystem::remove(path);
 }
+
+TEST_CASE("VecEnv: a pending episode without observations is refused", "[rl][vecenv]") {
+    // Its obs record rewritten as obs_dim x 0: the actions' expected length
+    // (obs columns - 1) became -1, "any", so the episode loaded with T
+    // actions and no observation, and code indexing obs by step read past it.
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_test_rl_vecenv_no_obs.bin";
+    VecEnv<PointGoal<float>> a(PointGoal<float>(short_episodes(6)), 2);
+    Rng rng(5);
+    a.reset(rng);
+    for (int t = 0; t < 8; ++t) a.step(fixed_actions(2, t));
+    {
+        ArchiveWriter w;
+        a.save(w, "vec");
+        w.save(path, "MPIRLTST", 1);
+    }
+    std::vector<unsigned char> bytes;
+    {
+        std::ifstream in(path, std::ios::binary);
+        bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
+    const std::string name = "vec.episode0.obs";
+    const auto len = static_cast<std::uint32_t>(name.size());
+    std::vector<unsigned char> key(reinterpret_cast<const unsigned char*>(&len),
+                                   reinterpret_cast<const unsigned char*>(&len) + 4);
+    key.insert(key.end(), name.begin(), name.end());
+    const auto at = std::search(bytes.begin() + 20, bytes.end() - 8, key.begin(), key.end());
+    REQUIRE(at != bytes.end() - 8);
+    const auto shape = static_cast<std::size_t>(at - bytes.begin()) + key.size() + 1;  // after the type byte
+    std::uint64_t rows = 0, cols = 0;
+    std::memcpy(&rows, bytes.data() + shape, 8);
+    std::memcpy(&cols, bytes.data() + shape + 8, 8);
+    REQUIRE(cols > 1);
+    const std::uint64_t none = 0;
+    std::memcpy(bytes.data() + shape + 8, &none, 8);
+    const auto values = bytes.begin() + static_cast<std::ptrdiff_t>(shape + 16);
+    bytes.erase(values, values + static_cast<std::ptrdiff_t>(rows * cols * sizeof(float)));
+    const std::uint64_t payload = bytes.size() - 28;
+    std::memcpy(bytes.data() + 12, &payload, 8);
+    const std::uint64_t sum = detail::fnv1a(bytes.data() + 20, payload);
+    std::memcpy(bytes.data() + bytes.size() - 8, &sum, 8);
+
+    VecEnv<PointGoal<float>> b(PointGoal<float>(short_episodes(6)), 2);
+    ArchiveReader r(bytes, "crafted", "MPIRLTST", 1, 1);
+    REQUIRE_THROWS_MATCHES(b.load(r, "vec"), FormatError,
+                           Catch::Matchers::Message("crafted: field 'vec.episode0.obs' holds no observation"));
+    std::filesystem::remove(path);
+}

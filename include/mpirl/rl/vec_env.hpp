@@ -271,6 +271,9 @@ public:
         for (std::size_t k = 0; k < eps.size(); ++k) {
             const std::string e = b + ".episode" + std::to_string(k);
             eps[k].obs = r.read_array<S>(e + ".obs", obs_dim_, -1);
+            // At least the first observation: with none, cols() - 1 would
+            // accept actions of any length, and users index obs by step.
+            if (eps[k].obs.cols() < 1) r.fail(e + ".obs", "holds no observation");
             eps[k].act = r.read_array<S>(e + ".act", act_dim_, eps[k].obs.cols() - 1);
             eps[k].env_rewards = r.read_array<S>(e + ".rew", eps[k].act.cols(), 1);
             eps[k].success = r.read_bool(e + ".success");
