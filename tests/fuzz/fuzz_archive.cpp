@@ -9,6 +9,7 @@
 #include <mpirl/rl/checkpoint.hpp>
 
 #include <cstdint>
+#include <cstdlib>
 #include <span>
 
 namespace {
@@ -28,6 +29,11 @@ void load(std::span<const unsigned char> bytes) {
         rl::Ppo<float> agent(4, 2, fuzz::ppo_config(), rng);
         rl::VecEnv<fuzz::Env> vec(fuzz::Env{}, fuzz::kNumEnvs);
         rl::load_training_state(bytes, "fuzz-input", agent, vec, rng);
+        // What loaded must hold together: users index an episode's
+        // observations by its steps.
+        for (const auto& ep : vec.take_episodes())
+            if (ep.obs.rows() != 4 || ep.obs.cols() != ep.act.cols() + 1 || ep.env_rewards.size() != ep.act.cols())
+                std::abort();
     } catch (const Error&) {
     }
 }
