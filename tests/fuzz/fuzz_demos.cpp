@@ -25,9 +25,7 @@ const fs::path& scratch_file() {
         std::error_code ec;
         fs::path dir = fs::is_directory("/dev/shm", ec) && ::access("/dev/shm", W_OK) == 0 ? fs::path("/dev/shm")
                                                                                           : fs::temp_directory_path();
-        fs::path p = dir / ("mpirl_fuzz_demos_" + std::to_string(::getpid()) + ".hdf5");
-        std::atexit([] { std::remove(scratch_file().c_str()); });
-        return p;
+        return dir / ("mpirl_fuzz_demos_" + std::to_string(::getpid()) + ".hdf5");
     }();
     return path;
 }
@@ -38,6 +36,24 @@ void check_no_open_ids() {
         std::fprintf(stderr, "fuzz_demos: load_demos left HDF5 ids open\n");
         std::abort();
     }
+}
+
+void load(const fs::path& path) {
+    try {
+        (void)mpirl::load_demos<float>(path);
+    } catch (const mpirl::Error&) {
+        check_no_open_ids();
+        return;
+    }
+    check_no_open_ids();
+    try {  // a file that loads: again as double, with the dims checked against options
+        mpirl::DemoLoadOptions o;
+        o.expected_obs_dim = 4;
+        o.expected_act_dim = 2;
+        (void)mpirl::load_demos<double>(path, o);
+    } catch (const mpirl::Error&) {
+    }
+    check_no_open_ids();
 }
 
 }  // namespace
@@ -55,20 +71,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (!f) std::abort();  // the scratch folder is broken: not a finding, but stop
     if (size != 0 && std::fwrite(data, 1, size, f) != size) std::abort();
     if (std::fclose(f) != 0) std::abort();
-    try {
-        (void)mpirl::load_demos<float>(path);
-    } catch (const mpirl::Error&) {
-        check_no_open_ids();
-        return 0;
-    }
-    check_no_open_ids();
-    try {  // a file that loads: again as double, with the dims checked against options
-        mpirl::DemoLoadOptions o;
-        o.expected_obs_dim = 4;
-        o.expected_act_dim = 2;
-        (void)mpirl::load_demos<double>(path, o);
-    } catch (const mpirl::Error&) {
-    }
-    check_no_open_ids();
+    load(path);
+    std::remove(path.c_str());  // per input: libFuzzer may end the process without running atexit
     return 0;
 }
