@@ -1871,6 +1871,21 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
         return app.exit(e, out, err);
+    } catch (const std::logic_error& e) {
+        // CLI11 reads a flag's "=value" with std::stoll, which throws its own
+        // std::out_of_range / std::invalid_argument (e.g. "--no-pool=1e30"):
+        // name the word it came from.
+        std::string word;
+        for (int i = 1; i < argc && word.empty(); ++i) {
+            const std::string w = argv[i];
+            const auto eq = w.find('=');
+            if (w.rfind("--", 0) != 0 || eq == std::string::npos) continue;
+            const CLI::Option* o = app.get_option_no_throw(w.substr(0, eq));
+            if (o != nullptr && o->get_expected_max() == 0) word = w;
+        }
+        throw mpirl::InvalidArgument("command line: cannot read the value of " +
+                                     (word.empty() ? std::string("a flag") : "'" + word + "'") +
+                                     " (a switch takes true, false or a small integer; " + e.what() + ")");
     }
     // Every flag is checked here, before anything is written or run. The
     // seeds first: run names (--fresh-run below) count up from --first-seed.

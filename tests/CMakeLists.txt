@@ -256,6 +256,10 @@ if(MPIRL_BUILD_EXAMPLES)
                      "--fresh-run: no run 'bc/seed7'" -DNOT_CREATED=${flags_out})
   mpirl_expect_error("runner: duplicate --vary-labels are refused" "${r}|--vary|target=1,2|--vary-labels|a,a"
                      "--vary-labels: 'a' is listed twice" -DNOT_CREATED=${flags_out})
+  # CLI11 reads a switch's "=value" with std::stoll; its out_of_range must not escape unnamed (found by fuzz_runner).
+  mpirl_expect_error("runner: a switch's out-of-range value names the flag"
+                     "${r}|--ppo-truncation-bootstrap=18446744073709551616"
+                     "cannot read the value of '--ppo-truncation-bootstrap=18446744073709551616'" -DNOT_CREATED=${flags_out})
   set_tests_properties("runner: --jobs 100000 is a clean error" "runner: empty --methods is refused"
     "runner: empty item in --methods is refused" "runner: empty --pool-tasks is refused"
     "runner: --first-seed -1 is refused" "runner: --first-seed 2^64 is refused"
@@ -263,7 +267,8 @@ if(MPIRL_BUILD_EXAMPLES)
     "runner: --first-seed past the last seed is refused before --fresh-run" "runner: --ppo-init-log-std nan is refused"
     "runner: --ppo-init-log-std outside the state bounds is refused"
     "runner: a PPO value the library rejects names its flag" "runner: --fresh-run of an unknown run is refused"
-    "runner: duplicate --vary-labels are refused" PROPERTIES LABELS runner)
+    "runner: duplicate --vary-labels are refused" "runner: a switch's out-of-range value names the flag"
+    PROPERTIES LABELS runner)
 
   # A thread the runner cannot create (the system's thread limit, simulated
   # by an LD_PRELOAD shim): with none it stops cleanly, with fewer than
