@@ -1873,7 +1873,8 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         return app.exit(e, out, err);
     } catch (const std::logic_error& e) {
         // CLI11 reads a flag's "=value" with std::stoll, which throws its own
-        // std::out_of_range / std::invalid_argument (e.g. "--no-pool=1e30"):
+        // std::out_of_range for a number past its range (e.g.
+        // "--no-pool=18446744073709551616"):
         // name the word it came from.
         std::string word;
         for (int i = 1; i < argc && word.empty(); ++i) {
