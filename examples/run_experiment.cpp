@@ -698,7 +698,9 @@ bool read_run_summary(RunState& r) {
         auto read_eval = [&](const char* key) -> std::optional<mpirl::FinalEvaluation> {
             if (!j.contains(key)) return std::nullopt;
             mpirl::FinalEvaluation f;
-            f.episodes = j.at(key).at("episodes").get<Index>();
+            const double episodes = j.at(key).at("episodes").get<double>();  // as a double: no overflowing cast
+            if (!(episodes >= 0 && episodes <= 1e9)) throw mpirl::FormatError("episodes out of range");
+            f.episodes = static_cast<Index>(episodes);
             f.deterministic.success_rate = j.at(key).at("deterministic_success").get<double>();
             f.stochastic.success_rate = j.at(key).at("stochastic_success").get<double>();
             return f;
@@ -709,8 +711,11 @@ bool read_run_summary(RunState& r) {
         const auto cs = table.column("env_steps"), cr = table.column("success_rate"), ct = table.column("return"),
                    cw = table.column("wall_s");
         r.history.clear();
-        for (const auto& row : table.rows)
+        for (const auto& row : table.rows) {
+            // a step count outside [0, 1e15] is no curve of ours (and would overflow the cast)
+            if (!(row[cs] >= 0 && row[cs] <= 1e15)) return false;
             r.history.push_back({static_cast<Index>(row[cs]), row[cr], row[ct], row[cw]});
+        }
         return !r.history.empty();
     } catch (const std::exception&) {
         return false;  // unreadable summary: run it again (from its checkpoint)
@@ -1342,10 +1347,13 @@ std::vector<Variant> variants_of(const Settings& base, const std::string& vary, 
             } catch (const std::exception&) {
                 used = 0;
             }
-            if (used != x.size() || !std::isfinite(d) || d < lo || (integer && d != std::floor(d)))
+            // a count must also fit the integer it becomes (1e47 demos would overflow the cast)
+            constexpr double kMaxCount = 1e9;
+            if (used != x.size() || !std::isfinite(d) || d < lo || (integer && (d != std::floor(d) || d > kMaxCount)))
                 throw mpirl::InvalidArgument("--vary " + key + ": '" + x + "' is not " +
-                                             (integer ? "an integer" : "a number") + " >= " +
-                                             std::to_string(static_cast<long>(lo)));
+                                             (integer ? "an integer in [" + std::to_string(static_cast<long>(lo)) +
+                                                            ", 1000000000]"
+                                                      : "a number >= " + std::to_string(static_cast<long>(lo))));
             return d;
         };
         if (key == "target") v.s.target = x;

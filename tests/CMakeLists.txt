@@ -260,6 +260,10 @@ if(MPIRL_BUILD_EXAMPLES)
   mpirl_expect_error("runner: a switch's out-of-range value names the flag"
                      "${r}|--ppo-truncation-bootstrap=18446744073709551616"
                      "cannot read the value of '--ppo-truncation-bootstrap=18446744073709551616'" -DNOT_CREATED=${flags_out})
+  # A --vary count too large for an integer was a float-to-integer overflow (found by fuzz_runner).
+  mpirl_expect_error("runner: a --vary count beyond any integer is refused" "${r}|--vary|target-demos=1,22147483e47"
+                     "--vary target-demos: '22147483e47' is not an integer in \\[1, 1000000000\\]"
+                     -DNOT_CREATED=${flags_out})
   set_tests_properties("runner: --jobs 100000 is a clean error" "runner: empty --methods is refused"
     "runner: empty item in --methods is refused" "runner: empty --pool-tasks is refused"
     "runner: --first-seed -1 is refused" "runner: --first-seed 2^64 is refused"
@@ -268,7 +272,7 @@ if(MPIRL_BUILD_EXAMPLES)
     "runner: --ppo-init-log-std outside the state bounds is refused"
     "runner: a PPO value the library rejects names its flag" "runner: --fresh-run of an unknown run is refused"
     "runner: duplicate --vary-labels are refused" "runner: a switch's out-of-range value names the flag"
-    PROPERTIES LABELS runner)
+    "runner: a --vary count beyond any integer is refused" PROPERTIES LABELS runner)
 
   # A thread the runner cannot create (the system's thread limit, simulated
   # by an LD_PRELOAD shim): with none it stops cleanly, with fewer than
