@@ -1348,12 +1348,13 @@ std::vector<Variant> variants_of(const Settings& base, const std::string& vary, 
                 used = 0;
             }
             // a count must also fit the integer it becomes (1e47 demos would overflow the cast)
-            constexpr double kMaxCount = 1e9;
-            if (used != x.size() || !std::isfinite(d) || d < lo || (integer && (d != std::floor(d) || d > kMaxCount)))
+            constexpr long kMaxCount = 1'000'000'000;
+            const std::string low = std::to_string(static_cast<long>(lo));
+            if (used != x.size() || !std::isfinite(d) || d < lo ||
+                (integer && (d != std::floor(d) || d > static_cast<double>(kMaxCount))))
                 throw mpirl::InvalidArgument("--vary " + key + ": '" + x + "' is not " +
-                                             (integer ? "an integer in [" + std::to_string(static_cast<long>(lo)) +
-                                                            ", 1000000000]"
-                                                      : "a number >= " + std::to_string(static_cast<long>(lo))));
+                                             (integer ? "an integer in [" + low + ", " + std::to_string(kMaxCount) + "]"
+                                                      : "a number >= " + low));
             return d;
         };
         if (key == "target") v.s.target = x;
