@@ -24,6 +24,7 @@
 #include <cstdio>
 #include <exception>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -44,6 +45,9 @@ struct Args {
     mpirl::Index heatmap_interval = 0;
     double lambda = 1.0;
     double init_log_std = mpirl::rl::fine_tuning_ppo_config().init_log_std;
+    double adaptive_kl = mpirl::rl::fine_tuning_ppo_config().adaptive_kl;
+    double bc_coef = mpirl::rl::fine_tuning_ppo_config().bc_coef;
+    mpirl::Index final_episodes = 100;
     std::uint64_t seed = 0;
     std::string out = "maze2d_mpirl_out";
     bool resume = false;
@@ -110,6 +114,17 @@ int main(int argc, char** argv) try {
     app.add_option("--lambda", a.lambda, "weight of the proximity reward")->capture_default_str()->check(CLI::NonNegativeNumber);
     app.add_option("--init-log-std", a.init_log_std, "PPO's initial log standard deviation (after BC)")
         ->capture_default_str();
+    app.add_option("--adaptive-kl", a.adaptive_kl,
+                   "PPO's KL target of the adaptive actor step (0: a fixed step, no step control)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    app.add_option("--bc-coef", a.bc_coef, "weight of PPO's BC term on the target demos (0: off)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    app.add_option("--final-episodes", a.final_episodes,
+                   "episodes of the final evaluation (deterministic and stochastic policy, fresh starts)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
     app.add_option("--seed", a.seed, "seed of demos, networks and rollouts")->capture_default_str();
     app.add_option("--out", a.out, "output folder")->capture_default_str();
     app.add_flag("--resume", a.resume, "continue from the checkpoint in --out if there is one");
@@ -136,10 +151,13 @@ int main(int argc, char** argv) try {
     cfg.train.eval_episodes = a.eval_episodes;
     cfg.train.checkpoint_path = out / "checkpoint.bin";
     cfg.train.checkpoint_interval = 50000;
+    cfg.train.final_eval_episodes = a.final_episodes;
     cfg.reward.lambda_prox = a.lambda;
     cfg.proximity_data.gamma = 1.0 / static_cast<double>(env.options().horizon);
     mpirl::rl::PpoConfig ppo = mpirl::rl::fine_tuning_ppo_config();  // what every PPO-based method defaults to
     ppo.init_log_std = a.init_log_std;
+    ppo.adaptive_kl = a.adaptive_kl;
+    ppo.bc_coef = a.bc_coef;
     if (a.anneal) ppo.lr_anneal_steps = a.steps;
     Method m(env, std::move(demos), a.target, cfg, ppo, a.seed);
     if (a.resume && m.resume_if_present(cfg.train.checkpoint_path))
@@ -153,7 +171,9 @@ int main(int argc, char** argv) try {
     mpirl::ProgressLine progress(a.steps);
     mpirl::Index next_heatmap = a.heatmap_interval > 0 ? (m.env_steps() / a.heatmap_interval + 1) * a.heatmap_interval : 0;
     bool first_eval_written = !m.history().empty();
+    std::optional<mpirl::FinalEvaluation> start_eval;  // the final evaluation's episodes, on the stage-1 policy
     m.add_callback([&](const mpirl::irl::IterationInfo& it) {
+        if (it.iteration == 0 && it.evaluation) start_eval = m.evaluate_final();
         if (it.evaluation) {
             const auto& e = *it.evaluation;
             csv.row({double(e.env_steps), e.success_rate, e.mean_return, e.wall_seconds});
@@ -194,6 +214,8 @@ int main(int argc, char** argv) try {
     mpirl::write_svg(out / "learning_curve.svg", plot);
     write_heatmaps(m, out, "");
 
+    const auto final_eval = m.evaluate_final();
+
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const auto& h = m.history();
     const auto best = *std::max_element(h.begin(), h.end(), [](const auto& x, const auto& y) {
@@ -201,8 +223,14 @@ int main(int argc, char** argv) try {
     });
     std::printf("success after stage 1 (BC + P pretraining) %.0f%%, best %.0f%% at %ld env steps\n",
                 100.0 * h.front().success_rate, 100.0 * best.success_rate, static_cast<long>(best.env_steps));
-    std::printf("final success rate %.0f%% (%ld episodes at %ld env steps)\n", 100.0 * final_point.success_rate,
+    std::printf("last evaluation %.0f%% (%ld episodes at %ld env steps)\n", 100.0 * final_point.success_rate,
                 static_cast<long>(a.eval_episodes), static_cast<long>(final_point.env_steps));
+    if (start_eval)
+        std::printf("stage 1 on the final evaluation's episodes: %.1f%% (deterministic), %.1f%% (stochastic)\n",
+                    100.0 * start_eval->deterministic.success_rate, 100.0 * start_eval->stochastic.success_rate);
+    std::printf("final success rate %.1f%% (deterministic policy, %ld fresh episodes; stochastic policy %.1f%%)\n",
+                100.0 * final_eval.deterministic.success_rate, static_cast<long>(final_eval.episodes),
+                100.0 * final_eval.stochastic.success_rate);
     std::printf("wrote %s/{learning_curve.csv,learning_curve.svg,heatmap_D.png,heatmap_P.png}\n", a.out.c_str());
     std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::format_duration(wall).c_str(), mpirl::peak_rss_mib());
     return 0;

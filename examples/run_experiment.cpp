@@ -107,6 +107,7 @@ struct Settings {
     std::string env = "maze2d";
     std::string layout = "large";
     Index horizon = 0;       // 0: the environment's (Maze2D 1500, Block Stacking 500, tabletop 500)
+    std::string block_reward = "sparse";  // Block Stacking's true reward (the Oracle's): sparse or staged
     std::string target;      // index or name; empty: the environment's default target task
     Index target_demos = -1;
     std::vector<std::string> pool_tasks;  // indices or names; empty: the environment's default pool
@@ -162,6 +163,7 @@ Json settings_json(const Settings& s) {
     j["env"] = s.env;
     j["layout"] = s.layout;
     j["horizon"] = s.horizon;
+    if (s.block_reward != "sparse") j["block_reward"] = s.block_reward;  // absent: the default, as before
     j["target"] = s.target;
     j["target_demos"] = s.target_demos;
     j["pool_tasks"] = s.pool_tasks;
@@ -272,6 +274,7 @@ struct BlockFamily {
     static Env make(const Settings& s) {
         mpirl::envs::BlockStackingOptions o;
         if (s.horizon > 0) o.horizon = s.horizon;
+        if (s.block_reward == "staged") o.reward = mpirl::envs::BlockStackingReward::Staged;
         return Env(Inner(o));
     }
     static Index default_target(const Env&) { return Inner::target_task; }
@@ -1732,6 +1735,11 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         ->check(CLI::IsMember({"umaze", "medium", "large"}));
     app.add_option("--horizon", s.horizon, "episode length (default: the environment's, Maze2D 1500, Block Stacking 500)")
         ->check(number_at_least(0, true));
+    app.add_option("--block-reward", s.block_reward,
+                   "Block Stacking's true reward, the Oracle's (logged for the others): sparse (1 while stacked) "
+                   "or staged (SPiRL's stage values 0.125 / 0.25 / 0.75 / 2)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"sparse", "staged"}));
     app.add_option("--target", s.target,
                    "target task, index or name (default: Maze2D 0, Block Stacking purple_on_blue, tabletop "
                    "button-press-wall)");
