@@ -82,6 +82,10 @@ const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-pr
                                            "dvd",   "sqil",            "goalpro",         "oracle"};
 
 const mpirl::rl::PpoConfig kPpo = mpirl::rl::fine_tuning_ppo_config();  // the IRL methods' default
+// Maze2D's default instead: the preset with wide exploration (sigma 1, a
+// fixed step with a KL brake, the BC term); it differs from kPpo in the four
+// fields set below (parse_command_line), which take its values unless their flags are given.
+const mpirl::rl::PpoConfig kMazePpo = mpirl::rl::exploring_fine_tuning_ppo_config();
 
 std::string log_std_mode_name(mpirl::rl::LogStdMode m) {
     return m == mpirl::rl::LogStdMode::StateDependent ? "state" : "shared";
@@ -1775,10 +1779,12 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         ->capture_default_str()
         ->check(number_at_least(0, false));
     app.add_option("--ppo-init-log-std", s.ppo_log_std,
-                   "PPO's initial log standard deviation after BC (0: sigma 1; every PPO-based method)")
+                   "PPO's initial log standard deviation after BC (0: sigma 1; every PPO-based method; "
+                   "Maze2D's default: 0)")
         ->capture_default_str();
     app.add_option("--ppo-target-kl", s.ppo_target_kl,
-                   "PPO stops an update's epochs once the approximate KL exceeds 1.5 x this (0: off)")
+                   "PPO stops an update's epochs once the approximate KL exceeds 1.5 x this (0: off; Maze2D's "
+                   "default: 0.1)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
     app.add_option("--ppo-log-std-mode", s.ppo_log_std_mode,
@@ -1798,7 +1804,8 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         ->capture_default_str()
         ->check(CLI::IsMember({"constant", "linear", "halving"}));
     app.add_option("--ppo-adaptive-kl", s.ppo_adaptive_kl,
-                   "PPO adapts the actor's step size per minibatch to keep the approximate KL near this (0: off)")
+                   "PPO adapts the actor's step size per minibatch to keep the approximate KL near this (0: off; "
+                   "Maze2D's default: 0)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
     app.add_option("--ppo-adaptive-lr-start", s.ppo_adaptive_lr_start,
@@ -1831,7 +1838,8 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         ->capture_default_str()
         ->check(number_at_least(0, false));
     app.add_option("--ppo-bc-coef", s.ppo_bc_coef,
-                   "weight of a BC term on the target demos in PPO's loss (DAPG-style; 0: off)")
+                   "weight of a BC term on the target demos in PPO's loss (DAPG-style; 0: off; Maze2D's default: "
+                   "0.7)")
         ->capture_default_str()
         ->check(number_at_least(0, false));
     app.add_option("--ppo-bc-decay", s.ppo_bc_decay, "the BC weight is multiplied by this after every PPO update")
@@ -1904,6 +1912,13 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         throw mpirl::InvalidArgument("command line: cannot read the value of " +
                                      (word.empty() ? std::string("a flag") : "'" + word + "'") +
                                      " (a switch takes true, false or a small integer; " + e.what() + ")");
+    }
+    // Maze2D's PPO defaults (kMazePpo), for the PPO flags not given.
+    if (s.env == "maze2d") {
+        if (!app.count("--ppo-init-log-std")) s.ppo_log_std = kMazePpo.init_log_std;
+        if (!app.count("--ppo-adaptive-kl")) s.ppo_adaptive_kl = kMazePpo.adaptive_kl;
+        if (!app.count("--ppo-target-kl")) s.ppo_target_kl = kMazePpo.target_kl;
+        if (!app.count("--ppo-bc-coef")) s.ppo_bc_coef = kMazePpo.bc_coef;
     }
     // Every flag is checked here, before anything is written or run. The
     // seeds first: run names (--fresh-run below) count up from --first-seed.

@@ -167,6 +167,18 @@ if(MPIRL_BUILD_EXAMPLES)
   set_tests_properties("runner: tiny sweep" PROPERTIES FIXTURES_SETUP runner_clean LABELS runner)
   set_tests_properties("runner: tiny sweep runs" PROPERTIES FIXTURES_REQUIRED runner_clean FIXTURES_SETUP runner_sweep LABELS runner)
   set_tests_properties("runner: tiny sweep wrote every output" PROPERTIES FIXTURES_REQUIRED runner_sweep LABELS runner)
+  # Maze2D's PPO defaults are the exploring preset's; a flag given wins.
+  set(maze_ppo "ppo_init_log_std=0;ppo_adaptive_kl=0;ppo_target_kl=0.1;ppo_bc_coef=0.7")
+  add_test(NAME "runner: Maze2D sweeps default to the exploring PPO preset" COMMAND ${CMAKE_COMMAND} -DOUT=${sweep}
+           "-DEXPECT=${maze_ppo}" -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/check_config.cmake)
+  set_tests_properties("runner: Maze2D sweeps default to the exploring PPO preset" PROPERTIES
+                       FIXTURES_REQUIRED runner_sweep LABELS runner)
+  set(maze_flags ${CMAKE_CURRENT_BINARY_DIR}/runner_maze_flags)
+  add_test(NAME "runner: a PPO flag given on Maze2D wins over its default" COMMAND ${CMAKE_COMMAND}
+           "-DCMD=${runner}|${runner_tiny}|--methods|bc|--seeds|1|--steps|200|--eval-interval|100|--ppo-bc-coef|0|--ppo-init-log-std|-1|--out|${maze_flags}"
+           "-DOUT=${maze_flags}" "-DEXPECT=ppo_bc_coef=0;ppo_init_log_std=-1;ppo_target_kl=0.1;ppo_adaptive_kl=0"
+           -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/check_config.cmake)
+  set_tests_properties("runner: a PPO flag given on Maze2D wins over its default" PROPERTIES LABELS runner)
 
   # Every environment family runs end to end (tasks by name, a tiny budget).
   set(families "block-stacking|purple_on_blue|green_on_white,black_on_blue")
@@ -189,6 +201,11 @@ if(MPIRL_BUILD_EXAMPLES)
     set_tests_properties("runner: ${env} sweep runs" PROPERTIES FIXTURES_REQUIRED runner_${env}_clean
                          FIXTURES_SETUP runner_${env} PASS_REGULAR_EXPRESSION "target ${target} \\(2 demos\\)" LABELS runner)
     set_tests_properties("runner: ${env} sweep wrote every output" PROPERTIES FIXTURES_REQUIRED runner_${env} LABELS runner)
+    add_test(NAME "runner: ${env} sweeps default to the fine-tuning PPO preset" COMMAND ${CMAKE_COMMAND} -DOUT=${dir}
+             "-DEXPECT=ppo_init_log_std=-1.6;ppo_adaptive_kl=0.01;ppo_target_kl=0;ppo_bc_coef=0"
+             -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/check_config.cmake)
+    set_tests_properties("runner: ${env} sweeps default to the fine-tuning PPO preset" PROPERTIES
+                         FIXTURES_REQUIRED runner_${env} LABELS runner)
   endforeach()
   # An analysis (--vary): one sweep per value, then the table and bar chart.
   set(vary_dir ${CMAKE_CURRENT_BINARY_DIR}/runner_vary)

@@ -173,6 +173,25 @@ inline PpoConfig fine_tuning_ppo_config() {
     return c;
 }
 
+/// The fine-tuning preset with wide exploration, anchored by the demos
+/// (ours; docs/results.md, seventh and eighth blocks of the fine-tuning
+/// study): sigma 1 at the start instead of 0.2, a fixed actor step instead
+/// of the adaptive-KL rule, an update's epochs stopped once a minibatch's
+/// approximate KL passes 1.5 x 0.1 (a brake on the rare update that moves
+/// the policy far, not a trust region), and the BC term on the target demos
+/// at weight 0.7. The runner's and maze2d_mpirl's default on Maze2D, where
+/// a ball that stalls against a wall needs the wide noise to learn from;
+/// on Block Stacking sigma 1 is far too wide for the grasp, and on the
+/// tabletop suite it helps the Oracle but not the learned rewards.
+inline PpoConfig exploring_fine_tuning_ppo_config() {
+    PpoConfig c = fine_tuning_ppo_config();
+    c.init_log_std = 0.0;
+    c.adaptive_kl = 0.0;
+    c.target_kl = 0.1;
+    c.bc_coef = 0.7;
+    return c;
+}
+
 /// Diagnostics of one update(), averaged over the minibatches processed.
 struct PpoStats {
     double policy_loss = 0;         ///< clipped surrogate

@@ -1,0 +1,26 @@
+# Checks settings a run_experiment sweep resolved, as its config.json holds them.
+#   cmake -DOUT=<sweep folder> "-DEXPECT=key=value;key=value" [-DCMD=runner|arg|...] -P check_config.cmake
+# With CMD (items separated by '|'), OUT is removed and the sweep run first.
+# Values compare as numbers.
+if(DEFINED CMD)
+  file(REMOVE_RECURSE "${OUT}")
+  string(REPLACE "|" ";" cmd "${CMD}")
+  execute_process(COMMAND ${cmd} RESULT_VARIABLE rc OUTPUT_QUIET ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "the sweep failed (${rc}): ${err}")
+  endif()
+endif()
+file(READ "${OUT}/config.json" json)
+foreach(item IN LISTS EXPECT)
+  string(FIND "${item}" "=" eq)
+  string(SUBSTRING "${item}" 0 ${eq} key)
+  math(EXPR from "${eq} + 1")
+  string(SUBSTRING "${item}" ${from} -1 want)
+  string(JSON got ERROR_VARIABLE err GET "${json}" "${key}")
+  if(err)
+    message(FATAL_ERROR "${OUT}/config.json: no '${key}' (${err})")
+  endif()
+  if(NOT got EQUAL want)
+    message(FATAL_ERROR "${OUT}/config.json: ${key} is ${got}, expected ${want}")
+  endif()
+endforeach()
