@@ -44,11 +44,9 @@ struct Args {
     mpirl::Index eval_episodes = 10;
     mpirl::Index heatmap_interval = 0;
     double lambda = 1.0;
-    // PPO's Maze2D configuration (the runner's default on Maze2D too)
-    double init_log_std = mpirl::rl::exploring_fine_tuning_ppo_config().init_log_std;
-    double adaptive_kl = mpirl::rl::exploring_fine_tuning_ppo_config().adaptive_kl;
-    double bc_coef = mpirl::rl::exploring_fine_tuning_ppo_config().bc_coef;
-    double target_kl = mpirl::rl::exploring_fine_tuning_ppo_config().target_kl;
+    // PPO's Maze2D configuration, the fine-tuning preset with wide exploration
+    // (the runner's default on Maze2D too, docs/algorithms.md); flags set some fields
+    mpirl::rl::PpoConfig ppo = mpirl::rl::exploring_fine_tuning_ppo_config();
     mpirl::Index final_episodes = 100;
     std::uint64_t seed = 0;
     std::string out = "maze2d_mpirl_out";
@@ -114,17 +112,17 @@ int main(int argc, char** argv) try {
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     app.add_option("--lambda", a.lambda, "weight of the proximity reward")->capture_default_str()->check(CLI::NonNegativeNumber);
-    app.add_option("--init-log-std", a.init_log_std, "PPO's initial log standard deviation (after BC)")
+    app.add_option("--init-log-std", a.ppo.init_log_std, "PPO's initial log standard deviation (after BC)")
         ->capture_default_str();
-    app.add_option("--adaptive-kl", a.adaptive_kl,
+    app.add_option("--adaptive-kl", a.ppo.adaptive_kl,
                    "PPO's KL target of the adaptive actor step (0: a fixed step, no step control)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
-    app.add_option("--target-kl", a.target_kl,
+    app.add_option("--target-kl", a.ppo.target_kl,
                    "PPO stops an update's epochs once a minibatch's approximate KL exceeds 1.5 x this (0: off)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
-    app.add_option("--bc-coef", a.bc_coef, "weight of PPO's BC term on the target demos (0: off)")
+    app.add_option("--bc-coef", a.ppo.bc_coef, "weight of PPO's BC term on the target demos (0: off)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     app.add_option("--final-episodes", a.final_episodes,
@@ -160,13 +158,7 @@ int main(int argc, char** argv) try {
     cfg.train.final_eval_episodes = a.final_episodes;
     cfg.reward.lambda_prox = a.lambda;
     cfg.proximity_data.gamma = 1.0 / static_cast<double>(env.options().horizon);
-    // The fine-tuning preset with wide exploration: what the PPO-based methods
-    // default to on Maze2D in the runner (docs/algorithms.md)
-    mpirl::rl::PpoConfig ppo = mpirl::rl::exploring_fine_tuning_ppo_config();
-    ppo.init_log_std = a.init_log_std;
-    ppo.adaptive_kl = a.adaptive_kl;
-    ppo.bc_coef = a.bc_coef;
-    ppo.target_kl = a.target_kl;
+    mpirl::rl::PpoConfig ppo = a.ppo;
     if (a.anneal) ppo.lr_anneal_steps = a.steps;
     Method m(env, std::move(demos), a.target, cfg, ppo, a.seed);
     if (a.resume && m.resume_if_present(cfg.train.checkpoint_path))
