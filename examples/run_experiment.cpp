@@ -78,8 +78,8 @@ namespace {
 
 // "oracle" is not an IRL method: PPO on the true reward from the same stage 1
 // (the reference that tells a reward's failure from the RL fine-tuning's).
-const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-prox-only", "bc",    "gail",
-                                           "dvd",   "sqil",            "goalpro",         "oracle"};
+const std::vector<std::string> kMethods = {"mpirl", "mpirl-disc-only", "mpirl-prox-only", "bc",     "gail",
+                                           "airl",  "dvd",             "sqil",            "goalpro", "oracle"};
 
 const mpirl::rl::PpoConfig kPpo = mpirl::rl::fine_tuning_ppo_config();  // the IRL methods' default
 // Maze2D's default instead: the preset with wide exploration (sigma 1, a
@@ -551,6 +551,45 @@ bool resume_or_explain(Method& m, const fs::path& checkpoint, const std::string&
     }
 }
 
+/// The registry's name of a method of --methods (the MPIRL ablations are MPIRL).
+std::string registry_name(const std::string& method) { return method.rfind("mpirl", 0) == 0 ? "mpirl" : method; }
+
+/// The configuration the settings give method `name` (M its registry
+/// type): the same for the runs and for the check before any run starts.
+template <class M>
+typename M::config_type method_config(const Settings& s, const std::string& name, const mpirl::irl::TrainOptions& t,
+                                      double horizon) {
+    typename M::config_type c;
+    c.train = t;
+    if constexpr (M::name == "mpirl") {
+        c.reward.lambda_prox = s.lambda;
+        c.reward.use_proximity = name != "mpirl-disc-only";
+        c.reward.use_discriminator = name != "mpirl-prox-only";
+        c.proximity_data.gamma = 1.0 / horizon;
+        c.disc_updates = s.disc_updates;
+        c.reward.shaping = s.shaping == "potential" ? mpirl::ProximityShaping::PotentialDifference
+                                                    : mpirl::ProximityShaping::Additive;
+    } else if constexpr (M::name == "gail" || M::name == "airl") {
+        c.disc_updates = s.disc_updates;
+    } else if constexpr (M::name == "goalpro") {
+        c.delta = std::exp(-1.0 / horizon);
+    }
+    return c;
+}
+
+/// The agent configuration of method M: SAC's for SQIL, `ppo` (one for
+/// every PPO-based method) otherwise.
+template <class M>
+typename M::agent_type::config_type agent_config(const Settings& s, const mpirl::rl::PpoConfig& ppo) {
+    if constexpr (std::same_as<typename M::agent_type::config_type, mpirl::rl::SacConfig>) {
+        mpirl::rl::SacConfig sac;
+        sac.utd_ratio = s.sqil_utd;
+        return sac;
+    } else {
+        return ppo;
+    }
+}
+
 template <class Family>
 void run_one(const Settings& s, RunState& run) {
     using Env = typename Family::Env;
@@ -580,7 +619,6 @@ void run_one(const Settings& s, RunState& run) {
     t.eval_seed = 0x5eed'e7a1ULL + 7919ULL * seed;
     t.checkpoint_path = run.dir / "checkpoint.bin";
     t.checkpoint_interval = s.checkpoint_interval;
-    const double gamma = 1.0 / static_cast<double>(Family::horizon(env));
     const fs::path curve = run.dir / "curve.csv";
 
     const fs::path diag_path = run.dir / "diagnostics.csv";
@@ -618,56 +656,11 @@ void run_one(const Settings& s, RunState& run) {
         diag.write(diag_path);
     };
     const mpirl::rl::PpoConfig ppo = ppo_config(s, steps_of(s, run.method));  // one for every PPO-based method
-    const std::string& name = run.method;
-    if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
-        mpirl::irl::MpirlConfig c;
-        c.train = t;
-        c.reward.lambda_prox = s.lambda;
-        c.reward.use_proximity = name != "mpirl-disc-only";
-        c.reward.use_discriminator = name != "mpirl-prox-only";
-        c.proximity_data.gamma = gamma;
-        c.disc_updates = s.disc_updates;
-        c.reward.shaping = s.shaping == "potential" ? mpirl::ProximityShaping::PotentialDifference
-                                                    : mpirl::ProximityShaping::Additive;
-        mpirl::irl::Mpirl<Env> m(env, std::move(demos), target, c, ppo, seed);
+    mpirl::irl::visit_method<Env>(registry_name(run.method), [&]<class M>() {
+        const auto cfg = method_config<M>(s, run.method, t, static_cast<double>(Family::horizon(env)));
+        M m(env, std::move(demos), target, cfg, agent_config<M>(s, ppo), seed);
         go(m);
-    } else if (name == "bc") {
-        mpirl::irl::BcConfig c;
-        c.train = t;
-        mpirl::irl::Bc<Env> m(env, std::move(demos), target, c, ppo, seed);
-        go(m);
-    } else if (name == "gail") {
-        mpirl::irl::GailConfig c;
-        c.train = t;
-        c.disc_updates = s.disc_updates;
-        mpirl::irl::Gail<Env> m(env, std::move(demos), target, c, ppo, seed);
-        go(m);
-    } else if (name == "dvd") {
-        mpirl::irl::DvdConfig c;
-        c.train = t;
-        mpirl::irl::Dvd<Env> m(env, std::move(demos), target, c, ppo, seed);
-        go(m);
-    } else if (name == "sqil") {
-        mpirl::irl::SqilConfig c;
-        c.train = t;
-        mpirl::rl::SacConfig sac;
-        sac.utd_ratio = s.sqil_utd;
-        mpirl::irl::Sqil<Env> m(env, std::move(demos), target, c, sac, seed);
-        go(m);
-    } else if (name == "goalpro") {
-        mpirl::irl::GoalProConfig c;
-        c.train = t;
-        c.delta = std::exp(-1.0 / static_cast<double>(Family::horizon(env)));
-        mpirl::irl::GoalPro<Env> m(env, std::move(demos), target, c, ppo, seed);
-        go(m);
-    } else if (name == "oracle") {
-        mpirl::irl::OracleConfig c;
-        c.train = t;
-        mpirl::irl::Oracle<Env> m(env, std::move(demos), target, c, ppo, seed);
-        go(m);
-    } else {
-        throw mpirl::InvalidArgument("unknown method '" + name + "'");
-    }
+    });
 }
 
 void write_run_summary(const RunState& r) {
@@ -1182,52 +1175,15 @@ void check_configs_of(const Settings& s) {
             t.checkpoint_path = "checkpoint.bin";
             t.checkpoint_interval = s.checkpoint_interval;
             mpirl::Rng rng(0);
-            if (name == "sqil") {
-                mpirl::irl::SqilConfig c;
-                c.train = t;
-                c.validate();
-                mpirl::rl::SacConfig sac;
-                sac.utd_ratio = s.sqil_utd;
-                // Its constructor validates the config; the runner sets neither the
-                // widths nor the capacity, so a tiny probe checks the same.
-                sac.hidden = {1};
-                sac.buffer_capacity = 1;
-                mpirl::rl::Sac<S> probe(1, 1, sac, rng);
-                continue;
-            }
-            mpirl::rl::PpoConfig ppo = ppo_config(s, steps_of(s, name));
-            ppo.hidden = {1};  // as for SAC: the runner keeps the default widths
-            mpirl::rl::Ppo<S> probe(1, 1, ppo, rng);  // its constructor validates the config
-            if (name == "mpirl" || name == "mpirl-disc-only" || name == "mpirl-prox-only") {
-                mpirl::irl::MpirlConfig c;
-                c.train = t;
-                c.reward.lambda_prox = s.lambda;
-                c.proximity_data.gamma = 1.0 / horizon;
-                c.disc_updates = s.disc_updates;
-                c.validate();
-            } else if (name == "bc") {
-                mpirl::irl::BcConfig c;
-                c.train = t;
-                c.validate();
-            } else if (name == "gail") {
-                mpirl::irl::GailConfig c;
-                c.train = t;
-                c.disc_updates = s.disc_updates;
-                c.validate();
-            } else if (name == "dvd") {
-                mpirl::irl::DvdConfig c;
-                c.train = t;
-                c.validate();
-            } else if (name == "goalpro") {
-                mpirl::irl::GoalProConfig c;
-                c.train = t;
-                c.delta = std::exp(-1.0 / horizon);
-                c.validate();
-            } else if (name == "oracle") {
-                mpirl::irl::OracleConfig c;
-                c.train = t;
-                c.validate();
-            }
+            mpirl::irl::visit_method<typename Family::Env>(registry_name(name), [&]<class M>() {
+                method_config<M>(s, name, t, horizon).validate();
+                // The agents' constructors validate their configs; the runner sets
+                // neither the widths nor SAC's capacity, so a tiny probe checks the same.
+                auto agent = agent_config<M>(s, ppo_config(s, steps_of(s, name)));
+                agent.hidden = {1};
+                if constexpr (requires { agent.buffer_capacity; }) agent.buffer_capacity = 1;
+                typename M::agent_type probe(1, 1, agent, rng);
+            });
         } catch (const mpirl::InvalidArgument& e) {
             const std::string flags = flags_named_in(e.what());
             throw mpirl::InvalidArgument((flags.empty() ? std::string("invalid settings") : flags) + ": " + e.what() +
@@ -1756,7 +1712,7 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
     app.add_flag("--no-pool", s.no_pool, "no multi-task pool at all");
     app.add_option("--pool-demos", s.pool_demos, "demos per pool task")->capture_default_str()->check(number_at_least(0, true));
     app.add_option("--methods", methods_text,
-                   "comma-separated: mpirl, mpirl-disc-only, mpirl-prox-only, bc, gail, dvd, sqil, goalpro, and "
+                   "comma-separated: mpirl, mpirl-disc-only, mpirl-prox-only, bc, gail, airl, dvd, sqil, goalpro, and "
                    "oracle (PPO on the true reward, a reference) (default mpirl,bc,gail,dvd,sqil,goalpro)");
     app.add_option("--seeds", s.seeds, "seeds per method")->capture_default_str()->check(CLI::Range(1, 1000));
     app.add_option("--first-seed", s.first_seed, "first seed")->capture_default_str()->check(number_at_least(0, false));
@@ -1930,7 +1886,7 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
         const auto& m = s.methods[i];
         if (std::find(kMethods.begin(), kMethods.end(), m) == kMethods.end())
             throw mpirl::InvalidArgument("--methods: unknown method '" + m + "' (known: mpirl, mpirl-disc-only, "
-                                         "mpirl-prox-only, bc, gail, dvd, sqil, goalpro, oracle)");
+                                         "mpirl-prox-only, bc, gail, airl, dvd, sqil, goalpro, oracle)");
         if (std::find(s.methods.begin(), s.methods.begin() + static_cast<std::ptrdiff_t>(i), m) !=
             s.methods.begin() + static_cast<std::ptrdiff_t>(i))
             throw mpirl::InvalidArgument("--methods: '" + m + "' is listed twice");

@@ -9,6 +9,7 @@
 #include <mpirl/envs/maze2d.hpp>
 #include <mpirl/envs/maze2d_expert.hpp>
 #include <mpirl/irl/mpirl.hpp>
+#include <mpirl/rl/sac.hpp>
 
 #include <cmath>
 #include <cstdint>
@@ -63,11 +64,11 @@ irl::MpirlConfig small_config() {
     c.proximity.batch_size = 128;
     c.proximity_data.gamma = 1.0 / 100.0;  // the horizon
     c.proximity_data.relabel_batch = 16;
-    c.bc.epochs = 10;
+    c.stage1.bc.epochs = 10;
     c.prox_pretrain_epochs = 3;
     c.prox_epoch_iterations = 20;
     c.disc_pretrain_steps = 20;
-    c.value_warmup_epochs = 2;
+    c.stage1.value_warmup_epochs = 2;
     c.disc_updates = 2;
     c.prox_iterations = 10;
     c.policy_buffer = 2000;
@@ -232,6 +233,31 @@ TEST_CASE("MPIRL runs a few iterations on the U maze with finite diagnostics", "
     m.train();
     REQUIRE(m.iteration() == 3);
     REQUIRE(m.history().size() == 2);
+}
+
+TEST_CASE("MPIRL with SAC as the agent: D and P learn and SAC trains on R = D + lambda P", "[irl][mpirl][sac]") {
+    const Env env = small_maze();
+    irl::MpirlConfig cfg = small_config();
+    cfg.train.total_steps = 1200;
+    rl::SacConfig sac;
+    sac.hidden = {32, 32};
+    sac.batch_size = 64;
+    sac.learning_starts = 200;
+    irl::Mpirl<Env, rl::Sac<float>> m(env, small_demos(env), 0, cfg, sac, 7);
+    std::map<std::string, double> seen;
+    m.add_callback([&](const irl::IterationInfo& it) {
+        for (const auto& [k, v] : it.diagnostics) seen[k] = v;
+        return false;
+    });
+    m.train();
+    REQUIRE(m.env_steps() == 1200);
+    for (const char* key : {"reward/D", "reward/P", "disc/loss", "prox/loss", "sac/critic_loss", "sac/alpha"}) {
+        INFO(key);
+        REQUIRE(seen.count(key) == 1);
+        REQUIRE(std::isfinite(seen.at(key)));
+    }
+    CHECK(m.agent().gradient_steps() > 0);
+    CHECK(m.proximity_data().num_policy_states() == 1200);
 }
 
 TEST_CASE("MPIRL: a run resumed from a mid-run checkpoint equals an uninterrupted run", "[irl][mpirl][checkpoint]") {

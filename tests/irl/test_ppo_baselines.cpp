@@ -7,10 +7,13 @@
 #include <mpirl/data/collect.hpp>
 #include <mpirl/envs/maze2d.hpp>
 #include <mpirl/envs/maze2d_expert.hpp>
+#include <mpirl/irl/airl.hpp>
 #include <mpirl/irl/dvd.hpp>
 #include <mpirl/irl/gail.hpp>
 #include <mpirl/irl/goalpro.hpp>
 #include <mpirl/irl/oracle.hpp>
+#include <mpirl/irl/registry.hpp>
+#include <mpirl/irl/sqil.hpp>
 #include <mpirl/rl/sac.hpp>
 
 #include <algorithm>
@@ -18,6 +21,8 @@
 #include <filesystem>
 #include <map>
 #include <string>
+#include <string_view>
+#include <type_traits>
 #include <vector>
 
 using namespace mpirl;
@@ -77,7 +82,7 @@ irl::GailConfig gail_config(Index total_steps) {
     irl::GailConfig c;
     c.train = small_train(total_steps);
     c.discriminator.hidden = {32, 32};
-    c.bc = small_bc();
+    c.stage1.bc = small_bc();
     c.policy_buffer = 2000;
     return c;
 }
@@ -88,7 +93,7 @@ irl::DvdConfig dvd_config(Index total_steps) {
     c.discriminator.lstm_hidden = 16;
     c.discriminator.lstm_layers = 1;
     c.discriminator.head_hidden = {32, 32};
-    c.bc = small_bc();
+    c.stage1.bc = small_bc();
     c.disc_steps = 40;
     return c;
 }
@@ -99,8 +104,18 @@ irl::GoalProConfig goalpro_config(Index total_steps) {
     c.proximity.hidden = {32, 32};
     c.proximity.batch_size = 128;
     c.delta = std::exp(-1.0 / static_cast<double>(kHorizon));  // the documented choice for this horizon
-    c.bc = small_bc();
+    c.stage1.bc = small_bc();
     c.prox_iterations = 20;
+    c.policy_buffer = 2000;
+    return c;
+}
+
+irl::AirlConfig airl_config(Index total_steps) {
+    irl::AirlConfig c;
+    c.train = small_train(total_steps);
+    c.discriminator.g_hidden = {32, 32};
+    c.discriminator.h_hidden = {32, 32};
+    c.stage1.bc = small_bc();
     c.policy_buffer = 2000;
     return c;
 }
@@ -108,7 +123,7 @@ irl::GoalProConfig goalpro_config(Index total_steps) {
 irl::OracleConfig oracle_config(Index total_steps) {
     irl::OracleConfig c;
     c.train = small_train(total_steps);
-    c.bc = small_bc();
+    c.stage1.bc = small_bc();
     return c;
 }
 
@@ -267,6 +282,50 @@ TEST_CASE("GoalPro: a short run on a small maze with finite diagnostics and eval
     for (const char* k : {"prox/loss", "reward/P", "time/prox_update"}) CHECK(seen.count(k) == 1);
 }
 
+TEST_CASE("AIRL: a short run on a small maze with finite diagnostics and evaluations", "[irl][airl]") {
+    irl::Airl<Env> m(small_env(), make_demos(2, 3), kTarget, airl_config(1200), small_ppo(), 1);
+    const auto seen = run_and_check(m);
+    for (const char* k : {"disc/loss", "disc/expert_acc", "disc/other_acc", "reward/D", "reward/f", "reward/log_pi",
+                          "time/disc_update", "time/store"})
+        CHECK(seen.count(k) == 1);
+}
+
+TEST_CASE("AIRL: resuming from a checkpoint is bit-identical to an uninterrupted run", "[irl][airl][checkpoint]") {
+    check_resume<irl::Airl<Env>>(airl_config, make_demos(2, 3), "airl");
+}
+
+TEST_CASE("AIRL: its reward is f - log pi of the agent, or f alone", "[irl][airl]") {
+    const auto demos = make_demos(2, 3);
+    auto cfg = airl_config(800);
+    irl::Airl<Env> m(small_env(), demos, kTarget, cfg, small_ppo(), 1);
+    m.train();
+    const TransitionBatch<float> b = demo_batch(demos, 64, 0.f);
+    Rng rng(2);
+    const VectorF f = m.discriminator().f(b.obs, b.act, b.next_obs);
+    const VectorF lp = m.agent().log_prob(b.obs, b.act).transpose();
+    CHECK((m.reward().label(b, rng) - (f - lp)).cwiseAbs().maxCoeff() < 1e-5f);
+    m.reward().form = irl::AirlRewardForm::F;
+    CHECK(m.reward().label(b, rng) == f);
+    // the environment's reward is never read
+    CHECK(m.reward().label(demo_batch(demos, 64, 7.f), rng) == f);
+}
+
+TEST_CASE("AIRL: after its updates f scores demo transitions above random-action ones", "[irl][airl]") {
+    const auto demos = make_demos(2, 3);
+    auto cfg = airl_config(8000);
+    cfg.disc_updates = 50;
+    irl::Airl<Env> m(small_env(), demos, kTarget, cfg, small_ppo(), 1);
+    m.train();
+    Rng rng(11);
+    const TransitionBatch<float> b = demos.task(kTarget).sample_transitions(400, rng);
+    MatrixF random_act(b.act.rows(), b.act.cols());
+    rng.fill_uniform(random_act, -1.0, 1.0);
+    const double f_demo = static_cast<double>(m.discriminator().f(b.obs, b.act, b.next_obs).mean());
+    const double f_random = static_cast<double>(m.discriminator().f(b.obs, random_act, b.next_obs).mean());
+    INFO("mean f at demo transitions " << f_demo << ", with random actions " << f_random);
+    CHECK(f_demo > f_random + 0.5);
+}
+
 TEST_CASE("GAIL, DVD and GoalPro: short runs with SAC as the agent", "[irl][sac]") {
     const auto demos = make_demos(2, 3);
     {
@@ -315,6 +374,7 @@ TEST_CASE("PPO baselines: demos of other dimensions than the environment throw S
     CHECK_THROWS_AS(irl::Gail<Env>(small_env(), bad, kTarget, gail_config(1200), small_ppo(), 1), ShapeError);
     CHECK_THROWS_AS(irl::Dvd<Env>(small_env(), bad, kTarget, dvd_config(1200), small_ppo(), 1), ShapeError);
     CHECK_THROWS_AS(irl::GoalPro<Env>(small_env(), bad, kTarget, goalpro_config(1200), small_ppo(), 1), ShapeError);
+    CHECK_THROWS_AS(irl::Airl<Env>(small_env(), bad, kTarget, airl_config(1200), small_ppo(), 1), ShapeError);
 }
 
 TEST_CASE("PPO baselines: invalid configurations and a missing target task throw", "[irl]") {
@@ -328,6 +388,13 @@ TEST_CASE("PPO baselines: invalid configurations and a missing target task throw
     auto p = goalpro_config(1200);
     p.delta = 0.0;
     CHECK_THROWS_AS(irl::GoalPro<Env>(small_env(), demos, kTarget, p, small_ppo(), 1), InvalidArgument);
+    auto a = airl_config(1200);
+    a.discriminator.gamma = -0.1;
+    CHECK_THROWS_AS(irl::Airl<Env>(small_env(), demos, kTarget, a, small_ppo(), 1), InvalidArgument);
+    a = airl_config(1200);
+    a.stage1.value_warmup_epochs = -1;
+    CHECK_THROWS_WITH(irl::Airl<Env>(small_env(), demos, kTarget, a, small_ppo(), 1),
+                      Catch::Contains("value_warmup_epochs"));
     const auto only_target = make_demos(1, 0);
     CHECK_THROWS_AS(irl::GoalPro<Env>(small_env(), only_target, 2, goalpro_config(1200), small_ppo(), 1),
                     InvalidArgument);
@@ -456,4 +523,60 @@ TEST_CASE("PPO-based methods: one BC start per seed, and fine-tuning with the de
     CHECK(a.episodes == 100);
     CHECK(a.deterministic.returns == b.deterministic.returns);
     CHECK(a.stochastic.returns == b.stochastic.returns);
+}
+
+TEST_CASE("Registry: every method by name, the type handed to a visitor, unknown names throw", "[irl][registry]") {
+    const auto names = irl::Methods<Env>::names();
+    CHECK(names == std::vector<std::string_view>{"mpirl", "bc", "gail", "airl", "dvd", "sqil", "goalpro", "oracle"});
+    const auto demos = make_demos(2, 3);
+    // The visitor is instantiated for every method; called for the one named,
+    // it builds it in place and trains it (methods are not movable).
+    const Index steps = irl::visit_method<Env>("gail", [&]<class M>() -> Index {
+        if constexpr (std::is_same_v<M, irl::Gail<Env>>) {
+            M m(small_env(), demos, kTarget, gail_config(400), small_ppo(), 1);
+            m.train();
+            return m.env_steps();
+        } else {
+            return -1;
+        }
+    });
+    CHECK(steps == 400);
+    for (std::string_view n : names) {
+        std::string_view seen;
+        irl::visit_method<Env>(n, [&]<class M>() { seen = M::name; });
+        CHECK(seen == n);
+    }
+    CHECK(irl::has_method("airl", irl::Methods<Env>{}));
+    CHECK_FALSE(irl::has_method("mpirl-disc-only", irl::Methods<Env>{}));
+    CHECK_THROWS_AS(irl::visit_method<Env>("nope", []<class M>() {}), InvalidArgument);
+    CHECK_THROWS_WITH(irl::visit_method<Env>("nope", []<class M>() {}), Catch::Contains("known: mpirl, bc, gail"));
+    // A user's own list.
+    using Mine = irl::MethodList<irl::Oracle<Env>, irl::GoalPro<Env>>;
+    CHECK(Mine::names() == std::vector<std::string_view>{"oracle", "goalpro"});
+    CHECK_THROWS_AS(irl::visit_method("gail", []<class M>() {}, Mine{}), InvalidArgument);
+}
+
+TEST_CASE("Agent contracts: PPO is on-policy, SAC off-policy, and every method's default agent starts from the same "
+          "networks at a seed", "[irl][registry]") {
+    STATIC_REQUIRE(rl::OnPolicyAgent<rl::Ppo<float>, Env>);
+    STATIC_REQUIRE_FALSE(rl::OffPolicyAgent<rl::Ppo<float>, Env>);
+    STATIC_REQUIRE(rl::OffPolicyAgent<rl::Sac<float>, Env>);
+    STATIC_REQUIRE_FALSE(rl::OnPolicyAgent<rl::Sac<float>, Env>);
+    STATIC_REQUIRE(irl::LogProbAgent<rl::Ppo<float>>);
+    STATIC_REQUIRE(irl::LogProbAgent<rl::Sac<float>>);
+    const auto demos = make_demos(2, 3);
+    const rl::PpoConfig p = small_ppo();
+    irl::Oracle<Env> oracle(small_env(), demos, kTarget, oracle_config(0), p, 4);
+    irl::Gail<Env> gail(small_env(), demos, kTarget, gail_config(0), p, 4);
+    irl::Airl<Env> airl(small_env(), demos, kTarget, airl_config(0), p, 4);
+    CHECK(same(oracle.agent().policy_net().parameters(), gail.agent().policy_net().parameters()));
+    CHECK(same(oracle.agent().policy_net().parameters(), airl.agent().policy_net().parameters()));
+    irl::Sqil<Env> sqil(small_env(), demos, kTarget, irl::SqilConfig{}, small_sac(), 4);
+    irl::Gail<Env, rl::Sac<float>> gail_sac(small_env(), demos, kTarget, gail_config(0), small_sac(), 4);
+    CHECK(same(sqil.agent().actor().parameters(), gail_sac.agent().actor().parameters()));
+}
+
+TEST_CASE("AIRL with SAC as the agent: a short run with finite diagnostics", "[irl][airl][sac]") {
+    irl::Airl<Env, rl::Sac<float>> m(small_env(), make_demos(2, 3), kTarget, airl_config(1200), small_sac(), 1);
+    run_and_check(m, false);
 }

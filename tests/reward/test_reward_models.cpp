@@ -3,12 +3,17 @@
 // proximity model ordering corridor states by distance, the combined reward.
 #include <catch2/catch.hpp>
 
+#include <mpirl/reward/airl.hpp>
 #include <mpirl/reward/discriminator.hpp>
 #include <mpirl/reward/mpirl_reward.hpp>
 #include <mpirl/reward/multitask_discriminator.hpp>
 #include <mpirl/reward/proximity_model.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
+#include <limits>
+#include <vector>
 
 using namespace mpirl;
 
@@ -269,4 +274,97 @@ TEST_CASE("MPIRL reward combines D and P, with shaping and ablations", "[reward]
     ro.use_discriminator = true;
     ro.lambda_prox = -1;
     REQUIRE_THROWS_AS(MpirlReward<float>(dr, p, ro), InvalidArgument);
+}
+
+// ---- AIRL's discriminator ----
+
+namespace {
+
+AirlBatch<double> random_airl_batch(Index n, Rng& rng, double shift, bool with_done) {
+    AirlBatch<double> b;
+    b.obs.resize(3, n);
+    b.act.resize(2, n);
+    b.next_obs.resize(3, n);
+    rng.fill_uniform(b.obs, -1.0 + shift, 1.0 + shift);
+    rng.fill_uniform(b.act, -1.0, 1.0);
+    rng.fill_uniform(b.next_obs, -1.0 + shift, 1.0 + shift);
+    b.log_pi.resize(n);
+    for (Index j = 0; j < n; ++j) b.log_pi(j) = rng.uniform(-2.0, 1.0);
+    if (with_done) {
+        b.done = VectorD::Zero(n);
+        for (Index j = 0; j < n; j += 3) b.done(j) = 1.0;
+    }
+    return b;
+}
+
+}  // namespace
+
+TEST_CASE("AIRL discriminator: gradients of g and h match finite differences (double)", "[reward][airl][gradcheck]") {
+    for (const bool state_only : {false, true}) {
+        INFO("state_only " << state_only);
+        AirlDiscriminatorOptions o;
+        o.g_hidden = {6};
+        o.h_hidden = {5};
+        o.gamma = 0.9;
+        o.state_only = state_only;
+        Rng rng(41);
+        AirlDiscriminator<double> d(3, 2, o, rng);
+        const AirlBatch<double> e = random_airl_batch(7, rng, 0.3, true), p = random_airl_batch(5, rng, -0.3, false);
+        d.fit_input_scaler(e.obs, e.act);
+        d.loss_and_gradients(e, p);
+        for (nn::Mlp<double>* net : {&d.g_network(), &d.h_network()}) {
+            const std::vector<double> analytic(net->gradients().begin(), net->gradients().end());
+            auto params = net->parameters();
+            double worst = 0;
+            for (std::size_t k = 0; k < params.size(); ++k) {
+                const double keep = params[k], h = 1e-6;
+                params[k] = keep + h;
+                const double up = d.loss_and_gradients(e, p).loss;
+                params[k] = keep - h;
+                const double down = d.loss_and_gradients(e, p).loss;
+                params[k] = keep;
+                worst = std::max(worst, std::abs((up - down) / (2 * h) - analytic[k]));
+            }
+            CHECK(worst < 1e-7);
+        }
+    }
+}
+
+TEST_CASE("AIRL discriminator: f separates expert from policy transitions, and the logits subtract log pi", "[reward][airl]") {
+    AirlDiscriminatorOptions o;
+    o.g_hidden = {32};
+    o.h_hidden = {32};
+    Rng rng(5);
+    AirlDiscriminator<float> d(3, 2, o, rng);
+    Rng data(6);
+    auto batch = [&](double shift) {
+        const AirlBatch<double> b = random_airl_batch(64, data, shift, false);
+        AirlBatch<float> f{b.obs.cast<float>(), b.act.cast<float>(), b.next_obs.cast<float>(), {},
+                           RowVector<float>::Zero(64)};
+        return f;
+    };
+    const AirlBatch<float> e0 = batch(0.5);
+    d.fit_input_scaler(e0.obs, e0.act);
+    for (int k = 0; k < 300; ++k) d.update(batch(0.5), batch(-0.5));
+    const AirlBatch<float> e = batch(0.5), p = batch(-0.5);
+    const VectorF fe = d.f(e.obs, e.act, e.next_obs), fp = d.f(p.obs, p.act, p.next_obs);
+    CHECK(fe.mean() > fp.mean() + 1.0f);
+    AirlBatch<float> shifted = e;
+    shifted.log_pi.setConstant(2.0f);
+    const VectorF z = d.logits(shifted);
+    CHECK((z - (fe.array() - 2.0f).matrix()).cwiseAbs().maxCoeff() < 1e-5f);
+
+    // bad input names what is wrong
+    AirlBatch<float> bad = e;
+    bad.log_pi.resize(3);
+    CHECK_THROWS_AS(d.update(bad, p), ShapeError);
+    bad = e;
+    bad.next_obs.resize(2, 64);
+    CHECK_THROWS_AS(d.update(bad, p), ShapeError);
+    bad = e;
+    bad.obs(0, 0) = std::numeric_limits<float>::quiet_NaN();
+    CHECK_THROWS_AS(d.f(bad.obs, bad.act, bad.next_obs), NumericError);
+    AirlDiscriminatorOptions g = o;
+    g.gamma = 1.5;
+    CHECK_THROWS_AS(AirlDiscriminator<float>(3, 2, g, rng), InvalidArgument);
 }

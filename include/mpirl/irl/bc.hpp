@@ -26,6 +26,7 @@
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/eval/evaluate.hpp"
 #include "mpirl/irl/common.hpp"
+#include "mpirl/irl/trainer.hpp"
 #include "mpirl/rl/ppo.hpp"
 
 namespace mpirl::irl {
@@ -79,6 +80,8 @@ class Bc {
 public:
     using Scalar = typename Env::Scalar;
     using S = Scalar;
+    using agent_type = Agent;
+    using config_type = BcConfig;
     static constexpr std::string_view name = "bc";
     static_assert(std::same_as<typename Agent::Scalar, S>, "Bc: the agent's Scalar must be the environment's");
     static_assert(detail::Clonable<Agent>, "Bc: the agent must offer bc_pretrain and an observation normaliser");
@@ -100,7 +103,7 @@ public:
     Bc(const Env& env, const MultiTaskDataset<S>& demos, Index target_task, BcConfig cfg = {},
        typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : Bc(env, demos, target_task, std::move(cfg), make_agent(env, agent_config, seed), seed) {}
+        : Bc(env, demos, target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
 
     const BcConfig& config() const { return cfg_; }
     const TrainOptions& train_options() const { return cfg_.train; }
@@ -125,7 +128,7 @@ public:
 
     /// Evaluates the deterministic policy on `episodes` fresh variations
     /// drawn from `rng`.
-    /// As OnlineMethod::evaluate_final: the final evaluation of the clone.
+    /// As Trainer::evaluate_final: the final evaluation of the clone.
     FinalEvaluation evaluate_final() {
         return mpirl::evaluate_final(eval_env_, agent_, cfg_.train.final_eval_episodes, cfg_.train.final_eval_seed);
     }
@@ -183,14 +186,7 @@ public:
         w.write_string("method", std::string(name));
         w.write_bool("pretrained", cloned_);
         w.write_f64("wall", wall_);
-        w.write_u64("history.size", history_.size());
-        for (std::size_t k = 0; k < history_.size(); ++k) {
-            const std::string p = "history." + std::to_string(k);
-            w.write_i64(p + ".steps", history_[k].env_steps);
-            w.write_f64(p + ".success", history_[k].success_rate);
-            w.write_f64(p + ".return", history_[k].mean_return);
-            w.write_f64(p + ".wall", history_[k].wall_seconds);
-        }
+        write_history(w, history_);
         w.write_rng("rng", rng_);
         w.write_i64("bc.demo_transitions", demos_.num_transitions());
         w.write_f64("bc.loss", loss_);
@@ -206,18 +202,7 @@ public:
         if (m != name) r.fail("method", "is '" + m + "', this is " + std::string(name));
         const bool cloned = r.read_bool("pretrained");
         const double wall = r.read_f64("wall");
-        const std::size_t n = r.read_count("history.size", 4);  // 4 records per evaluation
-        if (n > 1) r.fail("history.size", "BC has at most one evaluation");
-        std::vector<EvalPoint> history;
-        for (std::size_t k = 0; k < n; ++k) {
-            const std::string p = "history." + std::to_string(k);
-            EvalPoint e;
-            e.env_steps = r.read_i64(p + ".steps");
-            e.success_rate = r.read_f64(p + ".success");
-            e.mean_return = r.read_f64(p + ".return");
-            e.wall_seconds = r.read_f64(p + ".wall");
-            history.push_back(e);
-        }
+        std::vector<EvalPoint> history = read_history(r, 1);  // BC evaluates once
         Rng rng;
         r.read_rng("rng", rng);
         if (r.read_i64("bc.demo_transitions") != demos_.num_transitions())
@@ -242,11 +227,6 @@ public:
     }
 
 private:
-    static Agent make_agent(const Env& env, const typename Agent::config_type& c, std::uint64_t seed) {
-        Rng r(seed ^ 0xa9e47'5eedULL);
-        return Agent(env.obs_dim(), env.act_dim(), c, r);
-    }
-
     void clone() {
         const PairBatch<S> p = demos_.all_pairs();
         rl::BcOptions o = cfg_.bc;

@@ -1,10 +1,9 @@
 // mpirl/irl/common.hpp
 // What every IRL method shares: the training options (step budget, rollout
 // size, evaluation and checkpoint schedule), the evaluation record, the
-// callbacks, a bounded buffer of recent policy pairs, and the online loop
-// (OnlineMethod) that runs a method's iterations, evaluates the
-// deterministic policy on fresh task variations, calls the hooks and writes
-// checkpoints from which a run resumes bit-identically.
+// callbacks, a bounded buffer of recent policy pairs, the demos' checks and
+// the history records of the checkpoints. The online loop itself is the
+// Trainer (irl/trainer.hpp).
 #pragma once
 
 #include <chrono>
@@ -14,6 +13,7 @@
 #include <functional>
 #include <map>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -25,10 +25,7 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/dataset.hpp"
-#include "mpirl/eval/evaluate.hpp"
-#include "mpirl/rl/ppo.hpp"
-#include "mpirl/rl/rollout.hpp"
-#include "mpirl/rl/vec_env.hpp"
+#include "mpirl/rl/replay_buffer.hpp"
 
 namespace mpirl::irl {
 
@@ -123,6 +120,25 @@ private:
     std::chrono::steady_clock::time_point last_;
 };
 
+/// Runs `steps` discriminator steps (`step()` returns stats with loss,
+/// expert_accuracy and other_accuracy) and records their means as
+/// "disc/loss", "disc/expert_acc" and "disc/other_acc" (none when steps is 0).
+template <class Step>
+void run_disc_steps(Index steps, Step&& step, IterationInfo& info) {
+    double loss = 0, acc_e = 0, acc_o = 0;
+    for (Index k = 0; k < steps; ++k) {
+        const auto st = step();
+        loss += st.loss;
+        acc_e += st.expert_accuracy;
+        acc_o += st.other_accuracy;
+    }
+    if (steps == 0) return;
+    const double m = static_cast<double>(steps);
+    info.diagnostics["disc/loss"] = loss / m;
+    info.diagnostics["disc/expert_acc"] = acc_e / m;
+    info.diagnostics["disc/other_acc"] = acc_o / m;
+}
+
 /// A bounded FIFO of the most recent policy (s, a) pairs: the negatives of
 /// the discriminators.
 template <class S>
@@ -216,6 +232,26 @@ void check_demos(const MultiTaskDataset<S>& demos, Index target_task, Index obs_
         if (demos.task(t).empty()) throw InvalidArgument(w + ": task " + std::to_string(t) + " has an empty dataset");
 }
 
+namespace detail {
+/// A replay buffer holding every (s, a, s') of the given tasks' demos with
+/// terminal = 0 (demos end by truncation; a terminal demo state would also
+/// cut the value of expert behaviour short, the trap a fixed horizon avoids).
+/// The demos' rewards are not stored (SQIL replaces them by constants).
+template <class S>
+rl::ReplayBuffer<S> demo_buffer(const MultiTaskDataset<S>& data, const std::vector<Index>& tasks) {
+    Index n = 0;
+    for (Index t : tasks) n += data.task(t).num_transitions();
+    rl::ReplayBuffer<S> buf(data.obs_dim(), data.act_dim(), std::max<Index>(n, 1));
+    for (Index t : tasks) {
+        TransitionBatch<S> tr = data.task(t).all_transitions();
+        tr.env_reward.setZero();
+        const std::vector<std::uint8_t> terminal(static_cast<std::size_t>(tr.size()), 0);
+        buf.add(tr, std::span<const std::uint8_t>(terminal));
+    }
+    return buf;
+}
+}  // namespace detail
+
 /// The other tasks of a dataset (D_multi's task ids).
 template <class S>
 std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_task) {
@@ -225,311 +261,39 @@ std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_tas
     return out;
 }
 
-namespace detail {
-template <class A>
-concept PpoLike = requires(A& a, rl::Rollout<typename A::Scalar>& r, Rng& rng, const Matrix<typename A::Scalar>& m,
-                           const rl::BcOptions& bc) {
-    a.bc_pretrain(m, m, bc, rng);
-    a.warmup_value(r, Index{1}, rng);
-    a.update(r, rng);
-    a.normalizer().freeze();
-    a.set_demonstrations(m, m);
-};
-
-/// Stage 1's actor initialisation, shared by every PPO-based method: fit the
-/// observation normaliser on every demo state (D U D_multi) and freeze it,
-/// then behaviour-clone the actor mean on the target demos, and hand the
-/// target demos to the agent for its demonstration-regularised
-/// fine-tuning (PpoConfig::bc_coef; unused when 0). A no-op for agents
-/// without a normaliser and BC (SAC).
-template <class Agent, class S>
-void init_actor_from_demos(Agent& agent, const Matrix<S>& all_obs, const Matrix<S>& target_obs,
-                           const Matrix<S>& target_act, bool freeze_normalizer, bool bc_pretrain,
-                           const rl::BcOptions& bc, Rng& rng) {
-    if constexpr (PpoLike<Agent>) {
-        if (freeze_normalizer) {
-            agent.normalizer().update(all_obs);
-            agent.normalizer().freeze();
-        }
-        if (bc_pretrain) agent.bc_pretrain(target_obs, target_act, bc, rng);
-        agent.set_demonstrations(target_obs, target_act);
-    }
-}
-
-/// Adds the method-independent diagnostics of a PPO or SAC update.
-template <class Stats>
-void add_agent_stats(IterationInfo& info, const Stats& st) {
-    if constexpr (requires { st.approx_kl; st.explained_variance; }) {
-        info.diagnostics["ppo/policy_loss"] = st.policy_loss;
-        info.diagnostics["ppo/value_loss"] = st.value_loss;
-        info.diagnostics["ppo/approx_kl"] = st.approx_kl;
-        info.diagnostics["ppo/clip_fraction"] = st.clip_fraction;
-        info.diagnostics["ppo/explained_variance"] = st.explained_variance;
-        info.diagnostics["ppo/entropy"] = st.entropy;
-        info.diagnostics["ppo/log_std"] = st.log_std_mean;
-        if constexpr (requires { st.actor_learning_rate; st.bc_loss; st.ref_kl; }) {
-            info.diagnostics["ppo/actor_lr"] = st.actor_learning_rate;
-            info.diagnostics["ppo/actor_lr_peak"] = st.actor_lr_peak;
-            info.diagnostics["ppo/bc_loss"] = st.bc_loss;
-            info.diagnostics["ppo/ref_kl"] = st.ref_kl;
-        }
-    } else if constexpr (requires { st.critic_loss; st.alpha; }) {
-        info.diagnostics["sac/critic_loss"] = st.critic_loss;
-        info.diagnostics["sac/actor_loss"] = st.actor_loss;
-        info.diagnostics["sac/alpha"] = st.alpha;
-        info.diagnostics["sac/q_mean"] = st.q_mean;
-    }
-}
-
-/// Success rate and true return of the episodes a rollout finished
-/// (logging only; no method learns from them).
-template <class S>
-void add_rollout_stats(IterationInfo& info, const rl::Rollout<S>& r) {
-    if (r.episode_stats.empty()) return;
-    double succ = 0, ret = 0;
-    for (const auto& e : r.episode_stats) {
-        succ += e.success ? 1.0 : 0.0;
-        ret += e.env_return;
-    }
-    const double n = static_cast<double>(r.episode_stats.size());
-    info.diagnostics["rollout/success"] = succ / n;
-    info.diagnostics["rollout/return"] = ret / n;
-}
-/// Stage 2's policy update, shared by the online methods: PPO-like agents
-/// fit the critic on the first rollout (warmup_epochs > 0) and update on the
-/// labelled rollout; off-policy agents (SAC) train on it with `reward`
-/// labelling their sampled batches. Adds the agent's diagnostics to `info`.
-template <class Agent, class S, class Reward>
-void update_policy(Agent& agent, rl::Rollout<S>& rollout, Reward& reward, bool first_iteration,
-                   Index warmup_epochs, IterationInfo& info, Rng& rng) {
-    if constexpr (PpoLike<Agent>) {
-        if (first_iteration && warmup_epochs > 0) agent.warmup_value(rollout, warmup_epochs, rng);
-        add_agent_stats(info, agent.update(rollout, rng));
-    } else {
-        add_agent_stats(info, agent.train(rollout, reward, rng));
-    }
-}
-}  // namespace detail
-
-/// The agent configuration an IRL method uses when none is given: PPO's
-/// fine-tuning preset (rl::fine_tuning_ppo_config) for PPO agents, the
-/// agent's own defaults otherwise.
-template <class Agent>
-typename Agent::config_type default_agent_config() {
-    if constexpr (std::same_as<typename Agent::config_type, rl::PpoConfig>)
-        return rl::fine_tuning_ppo_config();
-    else
-        return {};
-}
-
 inline constexpr std::string_view kMethodStateMagic = "MPIRLIRL";
 inline constexpr std::uint32_t kMethodStateVersion = 1;
 
-/// The online loop shared by the methods that interact with the
-/// environment (CRTP). Derived provides:
-///   static constexpr std::string_view name;
-///   void pretrain();                        // stage 1 (may be empty)
-///   void iterate(IterationInfo& info);      // one iteration: collect, learn; fills diagnostics
-///   void save_state(ArchiveWriter&) const;  // everything it owns beyond the base
-///   void load_state(ArchiveReader&);
-///   Index env_steps() const;                // environment steps taken so far
-///   agent(): the acting policy (a Policy: act_deterministic)
-template <class Derived, Environment Env>
-class OnlineMethod {
-public:
-    using Scalar = typename Env::Scalar;
-
-    const TrainOptions& train_options() const { return opt_; }
-    const std::vector<EvalPoint>& history() const { return history_; }
-    Index iteration() const { return iteration_; }
-    bool pretrained() const { return pretrained_; }
-    double wall_seconds() const { return wall_; }
-    Env& eval_env() { return eval_env_; }
-
-    /// Adds a hook run after every iteration (see Callback).
-    void add_callback(Callback cb) { callbacks_.push_back(std::move(cb)); }
-
-    /// Evaluates the deterministic policy on `episodes` fresh variations
-    /// drawn from `rng` (the training state is untouched).
-    EvalResult evaluate(Rng& rng, Index episodes) {
-        return evaluate_policy(eval_env_, self().agent(), rng, EvalOptions{episodes, 10'000'000});
+/// Writes an evaluation history into a method's archive ("history.*").
+inline void write_history(ArchiveWriter& w, const std::vector<EvalPoint>& history) {
+    w.write_u64("history.size", history.size());
+    for (std::size_t k = 0; k < history.size(); ++k) {
+        const std::string p = "history." + std::to_string(k);
+        w.write_i64(p + ".steps", history[k].env_steps);
+        w.write_f64(p + ".success", history[k].success_rate);
+        w.write_f64(p + ".return", history[k].mean_return);
+        w.write_f64(p + ".wall", history[k].wall_seconds);
     }
+}
 
-    /// The final evaluation of the current policy: final_eval_episodes fresh
-    /// variations from Rng(final_eval_seed), the deterministic and the
-    /// stochastic policy on the same starts (the training state is untouched).
-    FinalEvaluation evaluate_final() {
-        return mpirl::evaluate_final(eval_env_, self().agent(), opt_.final_eval_episodes, opt_.final_eval_seed);
+/// Reads what write_history wrote; FormatError past `max_points` points.
+inline std::vector<EvalPoint> read_history(ArchiveReader& r, std::size_t max_points) {
+    const std::size_t n = r.read_count("history.size", 4);  // 4 records per evaluation
+    if (n > max_points)
+        r.fail("history.size", max_points <= 1 ? "allows at most " + std::to_string(max_points) + " evaluation"
+                                               : "is implausibly large");
+    std::vector<EvalPoint> history;
+    for (std::size_t k = 0; k < n; ++k) {
+        const std::string p = "history." + std::to_string(k);
+        EvalPoint e;
+        e.env_steps = r.read_i64(p + ".steps");
+        e.success_rate = r.read_f64(p + ".success");
+        e.mean_return = r.read_f64(p + ".return");
+        e.wall_seconds = r.read_f64(p + ".wall");
+        history.push_back(e);
     }
-
-    /// Runs stage 1 (once) and then iterations until total_steps env steps
-    /// are spent or a callback stops it. Evaluates at step 0, every
-    /// eval_interval steps and at the end; checkpoints every
-    /// checkpoint_interval steps and at the end. Returns the last evaluation.
-    EvalPoint train() {
-        const auto t0 = std::chrono::steady_clock::now();
-        const double wall_before = wall_;
-        const Index steps_before = self().env_steps();
-        auto now = [&] { return wall_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-        if (!pretrained_) {
-            self().pretrain();
-            pretrained_ = true;
-            wall_ = now();
-        }
-        bool stop = false;
-        if (history_.empty()) {
-            IterationInfo info;
-            info.method = Derived::name;
-            info.evaluation = info.latest = evaluate_now(now());
-            info.total_steps = opt_.total_steps;
-            info.wall_seconds = wall_;
-            for (auto& cb : callbacks_) stop = cb(info) || stop;
-        }
-        while (!stop && self().env_steps() < opt_.total_steps) {
-            IterationInfo info;
-            info.method = Derived::name;
-            self().iterate(info);
-            ++iteration_;
-            const Index steps = self().env_steps();
-            wall_ = now();
-            const bool last = steps >= opt_.total_steps;
-            if (last || (opt_.eval_interval > 0 && steps >= next_eval_)) info.evaluation = evaluate_now(wall_);
-            info.iteration = iteration_;
-            info.env_steps = steps;
-            info.total_steps = opt_.total_steps;
-            info.wall_seconds = wall_;
-            const double session = wall_ - wall_before;
-            info.steps_per_second = session > 0 ? double(steps - steps_before) / session : 0.0;
-            if (!history_.empty()) info.latest = history_.back();
-            for (auto& cb : callbacks_) stop = cb(info) || stop;
-            if (!opt_.checkpoint_path.empty() && opt_.checkpoint_interval > 0 &&
-                (last || stop || steps >= next_checkpoint_)) {
-                while (next_checkpoint_ <= steps) next_checkpoint_ += opt_.checkpoint_interval;
-                save(opt_.checkpoint_path);
-            }
-        }
-        if (history_.empty() || history_.back().env_steps != self().env_steps()) evaluate_now(now());
-        return history_.back();
-    }
-
-    /// The whole method (agent, environments, reward models, datasets,
-    /// buffers, Rngs, history) into one file, written atomically.
-    void save(const std::filesystem::path& path) const {
-        ArchiveWriter w;
-        w.write_string("method", std::string(Derived::name));
-        w.write_i64("iteration", iteration_);
-        w.write_bool("pretrained", pretrained_);
-        w.write_f64("wall", wall_);
-        w.write_i64("next_eval", next_eval_);
-        w.write_i64("next_checkpoint", next_checkpoint_);
-        w.write_i64("evaluations", evaluations_);
-        w.write_u64("history.size", history_.size());
-        for (std::size_t k = 0; k < history_.size(); ++k) {
-            const std::string p = "history." + std::to_string(k);
-            w.write_i64(p + ".steps", history_[k].env_steps);
-            w.write_f64(p + ".success", history_[k].success_rate);
-            w.write_f64(p + ".return", history_[k].mean_return);
-            w.write_f64(p + ".wall", history_[k].wall_seconds);
-        }
-        w.write_rng("rng", rng_);
-        if constexpr (rl::SaveableEnvironment<Env>)
-            vec_.save(w, "vec_env");
-        else
-            throw StateError(std::string(Derived::name) +
-                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
-        self().save_state(w);
-        w.save(path, kMethodStateMagic, kMethodStateVersion);
-    }
-
-    /// Restores what save() wrote into a method built with the same
-    /// configuration and demonstrations; FormatError names what differs.
-    void load(const std::filesystem::path& path) try {
-        ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
-        const std::string m = r.read_string("method");
-        if (m != Derived::name)
-            r.fail("method", "is '" + m + "', this is " + std::string(Derived::name));
-        iteration_ = r.read_i64("iteration");
-        pretrained_ = r.read_bool("pretrained");
-        wall_ = r.read_f64("wall");
-        next_eval_ = r.read_i64("next_eval");
-        next_checkpoint_ = r.read_i64("next_checkpoint");
-        evaluations_ = r.read_i64("evaluations");
-        const std::size_t n = r.read_count("history.size", 4);  // 4 records per evaluation
-        if (n > (1u << 24)) r.fail("history.size", "is implausibly large");
-        history_.clear();
-        for (std::size_t k = 0; k < n; ++k) {
-            const std::string p = "history." + std::to_string(k);
-            EvalPoint e;
-            e.env_steps = r.read_i64(p + ".steps");
-            e.success_rate = r.read_f64(p + ".success");
-            e.mean_return = r.read_f64(p + ".return");
-            e.wall_seconds = r.read_f64(p + ".wall");
-            history_.push_back(e);
-        }
-        r.read_rng("rng", rng_);
-        if constexpr (rl::SaveableEnvironment<Env>)
-            vec_.load(r, "vec_env");
-        else
-            throw StateError(std::string(Derived::name) +
-                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
-        self().load_state(r);
-        r.expect_end();
-    } catch (...) {
-        mpirl::detail::rethrow_as_file_error(path.string());
-    }
-
-    /// Loads `path` if it exists (resuming a run); returns whether it did.
-    bool resume_if_present(const std::filesystem::path& path) {
-        if (!std::filesystem::exists(path)) return false;
-        load(path);
-        return true;
-    }
-
-protected:
-    OnlineMethod(const Env& env, TrainOptions opt, std::uint64_t seed, std::string_view who)
-        : opt_((opt.validate(who), std::move(opt))),
-          eval_env_(env),
-          vec_(env, opt_.num_envs, rl::VecEnvOptions{.stagger_period = opt_.stagger_period}),
-          rng_(seed),
-          seed_(seed) {
-        next_eval_ = opt_.eval_interval;
-        next_checkpoint_ = opt_.checkpoint_interval;
-        if (!rl::SaveableEnvironment<Env> && !opt_.checkpoint_path.empty())
-            throw InvalidArgument(std::string(who) +
-                                  ": checkpoint_path is set but the environment has no save/load (rl::SaveableEnvironment)");
-    }
-
-    EvalPoint evaluate_now(double wall) {
-        Rng er(opt_.eval_seed + static_cast<std::uint64_t>(evaluations_));
-        ++evaluations_;
-        const EvalResult r = evaluate(er, opt_.eval_episodes);
-        EvalPoint e{self().env_steps(), r.success_rate, r.mean_return, wall};
-        history_.push_back(e);
-        if (opt_.eval_interval > 0)
-            while (next_eval_ <= e.env_steps) next_eval_ += opt_.eval_interval;
-        return e;
-    }
-
-    /// The Rng of stage 1's behaviour cloning: its own stream of the seed, so
-    /// that every PPO-based method (and the Oracle) of a seed starts from the
-    /// same cloned actor, whatever else its constructor drew.
-    Rng stage1_rng() const { return Rng(seed_ ^ 0xbc'0c1011'5eedULL); }
-
-    Derived& self() { return static_cast<Derived&>(*this); }
-    const Derived& self() const { return static_cast<const Derived&>(*this); }
-
-    TrainOptions opt_;
-    Env eval_env_;
-    rl::VecEnv<Env> vec_;
-    Rng rng_;
-    std::uint64_t seed_;
-    std::vector<EvalPoint> history_;
-    std::vector<Callback> callbacks_;
-    Index iteration_ = 0;
-    Index next_eval_ = 0, next_checkpoint_ = 0, evaluations_ = 0;
-    bool pretrained_ = false;
-    double wall_ = 0.0;
-};
+    return history;
+}
 
 /// Sets the target task on a multi-task environment (a no-op otherwise).
 template <class Env>

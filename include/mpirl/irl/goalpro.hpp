@@ -25,7 +25,7 @@
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/data/dataset.hpp"
-#include "mpirl/irl/common.hpp"
+#include "mpirl/irl/trainer.hpp"
 #include "mpirl/reward/proximity_model.hpp"
 #include "mpirl/rl/ppo.hpp"
 #include "mpirl/rl/rollout.hpp"
@@ -48,14 +48,8 @@ struct GoalProConfig {
     double delta = 0.99933;
 
     // stage 1
-    bool bc_pretrain = true;  ///< behaviour-clone the actor mean on the target demos
-    /// PPO-like agents: fit the observation normaliser on every demo state
-    /// (D U D_multi) before BC, and freeze it (see MpirlConfig: without it
-    /// the cloned policy collapses within the first rollouts).
-    bool freeze_normalizer_on_demos = true;
-    rl::BcOptions bc;                     ///< epochs, minibatch, lr of BC
+    Stage1Options stage1;                  ///< the PPO-based methods' stage 1 (BC, normaliser, critic warm-up)
     Index prox_pretrain_iterations = 500;  ///< P steps on the demo states alone before the first rollout
-    Index value_warmup_epochs = 10;       ///< PPO: fit the critic on the first rollout before its first update
 
     // stage 2, per iteration
     Index prox_iterations = 50;    ///< P steps per iteration (half demo, half policy states)
@@ -63,10 +57,11 @@ struct GoalProConfig {
 
     void validate() const {
         train.validate("GoalProConfig");
+        stage1.validate("GoalProConfig");
         if (!(delta > 0.0 && delta <= 1.0)) throw InvalidArgument("GoalProConfig: delta must lie in (0, 1]");
         if (proximity.batch_size < 2)
             throw InvalidArgument("GoalProConfig: proximity.batch_size must be >= 2 (half demo, half policy states)");
-        if (prox_pretrain_iterations < 0 || value_warmup_epochs < 0 || prox_iterations < 0 || policy_buffer < 1)
+        if (prox_pretrain_iterations < 0 || prox_iterations < 0 || policy_buffer < 1)
             throw InvalidArgument("GoalProConfig: step counts must be >= 0 (policy_buffer >= 1)");
     }
 };
@@ -85,19 +80,17 @@ struct GoalProximityReward {
 
 /// GoalPro over an environment type and an RL algorithm type.
 /// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent an OnlineAlgorithm over Env (default PPO with 2 x 256 MLPs);
-///               PPO-like agents get BC pretraining and critic warm-up
+/// @tparam Agent rl::OnPolicyAgent (default PPO with 2 x 256 MLPs: BC pretraining and critic
+///               warm-up) or rl::OffPolicyAgent
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
-class GoalPro : public OnlineMethod<GoalPro<Env, Agent>, Env> {
-    using Base = OnlineMethod<GoalPro<Env, Agent>, Env>;
+class GoalPro : public Trainer<GoalPro<Env, Agent>, Env, Agent, GoalProConfig> {
+    using Base = Trainer<GoalPro<Env, Agent>, Env, Agent, GoalProConfig>;
     friend Base;
 
 public:
-    using Scalar = typename Env::Scalar;
-    using S = Scalar;
+    using S = typename Env::Scalar;
     using Reward = GoalProximityReward<S>;
     static constexpr std::string_view name = "goalpro";
-    static_assert(std::same_as<typename Agent::Scalar, S>, "GoalPro: the agent's Scalar must be the environment's");
 
     /// @param env         a prototype of the target environment
     /// @param demos       target-task demos (task `target_task`); other tasks only set the
@@ -105,34 +98,23 @@ public:
     /// @param agent       the RL algorithm, built for env's dimensions
     GoalPro(const Env& env, MultiTaskDataset<S> demos, Index target_task, GoalProConfig cfg, Agent agent,
             std::uint64_t seed)
-        : Base(with_task(env, target_task), (cfg.validate(), cfg.train), seed, "GoalPro"),
-          cfg_(std::move(cfg)),
-          demos_(std::move(demos)),
-          target_(target_task),
-          agent_(std::move(agent)),
-          prox_(this->eval_env_.obs_dim(), cfg_.proximity, this->rng_),
-          policy_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), cfg_.policy_buffer),
+        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "GoalPro"),
+          prox_(this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_),
+          policy_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer),
           reward_{&prox_} {
-        check_demos(demos_, target_task, this->eval_env_.obs_dim(), this->eval_env_.act_dim(), "GoalPro");
         label_demo_states();
-        for (Index i = 0; i < this->vec_.num_envs(); ++i) this->vec_.env(i) = this->eval_env_;
     }
 
     /// The same with the default agent built from `agent_config`.
     GoalPro(const Env& env, MultiTaskDataset<S> demos, Index target_task, GoalProConfig cfg = {},
             typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : GoalPro(env, std::move(demos), target_task, std::move(cfg), make_agent(env, agent_config, seed), seed) {}
+        : GoalPro(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed),
+                  seed) {}
 
     GoalPro(const GoalPro&) = delete;  // the reward model points into this object
     GoalPro& operator=(const GoalPro&) = delete;
 
-    const GoalProConfig& config() const { return cfg_; }
-    Agent& agent() { return agent_; }
-    const Agent& agent() const { return agent_; }
-    Index env_steps() const { return agent_.total_steps(); }
-    Index target_task() const { return target_; }
-    const MultiTaskDataset<S>& demos() const { return demos_; }
     ProximityModel<S>& proximity() { return prox_; }
     Reward& reward() { return reward_; }
     /// Every target-demo state s_0..s_T (obs_dim x n) and its shifted label delta^(T - t) - 1.
@@ -140,11 +122,6 @@ public:
     const Vector<S>& demo_labels() const { return demo_labels_; }
 
 private:
-    static Agent make_agent(const Env& env, const typename Agent::config_type& c, std::uint64_t seed) {
-        Rng r(seed ^ 0xa9e47'5eedULL);
-        return Agent(env.obs_dim(), env.act_dim(), c, r);
-    }
-
     /// Labels s_t of every target demo (t = 0..T, the final observation
     /// included) with delta^(T - t) - 1. Demos run to the horizon and the
     /// expert holds the goal once there, so a demo's late states all lie at
@@ -152,17 +129,17 @@ private:
     /// is still above every state on the way, so P peaks at the goal and
     /// rises along the path, which is what the reward needs.
     void label_demo_states() {
-        const auto& td = demos_.task(target_);
+        const auto& td = this->demos_.task(this->target_);
         Index n = 0;
         for (const auto& d : td.demos()) n += d.length() + 1;
-        demo_states_.resize(demos_.obs_dim(), n);
+        demo_states_.resize(this->demos_.obs_dim(), n);
         demo_labels_.resize(n);
         Index c = 0;
         for (const auto& d : td.demos()) {
             const Index T = d.length();
             demo_states_.middleCols(c, T + 1) = d.observations().leftCols(T + 1);
             for (Index t = 0; t <= T; ++t)
-                demo_labels_(c + t) = static_cast<S>(std::pow(cfg_.delta, static_cast<double>(T - t)) - 1.0);
+                demo_labels_(c + t) = static_cast<S>(std::pow(this->cfg_.delta, static_cast<double>(T - t)) - 1.0);
             c += T + 1;
         }
     }
@@ -176,18 +153,14 @@ private:
         }
     }
 
-    // ---- stage 1 ----
-    void pretrain() {
-        auto [t_obs, t_act] = stack_pairs_of(demos_, {target_});
-        auto [all_obs, all_act] = stack_pairs_of(demos_, demos_.task_ids());
+    // ---- the trainer's hooks ----
+    /// P's steps on the demo states alone.
+    void pretrain_reward(const Matrix<S>& all_obs, const Matrix<S>&) {
         prox_.fit_input_scaler(all_obs);
-        Rng bc_rng = this->stage1_rng();
-        detail::init_actor_from_demos(agent_, all_obs, t_obs, t_act, cfg_.freeze_normalizer_on_demos, cfg_.bc_pretrain,
-                                      cfg_.bc, bc_rng);
-        const Index b = cfg_.proximity.batch_size;
-        batch_states_.resize(demos_.obs_dim(), b);
+        const Index b = this->cfg_.proximity.batch_size;
+        batch_states_.resize(this->demos_.obs_dim(), b);
         batch_labels_.resize(b);
-        for (Index k = 0; k < cfg_.prox_pretrain_iterations; ++k) {
+        for (Index k = 0; k < this->cfg_.prox_pretrain_iterations; ++k) {
             sample_demo_states(b, 0);
             prox_.train_step(batch_states_, batch_labels_);
         }
@@ -195,8 +168,8 @@ private:
 
     /// One P step: half demo states with their labels, half recent policy states labelled -1.
     double prox_step() {
-        const Index b = cfg_.proximity.batch_size, nd = b / 2, np = b - nd;
-        batch_states_.resize(demos_.obs_dim(), b);
+        const Index b = this->cfg_.proximity.batch_size, nd = b / 2, np = b - nd;
+        batch_states_.resize(this->demos_.obs_dim(), b);
         batch_labels_.resize(b);
         sample_demo_states(nd, 0);
         policy_.sample(np, this->rng_, tmp_obs_, tmp_act_);
@@ -205,44 +178,30 @@ private:
         return prox_.train_step(batch_states_, batch_labels_);
     }
 
-    // ---- stage 2 ----
-    void iterate(IterationInfo& info) {
-        PhaseTimer timer(info);
-        rl::Rollout<S> rollout = agent_.collect(this->vec_, this->opt_.rollout_steps, this->rng_);
-        timer.lap("collect");
-        detail::add_rollout_stats(info, rollout);
-        policy_.add(rollout.obs, rollout.env_actions);
-        timer.lap("store");
-        // 1. label with P(s') - P(s) and update the policy
-        rl::label_rollout(rollout, reward_, this->rng_);
+    void store(const rl::Rollout<S>& rollout) { policy_.add(rollout.obs, rollout.env_actions); }
+
+    void reward_diagnostics(const rl::Rollout<S>& rollout, IterationInfo& info) {
         info.diagnostics["reward/P"] = static_cast<double>(prox_.predict(rollout.obs).mean());
-        info.diagnostics["reward/mean"] = static_cast<double>(rollout.rewards.mean());
-        timer.lap("label");
-        detail::update_policy(agent_, rollout, reward_, this->iteration_ == 0, cfg_.value_warmup_epochs, info,
-                              this->rng_);
-        timer.lap("policy_update");
-        // 2. update P: demo states towards their labels, policy states towards -1
+    }
+
+    /// P's steps: demo states towards their labels, policy states towards -1.
+    void update_reward(IterationInfo& info, PhaseTimer& timer) {
+        const Index steps = this->cfg_.prox_iterations;
         double loss = 0;
-        for (Index k = 0; k < cfg_.prox_iterations; ++k) loss += prox_step();
-        if (cfg_.prox_iterations > 0) info.diagnostics["prox/loss"] = loss / static_cast<double>(cfg_.prox_iterations);
+        for (Index k = 0; k < steps; ++k) loss += prox_step();
+        if (steps > 0) info.diagnostics["prox/loss"] = loss / static_cast<double>(steps);
         timer.lap("prox_update");
     }
 
-    void save_state(ArchiveWriter& w) const {
-        agent_.save(w, "agent");
+    void save_reward(ArchiveWriter& w) const {
         prox_.save(w, "prox");
         policy_.save(w, "policy_states");
     }
-    void load_state(ArchiveReader& r) {
-        agent_.load(r, "agent");
+    void load_reward(ArchiveReader& r) {
         prox_.load(r, "prox");
         policy_.load(r, "policy_states");
     }
 
-    GoalProConfig cfg_;
-    MultiTaskDataset<S> demos_;
-    Index target_;
-    Agent agent_;
     ProximityModel<S> prox_;
     PairBuffer<S> policy_;  // recent policy states (their actions are kept but unused)
     Reward reward_;

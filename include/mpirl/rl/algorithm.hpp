@@ -1,14 +1,24 @@
 // mpirl/rl/algorithm.hpp
-// OnlineAlgorithm: the training interface PPO and SAC share, so an IRL
-// method can collect, fit its reward model, and train either one alike.
+// The contracts between the IRL methods and the RL agents they train:
+// OnlineAlgorithm, the training interface PPO and SAC share, and its two
+// refinements the methods are constrained on, OnPolicyAgent (PPO-like:
+// behaviour cloning, a critic warm-up, updates on a labelled rollout) and
+// OffPolicyAgent (SAC-like: a replay buffer, updates on mixed batches).
+// A user's own agent that models one of them plugs into every method.
 #pragma once
 
 #include <concepts>
+#include <span>
+#include <string_view>
 
 #include "mpirl/core/reward_model.hpp"
 #include "mpirl/core/rl_algorithm.hpp"
 #include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
+#include "mpirl/rl/bc_options.hpp"
+#include "mpirl/rl/normalizer.hpp"
+#include "mpirl/rl/replay_buffer.hpp"
 #include "mpirl/rl/rollout.hpp"
 #include "mpirl/rl/vec_env.hpp"
 
@@ -27,6 +37,58 @@ concept OnlineAlgorithm =
     requires(A& a, VecEnv<Env>& vec, Rollout<typename A::Scalar>& r, Model& m, Rng& rng, Index n) {
         { a.collect(vec, n, rng) } -> std::same_as<Rollout<typename A::Scalar>>;
         a.train(r, m, rng);
+    };
+
+/// An agent that checkpoints into a method's archive:
+///   void save(ArchiveWriter&, std::string_view prefix) const;
+///   void load(ArchiveReader&, std::string_view prefix);
+template <class A>
+concept CheckpointableAgent = requires(A& a, const A& ca, ArchiveWriter& w, ArchiveReader& r, std::string_view p) {
+    ca.save(w, p);
+    a.load(r, p);
+};
+
+/// What the PPO-based IRL methods need of their agent (rl::Ppo models it).
+/// Stage 1: an observation normaliser to fit on the demo states and freeze,
+/// behaviour cloning of the deterministic action, and the demos for a BC
+/// term of the loss; stage 2: collect, a critic-only warm-up on the first
+/// rollout, and one update on a rollout whose rewards are labelled.
+///   ObservationNormalizer<S>& normalizer();
+///   double bc_pretrain(const Matrix<S>& obs, const Matrix<S>& act, const BcOptions&, Rng&);
+///   void set_demonstrations(const Matrix<S>& obs, const Matrix<S>& act);
+///   warmup_value(Rollout<S>&, Index epochs, Rng&);
+///   Stats update(const Rollout<S>&, Rng&);
+/// plus OnlineAlgorithm (collect, train) and CheckpointableAgent.
+template <class A, class Env>
+concept OnPolicyAgent =
+    OnlineAlgorithm<A, Env, EnvironmentReward<typename A::Scalar>> && CheckpointableAgent<A> &&
+    requires(A& a, Rollout<typename A::Scalar>& r, Rng& rng, const Matrix<typename A::Scalar>& m,
+             const BcOptions& bc, Index n) {
+        { a.normalizer() } -> std::convertible_to<ObservationNormalizer<typename A::Scalar>&>;
+        { a.bc_pretrain(m, m, bc, rng) } -> std::convertible_to<double>;
+        a.set_demonstrations(m, m);
+        a.warmup_value(r, n, rng);
+        a.update(r, rng);
+    };
+
+/// What the off-policy IRL methods need of their agent (rl::Sac models it).
+/// collect() adds every transition to the agent's own replay buffer;
+/// train(rollout, model, rng) takes the gradient steps the rollout earns on
+/// batches of that buffer labelled by the model; update(mix, model, rng, k)
+/// takes k steps on batches mixed from several buffers (SQIL).
+///   const ReplayBuffer<S>& replay_buffer() const;
+///   config().utd_ratio, config().learning_starts;
+///   Stats update(std::span<const MixSource<S>>, Model&, Rng&, Index steps);
+/// plus OnlineAlgorithm and CheckpointableAgent.
+template <class A, class Env>
+concept OffPolicyAgent =
+    OnlineAlgorithm<A, Env, EnvironmentReward<typename A::Scalar>> && CheckpointableAgent<A> &&
+    requires(A& a, const A& ca, Rng& rng, Index n, EnvironmentReward<typename A::Scalar>& model,
+             std::span<const MixSource<typename A::Scalar>> mix) {
+        { ca.replay_buffer() } -> std::convertible_to<const ReplayBuffer<typename A::Scalar>&>;
+        { ca.config().utd_ratio } -> std::convertible_to<double>;
+        { ca.config().learning_starts } -> std::convertible_to<Index>;
+        a.update(mix, model, rng, n);
     };
 
 }  // namespace mpirl::rl

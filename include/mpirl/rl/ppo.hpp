@@ -32,6 +32,7 @@
 #include "mpirl/nn/clip.hpp"
 #include "mpirl/nn/gaussian.hpp"
 #include "mpirl/nn/mlp.hpp"
+#include "mpirl/rl/bc_options.hpp"
 #include "mpirl/rl/checkpoint.hpp"
 #include "mpirl/rl/common.hpp"
 #include "mpirl/rl/gae.hpp"
@@ -192,6 +193,11 @@ inline PpoConfig exploring_fine_tuning_ppo_config() {
     return c;
 }
 
+/// The configuration an IRL method gives a PPO agent when the user gives
+/// none (irl::default_agent_config finds it by argument-dependent lookup):
+/// the fine-tuning preset.
+inline PpoConfig fine_tuning_default(std::type_identity<PpoConfig>) { return fine_tuning_ppo_config(); }
+
 /// Diagnostics of one update(), averaged over the minibatches processed.
 struct PpoStats {
     double policy_loss = 0;         ///< clipped surrogate
@@ -214,15 +220,6 @@ struct PpoStats {
     Index minibatches = 0;          ///< gradient steps taken
     bool early_stopped = false;
 };
-
-/// Behaviour-cloning options for Ppo::bc_pretrain.
-struct BcOptions {
-    Index epochs = 100;             ///< passes over the demonstrations
-    Index minibatch_size = 64;
-    double learning_rate = 1e-3;    ///< a fresh Adam for the policy mean network (PPO's own is untouched)
-    bool update_normalizer = true;  ///< add the demo observations to the normaliser first (unless frozen)
-};
-
 
 /// PPO agent: a Gaussian policy (mean from PolicyNet, state-independent
 /// log-std), a value network, their Adam optimisers and the observation
@@ -374,6 +371,31 @@ public:
         Matrix<S> mean, log_std;
         distribution_of(normalizer_.normalize(checked_obs(obs, "Ppo::act_deterministic")), mean, log_std);
         return to_env(mean);
+    }
+
+    /// log pi(a | s) of executed actions (env action space, act_dim x n, one
+    /// per column of obs) under the current policy, as a row (1 x n).
+    /// ActionMode::Clip: the Gaussian density of u = a (an action the clip
+    /// bounded counts as drawn at the bound). Squash and TanhGaussian: the
+    /// density of a = tanh(u), u = atanh(a), the tanh Jacobian included
+    /// (actions clamped to |a| <= 1 - 1e-6 first, so +-1 stays finite).
+    RowVector<S> log_prob(const Matrix<S>& obs, const Matrix<S>& act) {
+        checked_obs(obs, "Ppo::log_prob");
+        check_shape(act, act_dim_, obs.cols(), "Ppo::log_prob actions (one per observation)");
+        check_finite(act, "Ppo::log_prob actions");
+        log_std_offset_ = anneal_log_offset(total_steps_);
+        Matrix<S> mean, log_std;
+        distribution_of(normalizer_.normalize(obs), mean, log_std);
+        RowVector<S> out;
+        if (cfg_.action_mode == ActionMode::Clip) {
+            log_prob_of(mean, log_std, act, out);
+            return out;
+        }
+        const S lim = S(1) - static_cast<S>(1e-6);
+        const Matrix<S> u = act.unaryExpr([lim](S a) { return std::atanh(std::clamp(a, -lim, lim)); });
+        log_prob_of(mean, log_std, u, out);
+        out -= tanh_log_det<S>(u);
+        return out;
     }
 
     /// V(s) for raw observations (obs_dim x n), as a row (1 x n).

@@ -189,6 +189,15 @@ public:
         return a;
     }
 
+    /// log pi(a | s) of actions in [-1, 1] (act_dim x n, one per column of
+    /// obs) under the current actor, tanh Jacobian included, as a row (1 x n);
+    /// actions are clamped to |a| <= 1 - 1e-6 first.
+    RowVector<S> log_prob(const Matrix<S>& obs, const Matrix<S>& act) {
+        const Matrix<S> x = normalized(checked(obs, "Sac::log_prob"));
+        check_shape(act, act_dim_, obs.cols(), "Sac::log_prob actions (one per observation)");
+        return head_.log_prob(actor_.forward(x), act);
+    }
+
     // ---- training ----
 
     /// Steps the environments ceil(n_steps / N) times (uniform random

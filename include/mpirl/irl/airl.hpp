@@ -1,0 +1,180 @@
+// mpirl/irl/airl.hpp
+// AIRL (Fu et al. 2018) as a baseline: the discriminator
+// D = exp f / (exp f + pi(a | s)), f(s, a, s') = g(s, a) + gamma h(s') - h(s)
+// (reward/airl.hpp), the target demos' transitions as positives and, as
+// negatives, recent policy transitions and the pool's (as GAIL's, the extra
+// non-expert data of the few-shot setting); PPO by default on the reward
+// log D - log(1 - D) = f - log pi. The stage 1 of the PPO-based methods;
+// stage 2 repeats: roll out, label and update the policy, update D with
+// log pi of the policy just updated.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <span>
+#include <string_view>
+
+#include "mpirl/core/environment.hpp"
+#include "mpirl/core/reward_model.hpp"
+#include "mpirl/data/dataset.hpp"
+#include "mpirl/irl/trainer.hpp"
+#include "mpirl/reward/airl.hpp"
+#include "mpirl/rl/ppo.hpp"
+#include "mpirl/rl/replay_buffer.hpp"
+
+namespace mpirl::irl {
+
+enum class AirlRewardForm {
+    LogitMinusLogPi,  ///< log D - log(1 - D) = f - log pi (Fu et al.; default)
+    F,                ///< f(s, a, s') alone (the learned reward without the policy's entropy term)
+};
+
+struct AirlConfig {
+    TrainOptions train;
+    AirlDiscriminatorOptions discriminator;  ///< g and h 2 x 256 tanh, lr 1e-3, gamma 0.99
+    AirlRewardForm reward_form = AirlRewardForm::LogitMinusLogPi;
+    Stage1Options stage1;          ///< the PPO-based methods' stage 1 (BC, normaliser, critic warm-up)
+    Index disc_updates = 5;        ///< D steps per iteration (as GAIL)
+    Index disc_batch = 128;        ///< target transitions per D step, and as many negatives
+    Index policy_buffer = 20000;   ///< recent policy transitions kept as D's negatives
+    double multitask_negative_fraction = 0.5;  ///< share of negatives from D_multi (as GAIL); 0 without a pool
+
+    void validate() const {
+        train.validate("AirlConfig");
+        stage1.validate("AirlConfig");
+        discriminator.validate();
+        if (!(multitask_negative_fraction >= 0.0 && multitask_negative_fraction <= 1.0))
+            throw InvalidArgument("AirlConfig: multitask_negative_fraction must lie in [0, 1]");
+        if (disc_updates < 0 || disc_batch < 1 || policy_buffer < 1)
+            throw InvalidArgument("AirlConfig: disc_updates must be >= 0, disc_batch and policy_buffer >= 1");
+    }
+};
+
+/// An agent whose log pi(a | s) of executed actions AIRL can read.
+template <class A>
+concept LogProbAgent = requires(A& a, const Matrix<typename A::Scalar>& m) {
+    { a.log_prob(m, m) } -> std::convertible_to<RowVector<typename A::Scalar>>;
+};
+
+/// AIRL's reward as a RewardModel. Holds pointers into the method.
+template <class S, class Agent>
+struct AirlReward {
+    AirlDiscriminator<S>* disc = nullptr;
+    Agent* agent = nullptr;
+    AirlRewardForm form = AirlRewardForm::LogitMinusLogPi;
+
+    Vector<S> label(const TransitionBatch<S>& b, Rng&) const {
+        Vector<S> f = disc->f(b.obs, b.act, b.next_obs);
+        if (form == AirlRewardForm::LogitMinusLogPi) f -= agent->log_prob(b.obs, b.act).transpose();
+        return f;
+    }
+};
+
+/// AIRL over an environment type and an RL algorithm type.
+/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
+/// @tparam Agent rl::OnPolicyAgent or rl::OffPolicyAgent with log_prob(obs, act) (default PPO)
+template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
+class Airl : public Trainer<Airl<Env, Agent>, Env, Agent, AirlConfig> {
+    using Base = Trainer<Airl<Env, Agent>, Env, Agent, AirlConfig>;
+    friend Base;
+
+public:
+    using S = typename Env::Scalar;
+    using Reward = AirlReward<S, Agent>;
+    static constexpr std::string_view name = "airl";
+    static_assert(LogProbAgent<Agent>, "Airl: the agent must offer log_prob(obs, act) (log pi of executed actions)");
+
+    Airl(const Env& env, MultiTaskDataset<S> demos, Index target_task, AirlConfig cfg, Agent agent, std::uint64_t seed)
+        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "Airl"),
+          disc_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_),
+          policy_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer),
+          target_buffer_(detail::demo_buffer(this->demos_, {target_task})),
+          pool_buffer_(detail::demo_buffer(this->demos_, this->pool_)),
+          reward_{&disc_, &this->agent_, this->cfg_.reward_form} {}
+
+    /// The same with the default agent built from `agent_config`.
+    Airl(const Env& env, MultiTaskDataset<S> demos, Index target_task, AirlConfig cfg = {},
+         typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
+        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
+        : Airl(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
+
+    Airl(const Airl&) = delete;  // the reward model points into this object
+    Airl& operator=(const Airl&) = delete;
+
+    AirlDiscriminator<S>& discriminator() { return disc_; }
+    Reward& reward() { return reward_; }
+
+private:
+    /// `n` transitions of `buffer` with log pi of the current policy.
+    AirlBatch<S> batch_of(const rl::ReplayBuffer<S>& buffer, Index n) {
+        rl::ReplaySample<S> s = buffer.sample(n, this->rng_);
+        AirlBatch<S> b{std::move(s.batch.obs), std::move(s.batch.act), std::move(s.batch.next_obs),
+                       std::move(s.terminal), {}};
+        b.log_pi = this->agent_.log_prob(b.obs, b.act);
+        return b;
+    }
+
+    /// One D step: disc_batch target transitions against as many negatives,
+    /// policy transitions and (with a pool) multitask_negative_fraction of D_multi's.
+    DiscriminatorStats disc_step() {
+        const Index n = this->cfg_.disc_batch;
+        const Index n_pool = this->pool_.empty() ? 0
+                             : static_cast<Index>(std::lround(this->cfg_.multitask_negative_fraction * double(n)));
+        const AirlBatch<S> pos = batch_of(target_buffer_, n);
+        AirlBatch<S> neg = batch_of(policy_, n - n_pool);
+        if (n_pool > 0) {
+            const AirlBatch<S> p = batch_of(pool_buffer_, n_pool);
+            const Index m = neg.size();
+            auto cat = [m, n](Matrix<S>& a, const Matrix<S>& b) {
+                a.conservativeResize(Eigen::NoChange, n);
+                a.rightCols(n - m) = b;
+            };
+            cat(neg.obs, p.obs);
+            cat(neg.act, p.act);
+            cat(neg.next_obs, p.next_obs);
+            neg.done.conservativeResize(n);
+            neg.done.tail(n - m) = p.done;
+            neg.log_pi.conservativeResize(n);
+            neg.log_pi.tail(n - m) = p.log_pi;
+        }
+        return disc_.update(pos, neg);
+    }
+
+    // ---- the trainer's hooks ----
+    void pretrain_reward(const Matrix<S>& all_obs, const Matrix<S>& all_act) { disc_.fit_input_scaler(all_obs, all_act); }
+
+    void store(const rl::Rollout<S>& rollout) {
+        policy_.add(rollout.transitions(), std::span<const std::uint8_t>(rollout.terminated));
+    }
+
+    void reward_diagnostics(const rl::Rollout<S>& rollout, IterationInfo& info) {
+        const Vector<S> f = disc_.f(rollout.obs, rollout.env_actions, rollout.next_obs);
+        const RowVector<S> lp = this->agent_.log_prob(rollout.obs, rollout.env_actions);
+        double d = 0;
+        for (Index j = 0; j < f.size(); ++j) d += 1.0 / (1.0 + std::exp(-(double(f(j)) - double(lp(j)))));
+        info.diagnostics["reward/f"] = static_cast<double>(f.mean());
+        info.diagnostics["reward/log_pi"] = static_cast<double>(lp.mean());
+        info.diagnostics["reward/D"] = d / static_cast<double>(f.size());
+    }
+
+    void update_reward(IterationInfo& info, PhaseTimer& timer) {
+        run_disc_steps(this->cfg_.disc_updates, [this] { return disc_step(); }, info);
+        timer.lap("disc_update");
+    }
+
+    void save_reward(ArchiveWriter& w) const {
+        disc_.save(w, "disc");
+        policy_.save(w, "policy_transitions");
+    }
+    void load_reward(ArchiveReader& r) {
+        disc_.load(r, "disc");
+        policy_.load(r, "policy_transitions");
+    }
+
+    AirlDiscriminator<S> disc_;
+    rl::ReplayBuffer<S> policy_;
+    rl::ReplayBuffer<S> target_buffer_, pool_buffer_;  // rebuilt from the demos at construction
+    Reward reward_;
+};
+
+}  // namespace mpirl::irl

@@ -1,0 +1,446 @@
+// mpirl/irl/trainer.hpp
+// The trainer every online method is built on (CRTP): it owns the
+// demonstrations, the target task, the multi-task pool, the RL agent, the
+// environments, the Rng, the evaluation history and the checkpoints; it runs
+// stage 1 (the agent's initialisation from the demos) and the iteration
+// skeleton of stage 2 (collect, store, label, update the policy, update the
+// reward). A method is its configuration, its reward model and the hooks
+// where it differs:
+//
+//   Reward& reward();                                       // required: labels the rollouts
+//   void pretrain_reward(const Matrix<S>& all_obs,          // stage 1, after the agent's
+//                        const Matrix<S>& all_act);         //   initialisation
+//   void store(const rl::Rollout<S>&);                      // keep what the reward learns from
+//   void reward_diagnostics(const rl::Rollout<S>&, IterationInfo&);  // after labelling
+//   void update_reward(IterationInfo&, PhaseTimer&);        // after the policy update
+//   void save_reward(ArchiveWriter&) const;                 // what the method owns beyond
+//   void load_reward(ArchiveReader&);                       //   the trainer
+//
+// Each hook has a no-op default here. A method that learns differently
+// (SQIL) replaces pretrain() or iterate() as a whole.
+#pragma once
+
+#include <chrono>
+#include <concepts>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "mpirl/core/environment.hpp"
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/rng.hpp"
+#include "mpirl/core/serialize.hpp"
+#include "mpirl/core/types.hpp"
+#include "mpirl/data/dataset.hpp"
+#include "mpirl/eval/evaluate.hpp"
+#include "mpirl/irl/common.hpp"
+#include "mpirl/rl/algorithm.hpp"
+#include "mpirl/rl/bc_options.hpp"
+#include "mpirl/rl/rollout.hpp"
+#include "mpirl/rl/vec_env.hpp"
+
+namespace mpirl::irl {
+
+/// Stage 1, the same for every PPO-based method (and the Oracle), so that
+/// at the same seed they all start RL from the same cloned actor.
+struct Stage1Options {
+    bool bc_pretrain = true;  ///< behaviour-clone the actor mean on the target demos (paper Eq. 5)
+    /// On-policy agents: fit the observation normaliser on every demo state
+    /// (D U D_multi, which cover the task variations) before BC, and freeze
+    /// it, so the cloned policy's inputs do not drift when rollouts arrive.
+    /// With 2 target demos alone the running statistics move so far in the
+    /// first rollouts that the cloned policy falls apart (measured on Maze2D:
+    /// 90% -> 10% deterministic success within 10k steps).
+    bool freeze_normalizer_on_demos = true;
+    rl::BcOptions bc;                ///< epochs, minibatch, lr of BC
+    Index value_warmup_epochs = 10;  ///< on-policy agents: fit the critic on the first rollout before its first update
+
+    void validate(std::string_view who) const {
+        const std::string w(who);
+        if (value_warmup_epochs < 0) throw InvalidArgument(w + ": stage1.value_warmup_epochs must be >= 0");
+        if (bc_pretrain && (bc.epochs < 0 || bc.minibatch_size < 1))
+            throw InvalidArgument(w + ": stage1.bc needs epochs >= 0 and minibatch_size >= 1");
+        if (bc_pretrain && !(bc.learning_rate > 0.0)) throw InvalidArgument(w + ": stage1.bc.learning_rate must be > 0");
+    }
+};
+
+/// The one salt of the agents' Rng: Rng(seed ^ kAgentSeedSalt) builds the
+/// default agent of every method, so at the same seed every method (the
+/// Oracle and BC included) starts from the same networks.
+inline constexpr std::uint64_t kAgentSeedSalt = 0xa9e47'5eedULL;
+
+/// The default agent of a method: built for env's dimensions from
+/// `config`, its networks drawn from Rng(seed ^ kAgentSeedSalt).
+template <class Agent, class Env>
+Agent make_agent(const Env& env, const typename Agent::config_type& config, std::uint64_t seed) {
+    Rng r(seed ^ kAgentSeedSalt);
+    return Agent(env.obs_dim(), env.act_dim(), config, r);
+}
+
+/// The agent configuration a method uses when none is given: what
+/// `fine_tuning_default(std::type_identity<Config>)`, found by
+/// argument-dependent lookup next to the agent's configuration type,
+/// returns (for rl::PpoConfig: rl::fine_tuning_ppo_config()); the
+/// configuration's own defaults where there is none (SAC).
+template <class Agent>
+typename Agent::config_type default_agent_config() {
+    using C = typename Agent::config_type;
+    if constexpr (requires { fine_tuning_default(std::type_identity<C>{}); })
+        return fine_tuning_default(std::type_identity<C>{});
+    else
+        return C{};
+}
+
+/// Adds the method-independent diagnostics of a PPO or SAC update.
+template <class Stats>
+void add_agent_stats(IterationInfo& info, const Stats& st) {
+    if constexpr (requires { st.approx_kl; st.explained_variance; }) {
+        info.diagnostics["ppo/policy_loss"] = st.policy_loss;
+        info.diagnostics["ppo/value_loss"] = st.value_loss;
+        info.diagnostics["ppo/approx_kl"] = st.approx_kl;
+        info.diagnostics["ppo/clip_fraction"] = st.clip_fraction;
+        info.diagnostics["ppo/explained_variance"] = st.explained_variance;
+        info.diagnostics["ppo/entropy"] = st.entropy;
+        info.diagnostics["ppo/log_std"] = st.log_std_mean;
+        if constexpr (requires { st.actor_learning_rate; st.bc_loss; st.ref_kl; }) {
+            info.diagnostics["ppo/actor_lr"] = st.actor_learning_rate;
+            info.diagnostics["ppo/actor_lr_peak"] = st.actor_lr_peak;
+            info.diagnostics["ppo/bc_loss"] = st.bc_loss;
+            info.diagnostics["ppo/ref_kl"] = st.ref_kl;
+        }
+    } else if constexpr (requires { st.critic_loss; st.alpha; }) {
+        info.diagnostics["sac/critic_loss"] = st.critic_loss;
+        info.diagnostics["sac/actor_loss"] = st.actor_loss;
+        info.diagnostics["sac/alpha"] = st.alpha;
+        info.diagnostics["sac/q_mean"] = st.q_mean;
+    }
+}
+
+/// Success rate and true return of the episodes a rollout finished
+/// (logging only; no method learns from them).
+template <class S>
+void add_rollout_stats(IterationInfo& info, const rl::Rollout<S>& r) {
+    if (r.episode_stats.empty()) return;
+    double succ = 0, ret = 0;
+    for (const auto& e : r.episode_stats) {
+        succ += e.success ? 1.0 : 0.0;
+        ret += e.env_return;
+    }
+    const double n = static_cast<double>(r.episode_stats.size());
+    info.diagnostics["rollout/success"] = succ / n;
+    info.diagnostics["rollout/return"] = ret / n;
+}
+
+/// The trainer of the online methods (see the file comment).
+/// @tparam Derived the method (CRTP); names itself `static constexpr std::string_view name`
+/// @tparam Env     models Environment (MultiTaskEnvironment: the target task is set on every copy)
+/// @tparam Agent   models rl::OnPolicyAgent (PPO: stage 1 clones it, stage 2 updates it on the
+///                 labelled rollout) or rl::OffPolicyAgent (SAC: no stage 1, trains on replay
+///                 batches the reward labels)
+/// @tparam Config  the method's configuration: `train` (TrainOptions), `stage1` (Stage1Options,
+///                 where the default pretrain()/iterate() are used) and validate()
+template <class Derived, Environment Env, class Agent, class Config>
+class Trainer {
+public:
+    using Scalar = typename Env::Scalar;
+    using S = Scalar;
+    using agent_type = Agent;
+    using config_type = Config;
+    static_assert(std::same_as<typename Agent::Scalar, S>, "an IRL method's agent must use the environment's Scalar");
+    static_assert(rl::OnPolicyAgent<Agent, Env> || rl::OffPolicyAgent<Agent, Env>,
+                  "an IRL method's agent must model rl::OnPolicyAgent (PPO-like: collect, update, bc_pretrain, "
+                  "warmup_value, normalizer, set_demonstrations) or rl::OffPolicyAgent (SAC-like: collect into "
+                  "its replay buffer, train on batches labelled by a reward model); see rl/algorithm.hpp");
+
+    // ---- access ----
+    const Config& config() const { return cfg_; }
+    const TrainOptions& train_options() const { return cfg_.train; }
+    Agent& agent() { return agent_; }
+    const Agent& agent() const { return agent_; }
+    /// Environment steps taken so far (the agent's count).
+    Index env_steps() const { return agent_.total_steps(); }
+    Index target_task() const { return target_; }
+    /// The target demos (task target_task()) and the pool D_multi (every other task).
+    const MultiTaskDataset<S>& demos() const { return demos_; }
+    /// D_multi's task ids.
+    const std::vector<Index>& pool() const { return pool_; }
+    const std::vector<EvalPoint>& history() const { return history_; }
+    Index iteration() const { return iteration_; }
+    bool pretrained() const { return pretrained_; }
+    double wall_seconds() const { return wall_; }
+    Env& eval_env() { return eval_env_; }
+
+    /// Adds a hook run after every iteration (see Callback).
+    void add_callback(Callback cb) { callbacks_.push_back(std::move(cb)); }
+
+    /// Evaluates the deterministic policy on `episodes` fresh variations
+    /// drawn from `rng` (the training state is untouched).
+    EvalResult evaluate(Rng& rng, Index episodes) {
+        return evaluate_policy(eval_env_, agent_, rng, EvalOptions{episodes, kMaxEvalSteps});
+    }
+
+    /// The final evaluation of the current policy: final_eval_episodes fresh
+    /// variations from Rng(final_eval_seed), the deterministic and the
+    /// stochastic policy on the same starts (the training state is untouched).
+    FinalEvaluation evaluate_final() {
+        return mpirl::evaluate_final(eval_env_, agent_, cfg_.train.final_eval_episodes, cfg_.train.final_eval_seed);
+    }
+
+    /// Runs stage 1 (once) and then iterations until total_steps env steps
+    /// are spent or a callback stops it. Evaluates at step 0, every
+    /// eval_interval steps and at the end; checkpoints every
+    /// checkpoint_interval steps and at the end. Returns the last evaluation.
+    EvalPoint train() {
+        const TrainOptions& opt = cfg_.train;
+        const auto t0 = std::chrono::steady_clock::now();
+        const double wall_before = wall_;
+        const Index steps_before = env_steps();
+        auto now = [&] { return wall_before + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+        if (!pretrained_) {
+            self().pretrain();
+            pretrained_ = true;
+            wall_ = now();
+        }
+        bool stop = false;
+        if (history_.empty()) {
+            IterationInfo info;
+            info.method = Derived::name;
+            info.evaluation = info.latest = evaluate_now(now());
+            info.total_steps = opt.total_steps;
+            info.wall_seconds = wall_;
+            for (auto& cb : callbacks_) stop = cb(info) || stop;
+        }
+        while (!stop && env_steps() < opt.total_steps) {
+            IterationInfo info;
+            info.method = Derived::name;
+            self().iterate(info);
+            ++iteration_;
+            const Index steps = env_steps();
+            wall_ = now();
+            const bool last = steps >= opt.total_steps;
+            if (last || (opt.eval_interval > 0 && steps >= next_eval_)) info.evaluation = evaluate_now(wall_);
+            info.iteration = iteration_;
+            info.env_steps = steps;
+            info.total_steps = opt.total_steps;
+            info.wall_seconds = wall_;
+            const double session = wall_ - wall_before;
+            info.steps_per_second = session > 0 ? double(steps - steps_before) / session : 0.0;
+            if (!history_.empty()) info.latest = history_.back();
+            for (auto& cb : callbacks_) stop = cb(info) || stop;
+            if (!opt.checkpoint_path.empty() && opt.checkpoint_interval > 0 &&
+                (last || stop || steps >= next_checkpoint_)) {
+                while (next_checkpoint_ <= steps) next_checkpoint_ += opt.checkpoint_interval;
+                save(opt.checkpoint_path);
+            }
+        }
+        if (history_.empty() || history_.back().env_steps != env_steps()) evaluate_now(now());
+        return history_.back();
+    }
+
+    /// The whole method (agent, environments, reward models, datasets,
+    /// buffers, Rngs, history) into one file, written atomically.
+    void save(const std::filesystem::path& path) const {
+        ArchiveWriter w;
+        w.write_string("method", std::string(Derived::name));
+        w.write_i64("iteration", iteration_);
+        w.write_bool("pretrained", pretrained_);
+        w.write_f64("wall", wall_);
+        w.write_i64("next_eval", next_eval_);
+        w.write_i64("next_checkpoint", next_checkpoint_);
+        w.write_i64("evaluations", evaluations_);
+        write_history(w, history_);
+        w.write_rng("rng", rng_);
+        if constexpr (rl::SaveableEnvironment<Env>)
+            vec_.save(w, "vec_env");
+        else
+            throw StateError(std::string(Derived::name) +
+                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
+        self().save_state(w);
+        w.save(path, kMethodStateMagic, kMethodStateVersion);
+    }
+
+    /// Restores what save() wrote into a method built with the same
+    /// configuration and demonstrations; FormatError names what differs.
+    void load(const std::filesystem::path& path) try {
+        ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
+        const std::string m = r.read_string("method");
+        if (m != Derived::name) r.fail("method", "is '" + m + "', this is " + std::string(Derived::name));
+        iteration_ = r.read_i64("iteration");
+        pretrained_ = r.read_bool("pretrained");
+        wall_ = r.read_f64("wall");
+        next_eval_ = r.read_i64("next_eval");
+        next_checkpoint_ = r.read_i64("next_checkpoint");
+        evaluations_ = r.read_i64("evaluations");
+        history_ = read_history(r, std::size_t{1} << 24);
+        r.read_rng("rng", rng_);
+        if constexpr (rl::SaveableEnvironment<Env>)
+            vec_.load(r, "vec_env");
+        else
+            throw StateError(std::string(Derived::name) +
+                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
+        self().load_state(r);
+        r.expect_end();
+    } catch (...) {
+        mpirl::detail::rethrow_as_file_error(path.string());
+    }
+
+    /// Loads `path` if it exists (resuming a run); returns whether it did.
+    bool resume_if_present(const std::filesystem::path& path) {
+        if (!std::filesystem::exists(path)) return false;
+        load(path);
+        return true;
+    }
+
+protected:
+    /// @param env   a prototype of the target environment (its task is set to `target_task`)
+    /// @param demos the target-task demos (task `target_task`) and the multi-task pool (every other task)
+    /// @param cfg   validated here (cfg.validate())
+    /// @param agent the RL algorithm, built for env's dimensions
+    /// @param who   the method's name in error messages
+    Trainer(const Env& env, MultiTaskDataset<S> demos, Index target_task, Config cfg, Agent agent,
+            std::uint64_t seed, std::string_view who)
+        : cfg_((cfg.validate(), std::move(cfg))),
+          eval_env_(with_task(env, target_task)),
+          vec_(eval_env_, cfg_.train.num_envs, rl::VecEnvOptions{.stagger_period = cfg_.train.stagger_period}),
+          rng_(seed),
+          seed_(seed),
+          demos_(std::move(demos)),
+          target_(target_task),
+          pool_((check_demos(demos_, target_task, eval_env_.obs_dim(), eval_env_.act_dim(), who),
+                 pool_tasks(demos_, target_task))),
+          agent_(std::move(agent)) {
+        next_eval_ = cfg_.train.eval_interval;
+        next_checkpoint_ = cfg_.train.checkpoint_interval;
+        if (!rl::SaveableEnvironment<Env> && !cfg_.train.checkpoint_path.empty())
+            throw InvalidArgument(std::string(who) +
+                                  ": checkpoint_path is set but the environment has no save/load (rl::SaveableEnvironment)");
+    }
+
+    // ---- stage 1 ----
+
+    /// The agent's initialisation from the demos, then pretrain_reward().
+    /// On-policy agents: the observation normaliser fitted on every demo
+    /// state (D U D_multi) and frozen, the actor mean behaviour-cloned on the
+    /// target demos (with stage1_rng(), so every PPO-based method of a seed
+    /// starts from the same clone), and the target demos handed to the agent
+    /// for its demonstration-regularised fine-tuning (PpoConfig::bc_coef;
+    /// unused when 0). Off-policy agents start from their own initialisation.
+    void pretrain() {
+        auto [t_obs, t_act] = stack_pairs_of(demos_, {target_});
+        auto [all_obs, all_act] = stack_pairs_of(demos_, demos_.task_ids());
+        if constexpr (rl::OnPolicyAgent<Agent, Env>) {
+            const Stage1Options& s1 = cfg_.stage1;
+            if (s1.freeze_normalizer_on_demos) {
+                agent_.normalizer().update(all_obs);
+                agent_.normalizer().freeze();
+            }
+            Rng bc_rng = stage1_rng();
+            if (s1.bc_pretrain) agent_.bc_pretrain(t_obs, t_act, s1.bc, bc_rng);
+            agent_.set_demonstrations(t_obs, t_act);
+        }
+        self().pretrain_reward(all_obs, all_act);
+    }
+
+    // ---- stage 2 ----
+
+    /// One iteration: collect rollout_steps, store(), label with reward(),
+    /// reward_diagnostics(), update the policy, update_reward().
+    void iterate(IterationInfo& info) {
+        PhaseTimer timer(info);
+        rl::Rollout<S> rollout = agent_.collect(vec_, cfg_.train.rollout_steps, rng_);
+        timer.lap("collect");
+        add_rollout_stats(info, rollout);
+        if constexpr (overrides_store()) {
+            self().store(rollout);
+            timer.lap("store");
+        }
+        rl::label_rollout(rollout, self().reward(), rng_);
+        self().reward_diagnostics(rollout, info);
+        info.diagnostics["reward/mean"] = static_cast<double>(rollout.rewards.mean());
+        timer.lap("label");
+        update_policy(rollout, info);
+        timer.lap("policy_update");
+        self().update_reward(info, timer);
+    }
+
+    /// On-policy agents fit the critic on the first rollout
+    /// (stage1.value_warmup_epochs > 0) and update on the labelled rollout;
+    /// off-policy agents train on their replay with reward() labelling the
+    /// sampled batches. Adds the agent's diagnostics to `info`.
+    void update_policy(rl::Rollout<S>& rollout, IterationInfo& info) {
+        if constexpr (rl::OnPolicyAgent<Agent, Env>) {
+            const Index warmup = cfg_.stage1.value_warmup_epochs;
+            if (iteration_ == 0 && warmup > 0) agent_.warmup_value(rollout, warmup, rng_);
+            add_agent_stats(info, agent_.update(rollout, rng_));
+        } else {
+            add_agent_stats(info, agent_.train(rollout, self().reward(), rng_));
+        }
+    }
+
+    void save_state(ArchiveWriter& w) const {
+        agent_.save(w, "agent");
+        self().save_reward(w);
+    }
+    void load_state(ArchiveReader& r) {
+        agent_.load(r, "agent");
+        self().load_reward(r);
+    }
+
+    // ---- the hooks' defaults ----
+    void pretrain_reward(const Matrix<S>&, const Matrix<S>&) {}
+    void store(const rl::Rollout<S>&) {}
+    void reward_diagnostics(const rl::Rollout<S>&, IterationInfo&) {}
+    void update_reward(IterationInfo&, PhaseTimer&) {}
+    void save_reward(ArchiveWriter&) const {}
+    void load_reward(ArchiveReader&) {}
+
+    /// The Rng of stage 1's behaviour cloning: its own stream of the seed, so
+    /// that every PPO-based method (and the Oracle) of a seed starts from the
+    /// same cloned actor, whatever else its constructor drew.
+    Rng stage1_rng() const { return Rng(seed_ ^ 0xbc'0c1011'5eedULL); }
+
+    Derived& self() { return static_cast<Derived&>(*this); }
+    const Derived& self() const { return static_cast<const Derived&>(*this); }
+
+    Config cfg_;
+    Env eval_env_;
+    rl::VecEnv<Env> vec_;
+    Rng rng_;
+    std::uint64_t seed_;
+    MultiTaskDataset<S> demos_;
+    Index target_;
+    std::vector<Index> pool_;
+    Agent agent_;
+
+private:
+    static constexpr Index kMaxEvalSteps = 10'000'000;
+
+    // Whether the method has its own store() (the "store" phase is timed only then).
+    static constexpr bool overrides_store() {
+        return !std::is_same_v<decltype(&Derived::store), decltype(&Trainer::store)>;
+    }
+
+    EvalPoint evaluate_now(double wall) {
+        Rng er(cfg_.train.eval_seed + static_cast<std::uint64_t>(evaluations_));
+        ++evaluations_;
+        const EvalResult r = evaluate(er, cfg_.train.eval_episodes);
+        EvalPoint e{env_steps(), r.success_rate, r.mean_return, wall};
+        history_.push_back(e);
+        if (cfg_.train.eval_interval > 0)
+            while (next_eval_ <= e.env_steps) next_eval_ += cfg_.train.eval_interval;
+        return e;
+    }
+
+    std::vector<EvalPoint> history_;
+    std::vector<Callback> callbacks_;
+    Index iteration_ = 0;
+    Index next_eval_ = 0, next_checkpoint_ = 0, evaluations_ = 0;
+    bool pretrained_ = false;
+    double wall_ = 0.0;
+};
+
+}  // namespace mpirl::irl
