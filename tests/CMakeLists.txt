@@ -11,6 +11,10 @@ if(MPIRL_FAST_TESTS_ONLY)
   set(MPIRL_TEST_SPEC "~[slow]")
 endif()
 
+# Every test has a TIMEOUT, so a hang fails that test instead of stalling the
+# suite (the slowest test, SAC on KeyDoor, takes about 30 s in Release).
+set(MPIRL_TEST_TIMEOUT 300 CACHE STRING "ctest TIMEOUT (seconds) of every test that sets none of its own")
+
 # One executable per layer: every .cpp in tests/<layer>/ is compiled into
 # mpirl_test_<layer>, and each Catch2 test case becomes a ctest test.
 function(mpirl_add_test_layer layer)
@@ -31,7 +35,7 @@ function(mpirl_add_test_layer layer)
     TEST_PREFIX "${layer}: "
     TEST_SPEC ${MPIRL_TEST_SPEC}
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-    PROPERTIES LABELS ${layer})
+    PROPERTIES LABELS ${layer} TIMEOUT ${MPIRL_TEST_TIMEOUT})
 endfunction()
 
 mpirl_add_test_layer(core)
@@ -381,4 +385,22 @@ if(MPIRL_BUILD_EXAMPLES)
         PASS_REGULAR_EXPRESSION "--env tabletop needs Box2D" LABELS examples)
     endif()
   endif()
+endif()
+
+# Every test added in this directory without a TIMEOUT of its own gets the
+# default, and a lint test checks that none is left without one.
+get_property(mpirl_dir_tests DIRECTORY PROPERTY TESTS)
+foreach(t IN LISTS mpirl_dir_tests)
+  get_test_property("${t}" TIMEOUT t_timeout)
+  if(NOT t_timeout)
+    set_tests_properties("${t}" PROPERTIES TIMEOUT ${MPIRL_TEST_TIMEOUT})
+  endif()
+endforeach()
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME "lint: every test has a TIMEOUT"
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/check_timeouts.py ${CMAKE_CTEST_COMMAND} ${PROJECT_BINARY_DIR})
+  set_tests_properties("lint: every test has a TIMEOUT" PROPERTIES TIMEOUT 120 LABELS lint)
+else()
+  message(STATUS "no Python 3 interpreter: the test-timeout lint is skipped")
 endif()

@@ -17,12 +17,16 @@
 
 namespace mpirl {
 
+/// The library's one cap on an evaluation episode's length (a safety net:
+/// every environment here truncates far earlier).
+inline constexpr Index kMaxEpisodeSteps = 10'000'000;
+
 struct EvalOptions {
     /// Episodes per evaluation (the paper: 10), each on a fresh reset.
     Index episodes = 10;
     /// Safety cap on one episode's length; an environment that neither
     /// terminates nor truncates by then is reported as a StateError.
-    Index max_episode_steps = 1000000;
+    Index max_episode_steps = kMaxEpisodeSteps;
 };
 
 struct EvalResult {
@@ -110,7 +114,7 @@ FinalEvaluation evaluate_final(Env& env, P& policy, Index episodes, std::uint64_
     using ES = typename Env::Scalar;
     using PS = typename P::Scalar;
     if (episodes <= 0) throw InvalidArgument("evaluate_final: episodes must be positive");
-    const EvalOptions options{episodes, 10'000'000};
+    const EvalOptions options{.episodes = episodes};
     FinalEvaluation f;
     f.episodes = episodes;
     Rng starts(seed);

@@ -5,8 +5,9 @@
 // negatives, recent policy transitions and the pool's (as GAIL's, the extra
 // non-expert data of the few-shot setting); PPO by default on the reward
 // log D - log(1 - D) = f - log pi. The stage 1 of the PPO-based methods;
-// stage 2 repeats: roll out, label and update the policy, update D with
-// log pi of the policy just updated.
+// stage 2 repeats: roll out, label and update the policy, update D. log pi
+// of the policy's own transitions is the one recorded at collection; of the
+// demos' transitions, the policy's current one (Ppo::log_prob).
 #pragma once
 
 #include <cmath>
@@ -18,6 +19,7 @@
 #include "mpirl/core/reward_model.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/trainer.hpp"
+#include "mpirl/nn/math.hpp"
 #include "mpirl/reward/airl.hpp"
 #include "mpirl/rl/ppo.hpp"
 #include "mpirl/rl/replay_buffer.hpp"
@@ -105,12 +107,16 @@ public:
     Reward& reward() { return reward_; }
 
 private:
-    /// `n` transitions of `buffer` with log pi of the current policy.
-    AirlBatch<S> batch_of(const rl::ReplayBuffer<S>& buffer, Index n) {
+    /// `n` transitions of `buffer` with log pi of the current policy, or
+    /// (`recorded`: the policy's own, on-policy agents) log pi as collected.
+    AirlBatch<S> batch_of(const rl::ReplayBuffer<S>& buffer, Index n, bool recorded = false) {
         rl::ReplaySample<S> s = buffer.sample(n, this->rng_);
         AirlBatch<S> b{std::move(s.batch.obs), std::move(s.batch.act), std::move(s.batch.next_obs),
                        std::move(s.terminal), {}};
-        b.log_pi = this->agent_.log_prob(b.obs, b.act);
+        if (recorded && rl::OnPolicyAgent<Agent, Env>)
+            b.log_pi = s.batch.env_reward.transpose();
+        else
+            b.log_pi = this->agent_.log_prob(b.obs, b.act);
         return b;
     }
 
@@ -121,7 +127,7 @@ private:
         const Index n_pool = this->pool_.empty() ? 0
                              : static_cast<Index>(std::lround(this->cfg_.multitask_negative_fraction * double(n)));
         const AirlBatch<S> pos = batch_of(target_buffer_, n);
-        AirlBatch<S> neg = batch_of(policy_, n - n_pool);
+        AirlBatch<S> neg = batch_of(policy_, n - n_pool, true);
         if (n_pool > 0) {
             const AirlBatch<S> p = batch_of(pool_buffer_, n_pool);
             const Index m = neg.size();
@@ -143,15 +149,40 @@ private:
     // ---- the trainer's hooks ----
     void pretrain_reward(const Matrix<S>& all_obs, const Matrix<S>& all_act) { disc_.fit_input_scaler(all_obs, all_act); }
 
+    /// The policy's transitions with, in the buffer's reward column, log pi
+    /// of each at collection (on-policy agents record it; off-policy ones do
+    /// not, and it is recomputed for each D batch).
     void store(const rl::Rollout<S>& rollout) {
-        policy_.add(rollout.transitions(), std::span<const std::uint8_t>(rollout.terminated));
+        const TransitionBatch<S> t{rollout.obs, rollout.env_actions, rollout.next_obs,
+                                   rl::OnPolicyAgent<Agent, Env> ? rollout.log_probs : Vector<S>::Zero(rollout.size())};
+        policy_.add(t, std::span<const std::uint8_t>(rollout.terminated));
+    }
+
+    /// On-policy agents: r = f - log pi with log pi as the rollout recorded it
+    /// (of the raw sample: a saturated action's tanh loses the raw sample,
+    /// so recomputing log pi from the executed action would misstate it by
+    /// orders of magnitude). Off-policy agents: the reward model, recomputing.
+    void label(rl::Rollout<S>& rollout) {
+        if constexpr (rl::OnPolicyAgent<Agent, Env>) {
+            Vector<S> r = disc_.f(rollout.obs, rollout.env_actions, rollout.next_obs);
+            if (reward_.form == AirlRewardForm::LogitMinusLogPi) r -= rollout.log_probs;
+            check_finite(r, "Airl: rewards");
+            rollout.rewards = std::move(r);
+            rollout.labelled = true;
+        } else {
+            rl::label_rollout(rollout, reward_, this->rng_);
+        }
     }
 
     void reward_diagnostics(const rl::Rollout<S>& rollout, IterationInfo& info) {
         const Vector<S> f = disc_.f(rollout.obs, rollout.env_actions, rollout.next_obs);
-        const RowVector<S> lp = this->agent_.log_prob(rollout.obs, rollout.env_actions);
+        RowVector<S> lp;
+        if constexpr (rl::OnPolicyAgent<Agent, Env>)
+            lp = rollout.log_probs.transpose();
+        else
+            lp = this->agent_.log_prob(rollout.obs, rollout.env_actions);
         double d = 0;
-        for (Index j = 0; j < f.size(); ++j) d += 1.0 / (1.0 + std::exp(-(double(f(j)) - double(lp(j)))));
+        for (Index j = 0; j < f.size(); ++j) d += nn::sigmoid(double(f(j)) - double(lp(j)));
         info.diagnostics["reward/f"] = static_cast<double>(f.mean());
         info.diagnostics["reward/log_pi"] = static_cast<double>(lp.mean());
         info.diagnostics["reward/D"] = d / static_cast<double>(f.size());

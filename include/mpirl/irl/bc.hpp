@@ -134,7 +134,7 @@ public:
     }
 
     EvalResult evaluate(Rng& rng, Index episodes) {
-        return evaluate_policy(eval_env_, agent_, rng, EvalOptions{episodes, 10'000'000});
+        return evaluate_policy(eval_env_, agent_, rng, EvalOptions{.episodes = episodes});
     }
 
     /// Mean squared error between the deterministic actions on the target

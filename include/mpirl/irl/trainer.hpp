@@ -11,6 +11,7 @@
 //   void pretrain_reward(const Matrix<S>& all_obs,          // stage 1, after the agent's
 //                        const Matrix<S>& all_act);         //   initialisation
 //   void store(const rl::Rollout<S>&);                      // keep what the reward learns from
+//   void label(rl::Rollout<S>&);                            // default: reward() labels it
 //   void reward_diagnostics(const rl::Rollout<S>&, IterationInfo&);  // after labelling
 //   void update_reward(IterationInfo&, PhaseTimer&);        // after the policy update
 //   void save_reward(ArchiveWriter&) const;                 // what the method owns beyond
@@ -180,7 +181,7 @@ public:
     /// Evaluates the deterministic policy on `episodes` fresh variations
     /// drawn from `rng` (the training state is untouched).
     EvalResult evaluate(Rng& rng, Index episodes) {
-        return evaluate_policy(eval_env_, agent_, rng, EvalOptions{episodes, kMaxEvalSteps});
+        return evaluate_policy(eval_env_, agent_, rng, EvalOptions{.episodes = episodes});
     }
 
     /// The final evaluation of the current policy: final_eval_episodes fresh
@@ -347,7 +348,7 @@ protected:
 
     // ---- stage 2 ----
 
-    /// One iteration: collect rollout_steps, store(), label with reward(),
+    /// One iteration: collect rollout_steps, store(), label() (with reward()),
     /// reward_diagnostics(), update the policy, update_reward().
     void iterate(IterationInfo& info) {
         PhaseTimer timer(info);
@@ -358,7 +359,7 @@ protected:
             self().store(rollout);
             timer.lap("store");
         }
-        rl::label_rollout(rollout, self().reward(), rng_);
+        self().label(rollout);
         self().reward_diagnostics(rollout, info);
         info.diagnostics["reward/mean"] = static_cast<double>(rollout.rewards.mean());
         timer.lap("label");
@@ -393,6 +394,7 @@ protected:
     // ---- the hooks' defaults ----
     void pretrain_reward(const Matrix<S>&, const Matrix<S>&) {}
     void store(const rl::Rollout<S>&) {}
+    void label(rl::Rollout<S>& rollout) { rl::label_rollout(rollout, self().reward(), rng_); }
     void reward_diagnostics(const rl::Rollout<S>&, IterationInfo&) {}
     void update_reward(IterationInfo&, PhaseTimer&) {}
     void save_reward(ArchiveWriter&) const {}
@@ -417,8 +419,6 @@ protected:
     Agent agent_;
 
 private:
-    static constexpr Index kMaxEvalSteps = 10'000'000;
-
     // Whether the method has its own store() (the "store" phase is timed only then).
     static constexpr bool overrides_store() {
         return !std::is_same_v<decltype(&Derived::store), decltype(&Trainer::store)>;

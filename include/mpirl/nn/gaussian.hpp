@@ -19,25 +19,11 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/nn/detail/checks.hpp"
+#include "mpirl/nn/math.hpp"
 
 namespace mpirl::nn {
 
 namespace detail {
-
-/// log(sqrt(2 pi)), the per-dimension constant of a normal log density.
-inline constexpr double kHalfLog2Pi = 0.91893853320467274178;
-
-template <class S>
-S softplus(S x) {
-    return std::max(x, S(0)) + std::log1p(std::exp(-std::abs(x)));
-}
-
-/// log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), exact for every u
-/// (the naive form is -inf once tanh(u) rounds to +-1).
-template <class S>
-S log_one_minus_tanh_sq(S u) {
-    return S(2) * (static_cast<S>(std::numbers::ln2) - u - softplus(S(-2) * u));
-}
 
 template <class S>
 void resize_if_needed(Matrix<S>& m, Index rows, Index cols) {
@@ -112,7 +98,7 @@ public:
         check_pair(mean, actions, "DiagGaussian::log_prob mean", "DiagGaussian::log_prob actions");
         detail::resize_if_needed(out, mean.cols());
         const Vector<S> inv_std = (-log_std_.array()).exp().matrix();
-        const S constant = -log_std_.sum() - static_cast<S>(detail::kHalfLog2Pi) * static_cast<S>(act_dim());
+        const S constant = -log_std_.sum() - static_cast<S>(kHalfLog2Pi) * static_cast<S>(act_dim());
         for (Index j = 0; j < mean.cols(); ++j)
             out(j) = constant - S(0.5) * ((actions.col(j) - mean.col(j)).cwiseProduct(inv_std)).squaredNorm();
     }
@@ -146,7 +132,7 @@ public:
 
     /// Differential entropy of one sample's distribution (the same for every state).
     S entropy() const {
-        return static_cast<S>(act_dim()) * static_cast<S>(0.5 + detail::kHalfLog2Pi) + log_std_.sum();
+        return static_cast<S>(act_dim()) * static_cast<S>(0.5 + kHalfLog2Pi) + log_std_.sum();
     }
 
     /// Adds coeff * dH/dlog_std (= coeff for every entry) to the gradient:
@@ -278,7 +264,7 @@ public:
                 const S ls = clamp_log_std(out(d_ + i, j));
                 const S u = std::atanh(std::clamp(static_cast<S>(actions(i, j)), -lim, lim));
                 const S z = (u - out(i, j)) * std::exp(-ls);
-                s += -S(0.5) * z * z - ls - static_cast<S>(detail::kHalfLog2Pi) - detail::log_one_minus_tanh_sq(u);
+                s += -S(0.5) * z * z - ls - static_cast<S>(kHalfLog2Pi) - log_one_minus_tanh_sq(u);
             }
             lp(j) = s;
         }
@@ -307,7 +293,7 @@ public:
             for (Index i = 0; i < d_; ++i) {
                 // d log pi / du = 2 tanh(u) = 2a; da/du = 1 - a^2 (from the stable log form).
                 S gu = c * S(2) * a_(i, j);
-                if (has_a) gu += static_cast<S>(da(i, j)) * std::exp(detail::log_one_minus_tanh_sq(u_(i, j)));
+                if (has_a) gu += static_cast<S>(da(i, j)) * std::exp(log_one_minus_tanh_sq(u_(i, j)));
                 dout_(i, j) = gu;
                 dout_(d_ + i, j) = clamped_(i, j) ? S(0) : gu * sigma_(i, j) * eps_(i, j) - c;
             }
@@ -335,7 +321,7 @@ private:
         detail::resize_if_needed(sigma_, d_, n);
         if (clamped_.rows() != d_ || clamped_.cols() != n) clamped_.resize(d_, n);
         detail::resize_if_needed(logp_, n);
-        const S c0 = static_cast<S>(detail::kHalfLog2Pi);
+        const S c0 = static_cast<S>(kHalfLog2Pi);
         for (Index j = 0; j < n; ++j) {
             S lp = 0;
             for (Index i = 0; i < d_; ++i) {
@@ -347,7 +333,7 @@ private:
                 const S u = out(i, j) + sigma_(i, j) * e;
                 u_(i, j) = u;
                 a_(i, j) = std::tanh(u);
-                lp += -S(0.5) * e * e - ls - c0 - detail::log_one_minus_tanh_sq(u);
+                lp += -S(0.5) * e * e - ls - c0 - log_one_minus_tanh_sq(u);
             }
             logp_(j) = lp;
         }

@@ -22,8 +22,8 @@
 #include "mpirl/nn/clip.hpp"
 #include "mpirl/nn/loss.hpp"
 #include "mpirl/nn/mlp.hpp"
+#include "mpirl/nn/normalizer.hpp"
 #include "mpirl/reward/discriminator.hpp"
-#include "mpirl/rl/normalizer.hpp"
 
 namespace mpirl {
 
@@ -84,10 +84,10 @@ public:
 
     /// Fixes the input standardisation of g and h from representative data.
     void fit_input_scaler(const Eigen::Ref<const Matrix<S>>& obs, const Eigen::Ref<const Matrix<S>>& act) {
-        g_scaler_ = rl::ObservationNormalizer<S>(g_in());
+        g_scaler_ = nn::ObservationNormalizer<S>(g_in());
         g_scaler_.force_update(g_input(obs, act, "AirlDiscriminator::fit_input_scaler"));
         g_scaler_.freeze();
-        h_scaler_ = rl::ObservationNormalizer<S>(obs_dim_);
+        h_scaler_ = nn::ObservationNormalizer<S>(obs_dim_);
         h_scaler_.force_update(obs);
         h_scaler_.freeze();
     }
@@ -241,7 +241,7 @@ private:
     Index obs_dim_, act_dim_;
     nn::Mlp<S> g_, h_;
     nn::Adam<S> g_adam_, h_adam_;
-    rl::ObservationNormalizer<S> g_scaler_, h_scaler_;
+    nn::ObservationNormalizer<S> g_scaler_, h_scaler_;
     Matrix<S> dz_;
 };
 

@@ -15,8 +15,9 @@
 #include "mpirl/nn/adam.hpp"
 #include "mpirl/nn/clip.hpp"
 #include "mpirl/nn/loss.hpp"
+#include "mpirl/nn/math.hpp"
 #include "mpirl/nn/mlp.hpp"
-#include "mpirl/rl/normalizer.hpp"
+#include "mpirl/nn/normalizer.hpp"
 
 namespace mpirl {
 
@@ -28,11 +29,6 @@ enum class GailRewardForm {
 };
 
 namespace detail {
-
-template <class S>
-S softplus(S z) {
-    return z > S(0) ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z));
-}
 
 /// [obs; act] stacked row-wise, with shape checks naming `what`.
 template <class S>
@@ -46,12 +42,6 @@ Matrix<S> stack_pairs(const Eigen::Ref<const Matrix<S>>& obs, const Eigen::Ref<c
     return x;
 }
 
-template <class S>
-S stable_sigmoid(S z) {
-    const S e = std::exp(-std::abs(z));
-    return z >= S(0) ? S(1) / (S(1) + e) : e / (S(1) + e);
-}
-
 }  // namespace detail
 
 /// The reward of each logit under `form`.
@@ -61,8 +51,8 @@ Vector<S> gail_reward(const Vector<S>& logits, GailRewardForm form) {
     for (Index i = 0; i < logits.size(); ++i) {
         const S z = logits(i);
         switch (form) {
-            case GailRewardForm::NegLogOneMinusD: r(i) = detail::softplus(z); break;
-            case GailRewardForm::LogD: r(i) = -detail::softplus(-z); break;
+            case GailRewardForm::NegLogOneMinusD: r(i) = nn::softplus(z); break;
+            case GailRewardForm::LogD: r(i) = -nn::softplus(-z); break;
             case GailRewardForm::Logit: r(i) = z; break;
         }
     }
@@ -104,7 +94,7 @@ public:
 
     /// Fixes the input standardisation of [s, a] from representative data.
     void fit_input_scaler(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
-        scaler_ = rl::ObservationNormalizer<Scalar>(obs_dim_ + act_dim_);
+        scaler_ = nn::ObservationNormalizer<Scalar>(obs_dim_ + act_dim_);
         scaler_.force_update(stack(obs, act, "Discriminator::fit_input_scaler"));
         scaler_.freeze();
     }
@@ -117,7 +107,7 @@ public:
     /// D(s, a) in (0, 1).
     Vector<Scalar> probability(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
         Vector<Scalar> z = logits(obs, act);
-        for (Index i = 0; i < z.size(); ++i) z(i) = detail::stable_sigmoid(z(i));
+        for (Index i = 0; i < z.size(); ++i) z(i) = nn::sigmoid(z(i));
         return z;
     }
 
@@ -178,7 +168,7 @@ private:
     Index obs_dim_, act_dim_;
     nn::Mlp<Scalar> net_;
     nn::Adam<Scalar> adam_;
-    rl::ObservationNormalizer<Scalar> scaler_;
+    nn::ObservationNormalizer<Scalar> scaler_;
     Matrix<Scalar> grad_;
 };
 

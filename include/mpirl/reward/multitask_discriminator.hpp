@@ -23,9 +23,10 @@
 #include "mpirl/nn/clip.hpp"
 #include "mpirl/nn/loss.hpp"
 #include "mpirl/nn/lstm.hpp"
+#include "mpirl/nn/math.hpp"
 #include "mpirl/nn/mlp.hpp"
+#include "mpirl/nn/normalizer.hpp"
 #include "mpirl/reward/discriminator.hpp"
-#include "mpirl/rl/normalizer.hpp"
 
 namespace mpirl {
 
@@ -94,7 +95,7 @@ public:
     /// Fixes the standardisation of [s, a] (used for the demo sequences and
     /// the scored pairs alike) from representative data; clears cached sequences.
     void fit_input_scaler(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
-        scaler_ = rl::ObservationNormalizer<Scalar>(obs_dim_ + act_dim_);
+        scaler_ = nn::ObservationNormalizer<Scalar>(obs_dim_ + act_dim_);
         scaler_.force_update(stack(obs, act, "MultiTaskDiscriminator::fit_input_scaler"));
         scaler_.freeze();
         cache_.clear();
@@ -150,7 +151,7 @@ public:
                                const Eigen::Ref<const Matrix<Scalar>>& act) {
         const Matrix<Scalar> e = embed(std::span<const Matrix<Scalar>>(&seq, 1));
         Vector<Scalar> z = logits_given(e.col(0), obs, act);
-        for (Index i = 0; i < z.size(); ++i) z(i) = detail::stable_sigmoid(z(i));
+        for (Index i = 0; i < z.size(); ++i) z(i) = nn::sigmoid(z(i));
         return z;
     }
 
@@ -318,7 +319,7 @@ private:
     nn::Lstm<Scalar> encoder_;
     nn::Mlp<Scalar> head_;
     nn::Adam<Scalar> enc_adam_, head_adam_;
-    rl::ObservationNormalizer<Scalar> scaler_;
+    nn::ObservationNormalizer<Scalar> scaler_;
     std::map<std::pair<Index, Index>, Matrix<Scalar>> cache_;
     Matrix<Scalar> head_in_, grad_;
 };

@@ -14,9 +14,10 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/nn/adam.hpp"
 #include "mpirl/nn/clip.hpp"
+#include "mpirl/nn/math.hpp"
 #include "mpirl/nn/mlp.hpp"
+#include "mpirl/nn/normalizer.hpp"
 #include "mpirl/reward/proximity_dataset.hpp"
-#include "mpirl/rl/normalizer.hpp"
 
 namespace mpirl {
 
@@ -49,7 +50,7 @@ public:
     /// demo states); call once before training. Without it inputs are raw.
     void fit_input_scaler(const Eigen::Ref<const Matrix<Scalar>>& states) {
         check_shape(states, obs_dim(), -1, "ProximityModel::fit_input_scaler states");
-        scaler_ = rl::ObservationNormalizer<Scalar>(obs_dim());
+        scaler_ = nn::ObservationNormalizer<Scalar>(obs_dim());
         scaler_.force_update(states);
         scaler_.freeze();
     }
@@ -110,19 +111,12 @@ public:
     }
 
 private:
-    static Vector<Scalar> sigmoid(const Vector<Scalar>& z) {
-        Vector<Scalar> s(z.size());
-        for (Index i = 0; i < z.size(); ++i) {
-            const Scalar e = std::exp(-std::abs(z(i)));
-            s(i) = z(i) >= Scalar(0) ? Scalar(1) / (Scalar(1) + e) : e / (Scalar(1) + e);
-        }
-        return s;
-    }
+    static Vector<Scalar> sigmoid(const Vector<Scalar>& z) { return z.unaryExpr([](Scalar v) { return nn::sigmoid(v); }); }
 
     ProximityModelOptions opt_;
     nn::Mlp<Scalar> net_;
     nn::Adam<Scalar> adam_;
-    rl::ObservationNormalizer<Scalar> scaler_;
+    nn::ObservationNormalizer<Scalar> scaler_;
     Matrix<Scalar> batch_states_;
     Vector<Scalar> batch_labels_;
 };

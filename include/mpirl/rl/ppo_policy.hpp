@@ -20,19 +20,9 @@
 
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/types.hpp"
+#include "mpirl/nn/math.hpp"
 
 namespace mpirl::rl {
-
-namespace policy_detail {
-inline constexpr double kHalfLog2Pi = 0.91893853320467274178;  // log sqrt(2 pi)
-
-// log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), finite for every u.
-inline double log_one_minus_tanh_sq(double u) {
-    const double x = -2.0 * u;
-    const double sp = std::max(x, 0.0) + std::log1p(std::exp(-std::abs(x)));
-    return 2.0 * (std::numbers::ln2 - u - sp);
-}
-}  // namespace policy_detail
 
 /// The bounded state-dependent log-std of robot-learning's actor:
 ///   log sigma = lo + (hi - lo) (tanh h + 1) / 2
@@ -72,7 +62,7 @@ RowVector<S> gaussian_log_prob(const Matrix<S>& mean, const Matrix<S>& log_std, 
         for (Index i = 0; i < mean.rows(); ++i) {
             const double ls = static_cast<double>(log_std(i, j));
             const double z = (static_cast<double>(u(i, j)) - static_cast<double>(mean(i, j))) * std::exp(-ls);
-            s += -0.5 * z * z - ls - policy_detail::kHalfLog2Pi;
+            s += -0.5 * z * z - ls - nn::kHalfLog2Pi;
         }
         out(j) = static_cast<S>(s);
     }
@@ -104,7 +94,7 @@ RowVector<S> tanh_log_det(const Matrix<S>& u) {
     RowVector<S> out(u.cols());
     for (Index j = 0; j < u.cols(); ++j) {
         double s = 0;
-        for (Index i = 0; i < u.rows(); ++i) s += policy_detail::log_one_minus_tanh_sq(static_cast<double>(u(i, j)));
+        for (Index i = 0; i < u.rows(); ++i) s += nn::log_one_minus_tanh_sq(static_cast<double>(u(i, j)));
         out(j) = static_cast<S>(s);
     }
     return out;
@@ -130,7 +120,7 @@ EntropyTerm<S> gaussian_entropy(const Matrix<S>& log_std) {
     const Index n = log_std.cols();
     if (n == 0) throw InvalidArgument("gaussian_entropy: empty minibatch");
     e.value = static_cast<double>(log_std.sum()) / static_cast<double>(n) +
-              static_cast<double>(log_std.rows()) * (0.5 + policy_detail::kHalfLog2Pi);
+              static_cast<double>(log_std.rows()) * (0.5 + nn::kHalfLog2Pi);
     e.dmean = Matrix<S>::Zero(log_std.rows(), n);
     e.dlog_std = Matrix<S>::Constant(log_std.rows(), n, static_cast<S>(1.0 / static_cast<double>(n)));
     return e;
