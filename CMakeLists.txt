@@ -35,6 +35,21 @@ target_compile_features(mpirl INTERFACE cxx_std_20)
 target_link_libraries(mpirl INTERFACE Eigen3::Eigen)
 set(MPIRL_EXPORTED_TARGETS mpirl)
 
+# stb_image_write (header only, Debian's libstb-dev): core/image.hpp and the
+# headers that draw with it (eval/plot.hpp, the environments' renderers and
+# the umbrella mpirl.hpp) include <stb/stb_image_write.h>.
+find_path(MPIRL_STB_INCLUDE_DIR stb/stb_image_write.h DOC "folder holding stb/stb_image_write.h")
+if(MPIRL_STB_INCLUDE_DIR)
+  if(NOT MPIRL_STB_INCLUDE_DIR IN_LIST CMAKE_CXX_IMPLICIT_INCLUDE_DIRECTORIES)
+    target_include_directories(mpirl SYSTEM INTERFACE $<BUILD_INTERFACE:${MPIRL_STB_INCLUDE_DIR}>)
+  endif()
+elseif(PROJECT_IS_TOP_LEVEL AND (MPIRL_BUILD_TESTS OR MPIRL_BUILD_EXAMPLES OR MPIRL_BUILD_BENCHMARKS))
+  message(FATAL_ERROR "stb_image_write.h not found (install libstb-dev, or set MPIRL_STB_INCLUDE_DIR): "
+                      "the tests, examples and benchmarks draw images")
+else()
+  message(WARNING "stb_image_write.h not found: core/image.hpp, eval/plot.hpp and mpirl.hpp will not compile")
+endif()
+
 if(MPIRL_USE_BLAS)
   find_package(BLAS REQUIRED)
   target_compile_definitions(mpirl INTERFACE EIGEN_USE_BLAS)

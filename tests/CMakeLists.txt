@@ -401,6 +401,9 @@ if(Python3_Interpreter_FOUND)
   add_test(NAME "lint: every test has a TIMEOUT"
     COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/check_timeouts.py ${CMAKE_CTEST_COMMAND} ${PROJECT_BINARY_DIR})
   set_tests_properties("lint: every test has a TIMEOUT" PROPERTIES TIMEOUT 120 LABELS lint)
+  add_test(NAME "lint: headers include only the layers below theirs"
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.py ${PROJECT_SOURCE_DIR})
+  set_tests_properties("lint: headers include only the layers below theirs" PROPERTIES TIMEOUT 60 LABELS lint)
 else()
-  message(STATUS "no Python 3 interpreter: the test-timeout lint is skipped")
+  message(STATUS "no Python 3 interpreter: the test-timeout and layering lints are skipped")
 endif()
