@@ -2,7 +2,7 @@
 // Speed of Box2D Block Stacking: environment steps per second under random
 // and expert actions (episode resets included), the cost of a reset (a world
 // rebuild), how a step scales with the Box2D substeps, and rendering.
-// Two other modes feed docs/environments.md: `--render_png=FILE` writes
+// Two other modes feed docs/environments/box2d_stacking.md: `--render_png=FILE` writes
 // three frames of the expert benchmark's episode side by side, and
 // `--success_rates=N` prints the expert's (clean and noisy) and no-skill
 // policies' success rates over N seeded episodes per task.

@@ -96,27 +96,6 @@ static_assert(Network<MinimalNet>);
 static_assert(!Network<NetNoBackward>);
 static_assert(!Network<NetVectorParams>);
 
-// ---- Optimizer ----
-struct MinimalSgd {
-    double lr = 0.1;
-    void step(std::span<double> p, std::span<const double> g) {
-        for (std::size_t i = 0; i < p.size(); ++i) p[i] -= lr * g[i];
-    }
-    void save(ArchiveWriter& w, std::string_view prefix) const { w.write_f64(std::string(prefix) + ".lr", lr); }
-    void load(ArchiveReader& r, std::string_view prefix) { lr = r.read_f64(std::string(prefix) + ".lr"); }
-};
-struct SgdNoSave {
-    void step(std::span<double>, std::span<const double>) {}
-};
-struct SgdWrongStep {
-    void step(std::vector<double>&) {}
-    void save(ArchiveWriter&, std::string_view) const {}
-    void load(ArchiveReader&, std::string_view) {}
-};
-static_assert(Optimizer<MinimalSgd, double>);
-static_assert(!Optimizer<SgdNoSave, double>);
-static_assert(!Optimizer<SgdWrongStep, double>);
-
 // ---- RewardModel ----
 struct ConstantReward {
     VectorF label(const TransitionBatch<float>& b, Rng&) const { return VectorF::Ones(b.size()); }
@@ -155,9 +134,10 @@ TEST_CASE("Concepts: minimal models behave as documented", "[core][concepts]") {
     MatrixD x(1, 2);
     x << 1.0, 3.0;
     REQUIRE(net.forward(x)(0, 1) == Approx(7.0));
-    MinimalSgd sgd;
-    std::vector<double> g = {1.0, -1.0};
-    sgd.step(net.parameters(), std::span<const double>(g));
+    // parameters() is a writable view of the network's own storage
+    const std::vector<double> g = {1.0, -1.0};
+    std::span<double> p = net.parameters();
+    for (std::size_t i = 0; i < p.size(); ++i) p[i] -= 0.1 * g[i];
     REQUIRE(net.p[0] == Approx(1.9));
 }
 

@@ -6,7 +6,6 @@
 #include "mpirl/core/environment.hpp"
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/network.hpp"
-#include "mpirl/core/optimizer.hpp"
 #include "mpirl/core/reward_model.hpp"
 #include "mpirl/core/rl_algorithm.hpp"
 #include "mpirl/core/rng.hpp"

@@ -21,16 +21,19 @@
 // contact the normal velocity is removed and the rest of the motion slides
 // along the wall (frictionless, inelastic: D4RL's geoms use condim 1). A step
 // never ends inside a wall nor crosses one, at any speed.
+//
+// The parts live next to this file: maze2d_layout.hpp (cells, D4RL's layout
+// strings, MazeLayout), maze2d_collider.hpp (wall geometry and the swept
+// collision) and maze2d_floor.hpp (the success floors of no-skill policies,
+// included at the end of this file); renders and heat maps are in
+// maze2d_render.hpp, the scripted expert in maze2d_expert.hpp.
 #pragma once
 
 #include <Eigen/Core>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
-#include <cstdint>
-#include <deque>
-#include <limits>
+#include <cstddef>
 #include <numbers>
 #include <string>
 #include <string_view>
@@ -42,438 +45,10 @@
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
+#include "mpirl/envs/maze2d_collider.hpp"
+#include "mpirl/envs/maze2d_layout.hpp"
 
 namespace mpirl::envs {
-
-/// A cell of a maze layout: row i and column j of the layout string.
-struct MazeCell {
-    int row = 0;
-    int col = 0;
-    bool operator==(const MazeCell&) const = default;
-};
-
-inline std::string to_string(MazeCell c) {
-    // Appended piecewise: "(" + std::string&& trips a GCC 12 -Wrestrict false positive.
-    std::string s(1, '(');
-    s += std::to_string(c.row);
-    s += ", ";
-    s += std::to_string(c.col);
-    s += ')';
-    return s;
-}
-
-/// D4RL's maze layouts ('#' wall, 'O' free, 'G' D4RL's goal cell, also free).
-namespace maze_layouts {
-inline constexpr std::string_view u_maze =
-    "#####\n"
-    "#GOO#\n"
-    "###O#\n"
-    "#OOO#\n"
-    "#####";
-inline constexpr std::string_view medium_maze =
-    "########\n"
-    "#OO##OO#\n"
-    "#OO#OOO#\n"
-    "##OOO###\n"
-    "#OO#OOO#\n"
-    "#O#OO#O#\n"
-    "#OOO#OG#\n"
-    "########";
-inline constexpr std::string_view large_maze =
-    "############\n"
-    "#OOOO#OOOOO#\n"
-    "#O##O#O#O#O#\n"
-    "#OOOOOO#OOO#\n"
-    "#O####O###O#\n"
-    "#OO#O#OOOOO#\n"
-    "##O#O#O#O###\n"
-    "#OO#OOO#OGO#\n"
-    "############";
-}  // namespace maze_layouts
-
-/// A validated maze: a rectangular grid of wall and free cells, closed by
-/// walls on its border, every free cell reachable from every other.
-///
-/// Text format (D4RL's): one string row per layout row, rows separated by
-/// '\n' or by '\\' (as in D4RL's source); '#' is a wall; 'O', '0', ' ' and 'G'
-/// are free ('G' cells are remembered as marked goals). Leading and trailing
-/// whitespace of the whole string is ignored.
-class MazeLayout {
-public:
-    explicit MazeLayout(std::string_view text) { parse(text); }
-
-    /// One of D4RL's layouts by name: "umaze", "medium" or "large".
-    static MazeLayout named(std::string_view name) {
-        if (name == "umaze" || name == "u_maze") return MazeLayout(maze_layouts::u_maze);
-        if (name == "medium" || name == "medium_maze") return MazeLayout(maze_layouts::medium_maze);
-        if (name == "large" || name == "large_maze") return MazeLayout(maze_layouts::large_maze);
-        throw InvalidArgument("MazeLayout::named: unknown layout '" + std::string(name) +
-                              "' (known: umaze, medium, large)");
-    }
-
-    int rows() const { return rows_; }
-    int cols() const { return cols_; }
-    bool in_bounds(MazeCell c) const { return c.row >= 0 && c.col >= 0 && c.row < rows_ && c.col < cols_; }
-    /// Cells outside the grid count as walls.
-    bool is_wall(MazeCell c) const { return !in_bounds(c) || wall_[index(c)] != 0; }
-    bool is_free(MazeCell c) const { return !is_wall(c); }
-    /// Row-major index of an in-bounds cell.
-    std::size_t index(MazeCell c) const {
-        return static_cast<std::size_t>(c.row) * static_cast<std::size_t>(cols_) + static_cast<std::size_t>(c.col);
-    }
-    /// Free cells in row-major order, 'G' cells included (D4RL starts on the same
-    /// cells: its sorted empty cells, then the goal cell).
-    const std::vector<MazeCell>& free_cells() const { return free_; }
-    /// Cells marked 'G' in the text.
-    const std::vector<MazeCell>& marked_goals() const { return marked_goals_; }
-
-    /// World position of a cell's centre: (row, col).
-    static Eigen::Vector2d center(MazeCell c) { return {static_cast<double>(c.row), static_cast<double>(c.col)}; }
-
-    /// The cell containing world point p (nearest centre); points far outside
-    /// the grid map to an out-of-bounds cell (which is_wall).
-    MazeCell cell_at(const Eigen::Vector2d& p) const {
-        const auto to_int = [](double v, int n) {
-            if (!(v > -2.0)) return -2;  // also NaN
-            if (v > n + 1.0) return n + 1;
-            return static_cast<int>(std::floor(v + 0.5));
-        };
-        return {to_int(p.x(), rows_), to_int(p.y(), cols_)};
-    }
-
-    /// True if p lies inside (or on the boundary of) a wall square.
-    bool point_in_wall(const Eigen::Vector2d& p) const {
-        // On a boundary between cells, any adjacent wall counts.
-        for (const double dx : {-1e-12, 1e-12})
-            for (const double dy : {-1e-12, 1e-12})
-                if (is_wall(cell_at(p + Eigen::Vector2d(dx, dy)))) return true;
-        return false;
-    }
-
-    /// Euclidean distance from p to the nearest wall square (0 inside a wall);
-    /// exact up to 1.5, and at least 1.5 when larger.
-    double wall_distance(const Eigen::Vector2d& p) const {
-        const MazeCell c = cell_at(p);
-        double best = 1.5;
-        for (int dr = -2; dr <= 2; ++dr)
-            for (int dc = -2; dc <= 2; ++dc) {
-                const MazeCell w{c.row + dr, c.col + dc};
-                if (!is_wall(w)) continue;
-                const double ex = std::max(0.0, std::abs(p.x() - w.row) - 0.5);
-                const double ey = std::max(0.0, std::abs(p.y() - w.col) - 0.5);
-                best = std::min(best, std::hypot(ex, ey));
-            }
-        return best;
-    }
-
-    /// Breadth-first distances (in cell moves, 4-connected) from `from` to
-    /// every cell, row-major; -1 for walls.
-    std::vector<int> distances_from(MazeCell from) const {
-        check_free(from, "MazeLayout::distances_from");
-        std::vector<int> dist(wall_.size(), -1);
-        std::deque<MazeCell> queue{from};
-        dist[index(from)] = 0;
-        while (!queue.empty()) {
-            const MazeCell c = queue.front();
-            queue.pop_front();
-            for (const MazeCell n : neighbours(c)) {
-                if (is_wall(n) || dist[index(n)] >= 0) continue;
-                dist[index(n)] = dist[index(c)] + 1;
-                queue.push_back(n);
-            }
-        }
-        return dist;
-    }
-
-    /// A shortest 4-connected path of cells from `from` to `to`, both
-    /// included. Among equally short paths the choice is fixed (it prefers
-    /// moves in the order -row, +row, -col, +col), so plans are reproducible.
-    std::vector<MazeCell> shortest_path(MazeCell from, MazeCell to) const {
-        check_free(from, "MazeLayout::shortest_path (from)");
-        const std::vector<int> dist = distances_from(to);
-        if (dist[index(from)] < 0)
-            throw InvalidArgument("MazeLayout::shortest_path: " + envs::to_string(to) + " is not reachable from " +
-                                  envs::to_string(from));
-        std::vector<MazeCell> path{from};
-        MazeCell c = from;
-        while (!(c == to)) {
-            for (const MazeCell n : neighbours(c))
-                if (!is_wall(n) && dist[index(n)] == dist[index(c)] - 1) {
-                    c = n;
-                    break;
-                }
-            path.push_back(c);
-        }
-        return path;
-    }
-
-    /// The layout as text, rows separated by '\n' ('G' marks kept).
-    std::string to_string() const {
-        std::string s;
-        for (int r = 0; r < rows_; ++r) {
-            for (int c = 0; c < cols_; ++c) {
-                const MazeCell cell{r, c};
-                const bool goal = std::find(marked_goals_.begin(), marked_goals_.end(), cell) != marked_goals_.end();
-                s += is_wall(cell) ? '#' : (goal ? 'G' : 'O');
-            }
-            if (r + 1 < rows_) s += '\n';
-        }
-        return s;
-    }
-
-    void check_free(MazeCell c, const std::string& what) const {
-        if (!in_bounds(c))
-            throw InvalidArgument(what + ": cell " + envs::to_string(c) + " is outside the " + std::to_string(rows_) +
-                                  "x" + std::to_string(cols_) + " maze");
-        if (is_wall(c)) throw InvalidArgument(what + ": cell " + envs::to_string(c) + " is a wall");
-    }
-
-private:
-    static std::array<MazeCell, 4> neighbours(MazeCell c) {
-        return {{{c.row - 1, c.col}, {c.row + 1, c.col}, {c.row, c.col - 1}, {c.row, c.col + 1}}};
-    }
-
-    void parse(std::string_view text) {
-        const auto is_space = [](char ch) { return ch == ' ' || ch == '\t' || ch == '\n' || ch == '\r'; };
-        while (!text.empty() && is_space(text.front())) text.remove_prefix(1);
-        while (!text.empty() && is_space(text.back())) text.remove_suffix(1);
-        std::vector<std::string> lines(1);
-        for (const char ch : text) {
-            if (ch == '\n' || ch == '\\') {
-                lines.emplace_back();
-            } else if (ch != '\r') {
-                lines.back() += ch;
-            }
-        }
-        if (text.empty()) throw InvalidArgument("MazeLayout: the layout text is empty");
-        rows_ = static_cast<int>(lines.size());
-        cols_ = static_cast<int>(lines[0].size());
-        for (int r = 0; r < rows_; ++r)
-            if (static_cast<int>(lines[static_cast<std::size_t>(r)].size()) != cols_)
-                throw InvalidArgument("MazeLayout: row " + std::to_string(r) + " has " +
-                                      std::to_string(lines[static_cast<std::size_t>(r)].size()) +
-                                      " characters but row 0 has " + std::to_string(cols_) +
-                                      " (the layout must be rectangular)");
-        if (rows_ < 3 || cols_ < 3)
-            throw InvalidArgument("MazeLayout: the layout is " + std::to_string(rows_) + "x" + std::to_string(cols_) +
-                                  "; it needs at least 3x3 cells (walls around a free cell)");
-        wall_.assign(static_cast<std::size_t>(rows_) * static_cast<std::size_t>(cols_), 0);
-        for (int r = 0; r < rows_; ++r)
-            for (int c = 0; c < cols_; ++c) {
-                const char ch = lines[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)];
-                const MazeCell cell{r, c};
-                if (ch == '#') {
-                    wall_[index(cell)] = 1;
-                } else if (ch == 'O' || ch == '0' || ch == ' ' || ch == 'G') {
-                    if (ch == 'G') marked_goals_.push_back(cell);
-                } else {
-                    throw InvalidArgument("MazeLayout: unknown character '" + std::string(1, ch) + "' at row " +
-                                          std::to_string(r) + ", column " + std::to_string(c) +
-                                          " (use '#' for walls and 'O', '0', ' ' or 'G' for free cells)");
-                }
-            }
-        for (int r = 0; r < rows_; ++r)
-            for (int c = 0; c < cols_; ++c) {
-                const bool border = r == 0 || c == 0 || r == rows_ - 1 || c == cols_ - 1;
-                if (border && !is_wall({r, c}))
-                    throw InvalidArgument("MazeLayout: border cell at row " + std::to_string(r) + ", column " +
-                                          std::to_string(c) + " is free; the maze must be closed by walls");
-                if (!is_wall({r, c})) free_.push_back({r, c});
-            }
-        if (free_.empty()) throw InvalidArgument("MazeLayout: the layout has no free cell");
-        const std::vector<int> dist = distances_from(free_.front());
-        for (const MazeCell c : free_)
-            if (dist[index(c)] < 0)
-                throw InvalidArgument("MazeLayout: free cell at row " + std::to_string(c.row) + ", column " +
-                                      std::to_string(c.col) + " is not reachable from row " +
-                                      std::to_string(free_.front().row) + ", column " +
-                                      std::to_string(free_.front().col));
-    }
-
-    int rows_ = 0;
-    int cols_ = 0;
-    std::vector<std::uint8_t> wall_;
-    std::vector<MazeCell> free_;
-    std::vector<MazeCell> marked_goals_;
-};
-
-// ------------------------------------------------------------------ collisions
-
-namespace detail::maze2d {
-
-// Per-cell flags: which faces of a wall cell border free space and which of
-// its corners stick out into free space (both faces meeting there exposed).
-// Only those edges and corners can be touched, so interior seams between
-// neighbouring wall cells never produce spurious contacts.
-enum : std::uint16_t {
-    kWall = 1u << 0,
-    kFaceXNeg = 1u << 1,  // face at x = row - 0.5, outward normal (-1, 0)
-    kFaceXPos = 1u << 2,  // face at x = row + 0.5, normal (+1, 0)
-    kFaceYNeg = 1u << 3,  // face at y = col - 0.5, normal (0, -1)
-    kFaceYPos = 1u << 4,  // face at y = col + 0.5, normal (0, +1)
-    kCornerNN = 1u << 5,  // corner (row - 0.5, col - 0.5)
-    kCornerNP = 1u << 6,  // corner (row - 0.5, col + 0.5)
-    kCornerPN = 1u << 7,  // corner (row + 0.5, col - 0.5)
-    kCornerPP = 1u << 8,  // corner (row + 0.5, col + 0.5)
-};
-
-/// Sweeps a disc through a maze: time of impact against exposed wall edges
-/// and convex corners, then slides along the contact.
-class Collider {
-public:
-    Collider() = default;
-    Collider(const MazeLayout& layout, double radius) : rows_(layout.rows()), cols_(layout.cols()), r_(radius) {
-        flags_.assign(static_cast<std::size_t>(rows_) * static_cast<std::size_t>(cols_), 0);
-        for (int i = 0; i < rows_; ++i)
-            for (int j = 0; j < cols_; ++j) {
-                if (!layout.is_wall({i, j})) continue;
-                std::uint16_t f = kWall;
-                const bool xn = layout.is_free({i - 1, j}), xp = layout.is_free({i + 1, j});
-                const bool yn = layout.is_free({i, j - 1}), yp = layout.is_free({i, j + 1});
-                if (xn) f |= kFaceXNeg;
-                if (xp) f |= kFaceXPos;
-                if (yn) f |= kFaceYNeg;
-                if (yp) f |= kFaceYPos;
-                if (xn && yn) f |= kCornerNN;
-                if (xn && yp) f |= kCornerNP;
-                if (xp && yn) f |= kCornerPN;
-                if (xp && yp) f |= kCornerPP;
-                flags_[static_cast<std::size_t>(i) * static_cast<std::size_t>(cols_) + static_cast<std::size_t>(j)] = f;
-            }
-    }
-
-    double radius() const { return r_; }
-
-    /// Moves the disc centre p by d, stopping at walls and sliding along
-    /// them; removes the into-wall component of v at each contact. Returns
-    /// the number of contacts.
-    int move(Eigen::Vector2d& p, Eigen::Vector2d& v, Eigen::Vector2d d) const {
-        int contacts = 0;
-        for (int iter = 0; iter < kMaxIterations; ++iter) {
-            if (d.x() == 0.0 && d.y() == 0.0) break;
-            double t = 0;
-            Eigen::Vector2d n;
-            if (!first_hit(p, d, t, n)) {
-                p += d;
-                return contacts;
-            }
-            ++contacts;
-            // Stop at the contact, a hair outside, so rounding can never
-            // leave the centre inside the wall's r-neighbourhood.
-            p += t * d + kSkin * n;
-            d *= (1.0 - t);
-            const double dn = d.dot(n);
-            if (dn < 0.0) d -= dn * n;
-            const double vn = v.dot(n);
-            if (vn < 0.0) v -= vn * n;
-        }
-        return contacts;  // motion left after many contacts in one step is dropped
-    }
-
-    /// Earliest time t in [0, 1] at which the disc at p + t d touches a
-    /// wall, with the outward contact normal n. False if the path is clear.
-    bool first_hit(const Eigen::Vector2d& p, const Eigen::Vector2d& d, double& t_hit, Eigen::Vector2d& n_hit) const {
-        const double pad = r_ + 1e-6;
-        const int i0 = std::max(0, cell_floor(std::min(p.x(), p.x() + d.x()) - pad));
-        const int i1 = std::min(rows_ - 1, cell_floor(std::max(p.x(), p.x() + d.x()) + pad));
-        const int j0 = std::max(0, cell_floor(std::min(p.y(), p.y() + d.y()) - pad));
-        const int j1 = std::min(cols_ - 1, cell_floor(std::max(p.y(), p.y() + d.y()) + pad));
-        double best = std::numeric_limits<double>::infinity();
-        const double dd = d.squaredNorm();
-        // A direction counts as "into" a surface only above this rate, so a
-        // motion left tangent by the previous contact is not stopped again.
-        const double grazing = 1e-12 * std::sqrt(dd);
-        for (int i = i0; i <= i1; ++i) {
-            const std::uint16_t* row = &flags_[static_cast<std::size_t>(i) * static_cast<std::size_t>(cols_)];
-            for (int j = j0; j <= j1; ++j) {
-                const std::uint16_t f = row[j];
-                if (f == 0) continue;
-                const double ci = i, cj = j;
-                // Faces: the centre's path against the edge pushed out by r.
-                if ((f & kFaceXNeg) && d.x() > grazing)
-                    face(ci - 0.5 - r_ - p.x(), d.x(), p.y(), d.y(), cj, {-1.0, 0.0}, best, n_hit);
-                if ((f & kFaceXPos) && d.x() < -grazing)
-                    face(p.x() - (ci + 0.5 + r_), -d.x(), p.y(), d.y(), cj, {1.0, 0.0}, best, n_hit);
-                if ((f & kFaceYNeg) && d.y() > grazing)
-                    face(cj - 0.5 - r_ - p.y(), d.y(), p.x(), d.x(), ci, {0.0, -1.0}, best, n_hit);
-                if ((f & kFaceYPos) && d.y() < -grazing)
-                    face(p.y() - (cj + 0.5 + r_), -d.y(), p.x(), d.x(), ci, {0.0, 1.0}, best, n_hit);
-                // Corners: the path against a circle of radius r.
-                if (f & kCornerNN) corner(p, d, dd, grazing, ci - 0.5, cj - 0.5, -1, -1, best, n_hit);
-                if (f & kCornerNP) corner(p, d, dd, grazing, ci - 0.5, cj + 0.5, -1, 1, best, n_hit);
-                if (f & kCornerPN) corner(p, d, dd, grazing, ci + 0.5, cj - 0.5, 1, -1, best, n_hit);
-                if (f & kCornerPP) corner(p, d, dd, grazing, ci + 0.5, cj + 0.5, 1, 1, best, n_hit);
-            }
-        }
-        if (!(best <= 1.0)) return false;
-        t_hit = best;
-        return true;
-    }
-
-private:
-    static constexpr int kMaxIterations = 8;
-    static constexpr double kSkin = 1e-9;       // stand-off after a contact, world units
-    static constexpr double kTolerance = 1e-9;  // penetration treated as touching
-
-    static int cell_floor(double v) {
-        // Cell k spans [k - 0.5, k + 0.5); clamp before converting so huge
-        // values cannot overflow.
-        const double c = std::floor(std::clamp(v, -4.0, 1e9) + 0.5);
-        return static_cast<int>(c);
-    }
-
-    // gap: distance along the normal from the centre to the pushed-out edge
-    // (positive outside); rate: approach speed (> 0); (q, dq): the centre's
-    // coordinate along the edge and its change; the edge spans [c-0.5, c+0.5].
-    static void face(double gap, double rate, double q, double dq, double c, Eigen::Vector2d n, double& best,
-                     Eigen::Vector2d& n_best) {
-        if (gap < -kTolerance) return;  // centre already beyond this edge's line: not approaching it
-        const double t = std::max(0.0, gap / rate);
-        if (t > 1.0 || t >= best) return;
-        const double along = q + t * dq;
-        if (along < c - 0.5 || along > c + 0.5) return;
-        best = t;
-        n_best = n;
-    }
-
-    // Corner at (qx, qy) whose free quadrant lies towards (sx, sy).
-    void corner(const Eigen::Vector2d& p, const Eigen::Vector2d& d, double dd, double grazing, double qx, double qy,
-                int sx, int sy, double& best, Eigen::Vector2d& n_best) const {
-        const double fx = p.x() - qx, fy = p.y() - qy;
-        const double b = fx * d.x() + fy * d.y();
-        if (b >= -grazing * r_) return;  // moving away or tangent
-        const double c = fx * fx + fy * fy - r_ * r_;
-        double t = 0.0;
-        if (c > 0.0) {
-            const double disc = b * b - dd * c;
-            if (disc <= 0.0) return;
-            t = (-b - std::sqrt(disc)) / dd;
-            if (t > 1.0 || t >= best) return;
-        } else if (c < -2.0 * r_ * kTolerance - kTolerance * kTolerance || 0.0 >= best) {
-            return;  // deep inside: only reachable through an edge, which reports first
-        }
-        const double ox = fx + t * d.x(), oy = fy + t * d.y();
-        // The circle only bounds the walls in the corner's free quadrant; the
-        // rest of it lies behind an edge that is hit first.
-        if (ox * sx < 0.0 || oy * sy < 0.0) return;
-        const double len = std::hypot(ox, oy);
-        if (!(len > 0.0)) return;
-        best = t;
-        n_best = {ox / len, oy / len};
-    }
-
-    int rows_ = 0;
-    int cols_ = 0;
-    double r_ = 0.1;
-    std::vector<std::uint16_t> flags_;
-};
-
-inline void check_positive(double v, const char* what) {
-    if (!(std::isfinite(v) && v > 0.0))
-        throw InvalidArgument(std::string("Maze2D: ") + what + " must be finite and > 0, got " + std::to_string(v));
-}
-
-}  // namespace detail::maze2d
 
 // ------------------------------------------------------------------ options
 
@@ -500,7 +75,7 @@ struct PointMassParams {
 /// The default multi-task setup on LARGE_MAZE: one goal in each quarter of
 /// the maze, each deep in a corridor, chosen among all free cells for a low
 /// floor (the success of the best constant action and of a random policy;
-/// docs/environments.md lists both per task). Task 0, the bottom-left dead
+/// docs/environments/maze2d.md lists both per task). Task 0, the bottom-left dead
 /// end, is the hardest.
 inline std::vector<MazeCell> default_large_maze_goals() { return {{7, 1}, {2, 8}, {3, 3}, {7, 6}}; }
 
@@ -548,6 +123,15 @@ struct Maze2DState {
     Eigen::Vector2d velocity = Eigen::Vector2d::Zero();
     bool operator==(const Maze2DState&) const = default;
 };
+
+namespace detail::maze2d {
+
+inline void check_positive(double v, const char* what) {
+    if (!(std::isfinite(v) && v > 0.0))
+        throw InvalidArgument(std::string("Maze2D: ") + what + " must be finite and > 0, got " + std::to_string(v));
+}
+
+}  // namespace detail::maze2d
 
 // ------------------------------------------------------------------ the environment
 
@@ -844,78 +428,8 @@ using Maze2DF = BasicMaze2D<float>;
 static_assert(MultiTaskEnvironment<Maze2D>, "Maze2D must model mpirl::MultiTaskEnvironment");
 static_assert(MultiTaskEnvironment<Maze2DF>, "Maze2DF must model mpirl::MultiTaskEnvironment");
 
-// ------------------------------------------------------------------ floors
-
-/// Success floors of a Maze2D setup: what no-skill policies achieve, per task.
-struct Maze2DFloor {
-    std::vector<double> best_constant_success;         ///< best over the constant actions tried
-    std::vector<Eigen::Vector2d> best_constant_action;  ///< the action that achieved it
-    std::vector<double> random_success;                 ///< uniform random action each step
-};
-
-struct Maze2DFloorOptions {
-    Index episodes = 100;  ///< episodes per task and per policy
-    /// Constant actions tried: this many directions, evenly spaced in angle,
-    /// each scaled out to the boundary of [-1, 1]^2 (full force).
-    int directions = 16;
-};
-
-/// Measures the floors any learned policy must beat: for each task, the
-/// success rate (latched over the episode) of the best constant action and
-/// of a policy drawing each action uniformly from [-1, 1]^2. Every constant
-/// action is scored on the same start states (drawn once per task).
-inline Maze2DFloor maze2d_floor(const Maze2DOptions& options, Rng& rng, const Maze2DFloorOptions& fo = {}) {
-    if (fo.episodes < 1) throw InvalidArgument("maze2d_floor: episodes must be >= 1");
-    if (fo.directions < 1) throw InvalidArgument("maze2d_floor: directions must be >= 1");
-    Maze2DOptions eval = options;
-    eval.terminate_on_success = true;  // success latches, so the rest of the episode cannot change the score
-    Maze2D env(eval);
-    Maze2DFloor out;
-    Eigen::Vector2d a;
-    Vector<double> obs(env.obs_dim());
-    for (Index task = 0; task < env.num_tasks(); ++task) {
-        env.set_task(task);
-        std::vector<Maze2DState> starts;
-        for (Index e = 0; e < fo.episodes; ++e) {
-            env.reset(rng);
-            starts.push_back(env.state());
-        }
-        double best = -1.0;
-        Eigen::Vector2d best_action = Eigen::Vector2d::Zero();
-        for (int k = 0; k < fo.directions; ++k) {
-            const double phi = 2.0 * std::numbers::pi * k / fo.directions;
-            a = {std::cos(phi), std::sin(phi)};
-            a /= a.cwiseAbs().maxCoeff();
-            Index wins = 0;
-            for (const Maze2DState& s0 : starts) {
-                env.reset(rng);  // restarts the step count; the state is replaced next
-                env.set_state(s0);
-                bool win = false;  // as evaluation code, judge the steps' success flags only
-                while (!win && !env.episode_over()) win = env.step_into(a, obs).success;
-                wins += win ? 1 : 0;
-            }
-            const double rate = static_cast<double>(wins) / static_cast<double>(fo.episodes);
-            if (rate > best) {
-                best = rate;
-                best_action = a;
-            }
-        }
-        out.best_constant_success.push_back(best);
-        out.best_constant_action.push_back(best_action);
-        Index wins = 0;
-        for (const Maze2DState& s0 : starts) {
-            env.reset(rng);
-            env.set_state(s0);
-            bool win = false;
-            while (!win && !env.episode_over()) {
-                a = {rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)};
-                win = env.step_into(a, obs).success;
-            }
-            wins += win ? 1 : 0;
-        }
-        out.random_success.push_back(static_cast<double>(wins) / static_cast<double>(fo.episodes));
-    }
-    return out;
-}
-
 }  // namespace mpirl::envs
+
+// The success floors use the environment above; included here so that every
+// includer of this header still gets them.
+#include "mpirl/envs/maze2d_floor.hpp"

@@ -15,7 +15,6 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
-#include "mpirl/core/optimizer.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/nn/detail/simd.hpp"
@@ -304,7 +303,5 @@ private:
     Vector<Scalar> v_;
 };
 
-static_assert(Optimizer<Adam<float>, float>);
-static_assert(Optimizer<Adam<double>, double>);
 
 }  // namespace mpirl::nn

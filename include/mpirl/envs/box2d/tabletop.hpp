@@ -77,7 +77,7 @@ struct TabletopOptions {
 ///   [11..21] the same frame at the previous step (at reset: the reset frame)
 ///   [22..23] goal x, y: always zero (Meta-World's hidden goal)
 /// Unused object slots are zero. Which bodies fill the slots is listed per
-/// task in docs/environments.md (e.g. push: puck, goal marker).
+/// task in docs/environments/tabletop.md (e.g. push: puck, goal marker).
 /// Action (3 numbers in [-1, 1], clipped): dx, dy (times max_step) and grip
 /// (> 0 closes). StepResult::success is the task's condition in the new state
 /// (per step; an episode succeeds if any step had it; episode_success()

@@ -133,7 +133,7 @@ inline const TaskSpec& task_spec(TaskId id) {
     throw InvalidArgument("tabletop: unknown task id " + std::to_string(static_cast<int>(id)));
 }
 
-// ---- success thresholds (documented in docs/environments.md) ----
+// ---- success thresholds (documented in docs/environments/tabletop.md) ----
 inline constexpr double kReachTol = 0.05;        // m, effector to target
 inline constexpr double kPlaceTol = 0.05;        // m, object centre to goal
 inline constexpr double kOpenFraction = 0.8;     // of the travel / angular range, for open / press / turn
