@@ -1,8 +1,8 @@
 // Fuzz target: run_experiment's command line. The input is split into argv
 // words at spaces, tabs, newlines and NULs; then come the runner's flag
 // parsing and, for a command line that parses, the up-front checks run_sweep
-// and run_analysis make before writing anything (describe_tasks,
-// check_configs). Nothing is written or run. CLI11 errors (reported through
+// and run_analysis make before writing anything (check_before_running).
+// Nothing is written or run. CLI11 errors (reported through
 // parse_command_line's exit status) and mpirl errors are correct outcomes; a
 // crash, abort, hang or any other exception is a finding.
 #define MPIRL_RUN_EXPERIMENT_NO_MAIN 1
@@ -55,14 +55,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     CommandLine cl;
     try {
         if (parse_command_line(static_cast<int>(argv.size()), argv.data(), cl, null, null)) return 0;
-        if (cl.variants.empty()) {
-            describe_tasks(cl.s);
-            check_configs(cl.s);
-        }
-        for (const auto& v : cl.variants) {
-            describe_tasks(v.s);
-            check_configs(v.s);
-        }
+        check_before_running(cl);
     } catch (const mpirl::Error&) {
     }
     return 0;

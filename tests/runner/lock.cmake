@@ -12,7 +12,7 @@ execute_process(COMMAND ${FLOCK} ${WORK}/.lock sh -c "echo 4242 > \"$0\" && exec
 if(NOT rc MATCHES "^[1-9][0-9]*$")
   message(FATAL_ERROR "the second runner was expected to refuse with an error exit, got '${rc}':\n${out}\n${err}")
 endif()
-if(NOT err MATCHES "is in use by another run_experiment \\(pid 4242")
+if(NOT err MATCHES "is in use by another runner \\(pid 4242")
   message(FATAL_ERROR "the refusal does not name the holder's PID:\n${out}\n${err}")
 endif()
 if(EXISTS "${WORK}/config.json")
