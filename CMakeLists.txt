@@ -50,6 +50,20 @@ else()
   message(WARNING "stb_image_write.h not found: core/image.hpp, eval/plot.hpp and mpirl.hpp will not compile")
 endif()
 
+# nlohmann/json (header only, Debian's nlohmann-json3-dev): the experiment
+# runner's library half (mpirl/experiment/) writes and reads its JSON files.
+find_path(MPIRL_JSON_INCLUDE_DIR nlohmann/json.hpp DOC "folder holding nlohmann/json.hpp")
+if(MPIRL_JSON_INCLUDE_DIR)
+  if(NOT MPIRL_JSON_INCLUDE_DIR IN_LIST CMAKE_CXX_IMPLICIT_INCLUDE_DIRECTORIES)
+    target_include_directories(mpirl SYSTEM INTERFACE $<BUILD_INTERFACE:${MPIRL_JSON_INCLUDE_DIR}>)
+  endif()
+elseif(PROJECT_IS_TOP_LEVEL AND (MPIRL_BUILD_TESTS OR MPIRL_BUILD_EXAMPLES))
+  message(FATAL_ERROR "nlohmann/json.hpp not found (install nlohmann-json3-dev, or set MPIRL_JSON_INCLUDE_DIR): "
+                      "the tests and examples run experiments")
+else()
+  message(WARNING "nlohmann/json.hpp not found: the mpirl/experiment/ headers will not compile")
+endif()
+
 if(MPIRL_USE_BLAS)
   find_package(BLAS REQUIRED)
   target_compile_definitions(mpirl INTERFACE EIGEN_USE_BLAS)

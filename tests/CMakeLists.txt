@@ -77,6 +77,7 @@ endif()
 mpirl_add_test_layer(reward)
 mpirl_add_test_layer(irl)
 mpirl_add_test_layer(eval)
+mpirl_add_test_layer(experiment)
 if(MPIRL_WITH_BOX2D)
   mpirl_add_test_layer(box2d LIBS mpirl::box2d_envs)
 endif()
@@ -87,7 +88,7 @@ file(GLOB_RECURSE mpirl_headers CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}
   ${PROJECT_SOURCE_DIR}/include/mpirl/*.hpp)
 set(header_sources "")
 foreach(h IN LISTS mpirl_headers)
-  if(h MATCHES "envs/box2d/" AND NOT MPIRL_WITH_BOX2D)
+  if(h MATCHES "(envs/box2d/|experiment/families/tabletop)" AND NOT MPIRL_WITH_BOX2D)
     continue()
   endif()
   if(h MATCHES "data/(detail/)?hdf5" AND NOT MPIRL_WITH_HDF5)
@@ -101,7 +102,7 @@ endforeach()
 # ...and all of them together in one TU (catches clashing definitions).
 set(all_includes "")
 foreach(h IN LISTS mpirl_headers)
-  if((h MATCHES "envs/box2d/" AND NOT MPIRL_WITH_BOX2D) OR (h MATCHES "data/(detail/)?hdf5" AND NOT MPIRL_WITH_HDF5))
+  if((h MATCHES "(envs/box2d/|experiment/families/tabletop)" AND NOT MPIRL_WITH_BOX2D) OR (h MATCHES "data/(detail/)?hdf5" AND NOT MPIRL_WITH_HDF5))
     continue()
   endif()
   string(APPEND all_includes "#include \"${h}\"\n")
@@ -341,6 +342,15 @@ if(MPIRL_BUILD_EXAMPLES)
            COMMAND ${CMAKE_COMMAND} -DRUNNER=${runner} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/runner_fresh
            "-DARGS=${runner_quick}" -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/fresh_run.cmake)
   set_tests_properties("runner: a corrupt checkpoint is named and --fresh-run recovers" PROPERTIES LABELS runner)
+
+  # A sweep over a user's own environment family (examples/custom_sweep.cpp).
+  set(custom_dir ${CMAKE_CURRENT_BINARY_DIR}/custom_sweep)
+  add_test(NAME "examples: custom_sweep: clean" COMMAND ${CMAKE_COMMAND} -E rm -rf ${custom_dir})
+  add_test(NAME "examples: custom_sweep sweeps a user's own family" COMMAND $<TARGET_FILE:custom_sweep> ${custom_dir} 4000)
+  set_tests_properties("examples: custom_sweep: clean" PROPERTIES FIXTURES_SETUP custom_sweep_clean LABELS examples)
+  set_tests_properties("examples: custom_sweep sweeps a user's own family" PROPERTIES FIXTURES_REQUIRED custom_sweep_clean
+    PASS_REGULAR_EXPRESSION "point-goal: 6 runs.*[|] mpirl [|].*[|] bc [|].*[|] gail [|].*wrote" FAIL_REGULAR_EXPRESSION "failed"
+    LABELS examples)
 
   # collect_demos (examples/collect_demos.cpp): writes a demo file, refuses to
   # replace it without --overwrite, replaces it with --overwrite. It is built

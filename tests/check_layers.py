@@ -4,6 +4,7 @@ depend on (the layering of docs/architecture.md).
     core <- nn <- rl <- irl, with data, envs and eval on core alone;
     reward on core, nn and data; rl on core, nn and data;
     irl on everything but envs; envs/box2d on core and envs;
+    experiment (the runner's library half) on everything;
     the umbrella mpirl.hpp on anything.
 """
 import pathlib
@@ -20,6 +21,7 @@ ALLOWED = {
     "rl": {"core", "nn", "data"},
     "reward": {"core", "nn", "data"},
     "irl": {"core", "nn", "data", "rl", "reward", "eval"},
+    "experiment": {"core", "nn", "data", "envs", "envs/box2d", "eval", "rl", "reward", "irl"},
 }
 
 

@@ -1,0 +1,244 @@
+// The runner's library half (mpirl/experiment/): the settings table drives
+// flags, config.json and validation consistently; families resolve tasks and
+// seed demos from the seed alone; a sweep over a user's own family writes
+// every output, resumes without redoing a finished run, and gives the same
+// curves whatever the number of parallel jobs.
+#include <catch2/catch.hpp>
+
+#include <mpirl/envs/sanity.hpp>
+#include <mpirl/experiment/experiment.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+using namespace mpirl;
+namespace ex = mpirl::experiment;
+namespace fs = std::filesystem;
+
+namespace {
+
+/// A user's own family: the PointGoal arena, goals as tasks, the scripted expert.
+struct PointFamily {
+    using Env = envs::PointGoal<float>;
+    static constexpr std::string_view name = "point";
+    static Env make(const ex::Settings& s) {
+        envs::PointGoalOptions o;
+        o.horizon = s.horizon > 0 ? s.horizon : 30;
+        return Env(o);
+    }
+    static Index default_target(const Env&) { return 1; }
+    static std::string task_name(const Env&, Index t) { return "goal" + std::to_string(t); }
+    static std::vector<Index> default_pool(const Env&, Index target) { return {target == 0 ? Index(2) : Index(0)}; }
+    static Index default_target_demos(const Env&, Index) { return 3; }
+    static Index horizon(const Env& env) { return env.horizon(); }
+    static TaskDataset<float> demos(Env env, Index task, Index n, Rng& rng) {
+        env.set_task(task);
+        auto act = [](const Env& e, const VectorF&, Rng&) { return e.expert_action(); };
+        return TaskDataset<float>(collect(env, act, n, rng).demos);
+    }
+    static void defaults(ex::Settings& s) { s.pool_demos = 4; }
+};
+static_assert(ex::EnvFamily<PointFamily>);
+static_assert(ex::EnvFamily<ex::Maze2DFamily>);
+static_assert(ex::EnvFamily<ex::BlockStackingFamily>);
+struct NotAFamily {
+    using Env = envs::PointGoal<float>;
+};
+static_assert(!ex::EnvFamily<NotAFamily>);
+
+std::string read_text(const fs::path& p) {
+    std::ifstream in(p);
+    std::stringstream b;
+    b << in.rdbuf();
+    return b.str();
+}
+
+/// curve.csv without its wall-time column.
+std::string curve_without_wall(const fs::path& p) {
+    std::istringstream in(read_text(p));
+    std::string line, out;
+    while (std::getline(in, line)) out += line.substr(0, line.rfind(',')) + "\n";
+    return out;
+}
+
+ex::Settings tiny_sweep(const fs::path& out, int jobs) {
+    ex::Settings s = ex::family_defaults<PointFamily>();
+    s.methods = {"bc", "gail"};
+    s.seeds = 2;
+    s.steps = 2000;
+    s.rollout_steps = 1000;
+    s.eval_interval = 1000;
+    s.eval_episodes = 2;
+    s.final_eval_episodes = 2;
+    s.checkpoint_interval = 1000;
+    s.jobs = jobs;
+    s.out = out.string();
+    return s;
+}
+
+}  // namespace
+
+TEST_CASE("experiment: every setting has one flag and one config key, in config.json in the table's order") {
+    std::set<std::string> flags, keys;
+    for (const auto& o : ex::options()) {
+        CHECK(o.name().rfind("--", 0) == 0);
+        CHECK(flags.insert(o.name()).second);
+        if (!o.key.empty()) CHECK(keys.insert(o.key).second);
+        CHECK(ex::find_option(o.name()) == &o);
+    }
+    const ex::Json j = ex::settings_json(ex::Settings{});
+    CHECK(j.size() == keys.size());
+    auto it = j.begin();
+    for (const auto& o : ex::options())
+        if (!o.key.empty()) CHECK((it++).key() == o.key);
+    CHECK(j.at("ppo_init_log_std") == ex::Settings{}.ppo_log_std);
+    CHECK(j.at("methods").size() == ex::Settings{}.methods.size());
+    CHECK_FALSE(j.contains("out"));  // where a sweep is written is not what it is
+    CHECK(ex::find_option("--nope") == nullptr);
+}
+
+TEST_CASE("experiment: validate names the flag of a bad value") {
+    auto fails = [](auto edit, const std::string& what) {
+        ex::Settings s;
+        edit(s);
+        CHECK_THROWS_WITH(ex::validate(s), Catch::Contains(what));
+        CHECK_THROWS_AS(ex::validate(s), InvalidArgument);
+    };
+    CHECK_NOTHROW(ex::validate(ex::Settings{}));
+    fails([](ex::Settings& s) { s.steps = -5; }, "--steps: must be a number > 0, got -5");
+    fails([](ex::Settings& s) { s.seeds = 0; }, "--seeds: must be in [1, 1000]");
+    fails([](ex::Settings& s) { s.ppo_action = "cube"; }, "--ppo-action: 'cube' is not one of clip, squash, tanh");
+    fails([](ex::Settings& s) { s.methods = {"bc", "moon"}; }, "--methods: unknown method 'moon'");
+    fails([](ex::Settings& s) { s.methods = {"bc", "bc"}; }, "--methods: 'bc' is listed twice");
+    fails([](ex::Settings& s) { s.methods.clear(); }, "--methods: no method given");
+    fails([](ex::Settings& s) { s.no_pool = true, s.pool_tasks = {"1"}; }, "--no-pool and --pool-tasks exclude");
+    fails([](ex::Settings& s) { s.ppo_log_std = std::nan(""); }, "--ppo-init-log-std: must be a finite number");
+    fails([](ex::Settings& s) { s.first_seed = 2147483647, s.seeds = 2; }, "--first-seed: 2147483647 + 2 seeds exceeds");
+    fails([](ex::Settings& s) { s.ppo_lr = std::nan(""); }, "--ppo-lr");
+    // The defaults that mean "the family's" pass; a value set to the same rule's bad side does not.
+    ex::Settings unset;
+    unset.target_demos = -1;
+    CHECK_NOTHROW(ex::validate(unset));
+    fails([](ex::Settings& s) { s.target_demos = -3; }, "--target-demos");
+}
+
+TEST_CASE("experiment: a config the library rejects is reported by the flag that sets it") {
+    CHECK(ex::flags_named_in("PpoConfig: bc_coef_decay must lie in (0, 1]") == "--ppo-bc-decay");
+    CHECK(ex::flags_named_in("epochs and minibatch_size must be > 0") == "--ppo-epochs, --ppo-minibatch");
+    CHECK(ex::flags_named_in("nothing we know") == "");
+    ex::Settings s = ex::family_defaults<PointFamily>();
+    s.ppo_bc_decay = 0;
+    s.methods = {"gail"};
+    CHECK_THROWS_WITH(ex::check_configs<PointFamily>(s),
+                      Catch::Contains("--ppo-bc-decay") && Catch::Contains("before any run started"));
+}
+
+TEST_CASE("experiment: a family's defaults apply where the user set nothing") {
+    const ex::Settings maze = ex::family_defaults<ex::Maze2DFamily>();
+    const rl::PpoConfig exploring = rl::exploring_fine_tuning_ppo_config();
+    CHECK(maze.env == "maze2d");
+    CHECK(maze.ppo_bc_coef == exploring.bc_coef);
+    CHECK(maze.ppo_log_std == exploring.init_log_std);
+    CHECK(maze.ppo_target_kl == exploring.target_kl);
+    CHECK(ex::ppo_config(maze, 1000).adaptive_kl == exploring.adaptive_kl);
+    const ex::Settings blocks = ex::family_defaults<ex::BlockStackingFamily>();
+    CHECK(blocks.env == "block-stacking");
+    CHECK(ex::settings_json(blocks).at("ppo_bc_coef") == ex::settings_json(ex::Settings{}).at("ppo_bc_coef"));
+    CHECK(ex::family_defaults<PointFamily>().pool_demos == 4);
+}
+
+TEST_CASE("experiment: tasks resolve by index or name, and bad ones are named") {
+    const auto env = ex::BlockStackingFamily::make(ex::Settings{});
+    ex::Settings s;
+    s.target = "purple_on_blue";
+    s.pool_tasks = {"green_on_white", "1"};
+    const ex::Tasks t = ex::resolve_tasks<ex::BlockStackingFamily>(s, env);
+    CHECK(ex::BlockStackingFamily::task_name(env, t.target) == "purple_on_blue");
+    CHECK(t.target_demos == 25);
+    REQUIRE(t.pool.size() == 2);
+    CHECK(t.pool[1] == 1);
+    s.target = "purple_on_moon";
+    CHECK_THROWS_WITH(ex::resolve_tasks<ex::BlockStackingFamily>(s, env), Catch::Contains("unknown task 'purple_on_moon'"));
+    s.target = "";
+    s.pool_tasks = {"1", "1"};
+    CHECK_THROWS_WITH(ex::resolve_tasks<ex::BlockStackingFamily>(s, env), Catch::Contains("listed twice"));
+    s.pool_tasks = {};
+    s.pool_count = 9;
+    CHECK_THROWS_WITH(ex::resolve_tasks<ex::BlockStackingFamily>(s, env), Catch::Contains("exceeds the pool"));
+    ex::Settings p;
+    p.pool_tasks = {"goal1"};
+    CHECK_THROWS_WITH(ex::resolve_tasks<PointFamily>(p, PointFamily::make(p)),
+                      Catch::Contains("must not contain the target task 1"));
+    p.pool_tasks = {};
+    p.no_pool = true;
+    CHECK(ex::resolve_tasks<PointFamily>(p, PointFamily::make(p)).pool.empty());
+}
+
+TEST_CASE("experiment: a run's demos depend on its seed only") {
+    ex::Settings s = ex::family_defaults<PointFamily>();
+    const auto env = PointFamily::make(s);
+    const ex::Tasks t = ex::resolve_tasks<PointFamily>(s, env);
+    const auto a = ex::seed_demos<PointFamily>(s, env, t, 3), b = ex::seed_demos<PointFamily>(s, env, t, 3);
+    const auto c = ex::seed_demos<PointFamily>(s, env, t, 4);
+    REQUIRE(a.num_tasks() == 2);
+    CHECK(a.task(1).num_demos() == 3);  // the target, goal1
+    CHECK(a.task(0).num_demos() == 4);  // the pool
+    CHECK(Matrix<float>(a.task(0).demo(0).observations()) == Matrix<float>(b.task(0).demo(0).observations()));
+    CHECK(Matrix<float>(a.task(0).demo(0).observations()) != Matrix<float>(c.task(0).demo(0).observations()));
+}
+
+TEST_CASE("experiment: families are picked by name, and an unknown one lists the known ones") {
+    using List = ex::FamilyList<ex::Maze2DFamily, PointFamily>;
+    CHECK(ex::visit_family("point", []<class F>() { return std::string(F::name); }, List{}) == "point");
+    CHECK(List::names() == std::vector<std::string>{"maze2d", "point"});
+    CHECK_THROWS_WITH(ex::visit_family("moon", []<class F>() { return 0; }, List{}),
+                      Catch::Contains("unknown environment family 'moon' (known: maze2d, point)"));
+}
+
+TEST_CASE("experiment: a resumed sweep must be the same sweep, and keys added later count at their defaults") {
+    const ex::Json now = ex::settings_json(ex::Settings{});
+    ex::Json old = now;
+    old.erase("no_pool");  // written by an older runner
+    CHECK(ex::same_sweep(old, now));
+    ex::Json more = now;
+    more["methods"] = {"bc"};  // the method list may grow
+    CHECK(ex::same_sweep(more, now));
+    ex::Json other = now;
+    other["steps"] = 7;
+    CHECK_FALSE(ex::same_sweep(other, now));
+}
+
+TEST_CASE("experiment: a sweep over a user's family writes every output, resumes, and does not depend on --jobs") {
+    const fs::path root = fs::temp_directory_path() / "mpirl_test_experiment_sweep";
+    fs::remove_all(root);
+    ex::Settings two = tiny_sweep(root / "two", 2);
+    two.env = "maze2d";  // run_sweep names the sweep by its family
+    REQUIRE(ex::run_sweep<PointFamily>(two) == 0);
+    for (const char* f : {"config.json", "summary.md", "curves.svg", "final.svg"}) CHECK(fs::exists(root / "two" / f));
+    const std::string md = read_text(root / "two" / "summary.md");
+    CHECK_THAT(md, Catch::Contains("| bc |") && Catch::Contains("| gail |"));
+    CHECK_THAT(read_text(root / "two" / "config.json"), Catch::Contains("\"env\": \"point\""));
+    for (const char* m : {"bc", "gail"})
+        for (const char* k : {"seed0", "seed1"})
+            for (const char* f : {"curve.csv", "summary.json", "config.json", "diagnostics.csv"})
+                CHECK(fs::exists(root / "two" / m / k / f));
+    // Resume: every run is finished, nothing is trained again.
+    const auto stamp = fs::last_write_time(root / "two" / "gail" / "seed1" / "curve.csv");
+    REQUIRE(ex::run_sweep<PointFamily>(tiny_sweep(root / "two", 2)) == 0);
+    CHECK(fs::last_write_time(root / "two" / "gail" / "seed1" / "curve.csv") == stamp);
+    // Another sweep in the same folder is refused.
+    ex::Settings other = tiny_sweep(root / "two", 2);
+    other.steps = 3000;
+    CHECK_THROWS_WITH(ex::run_sweep<PointFamily>(other), Catch::Contains("holds a sweep with other settings"));
+    // One job at a time: the same curves.
+    REQUIRE(ex::run_sweep<PointFamily>(tiny_sweep(root / "one", 1)) == 0);
+    for (const char* m : {"bc", "gail"})
+        for (const char* k : {"seed0", "seed1"})
+            CHECK(curve_without_wall(root / "one" / m / k / "curve.csv") ==
+                  curve_without_wall(root / "two" / m / k / "curve.csv"));
+    fs::remove_all(root);
+}
