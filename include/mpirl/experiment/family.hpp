@@ -159,10 +159,10 @@ decltype(auto) visit_family(const std::string& name, Visitor&& f, FamilyList<Fs.
         throw InvalidArgument("--env: unknown environment family '" + name + "' (known: " + known + ")");
     }
     if constexpr (std::is_void_v<R>) {
-        ((name == Fs::name ? (f.template operator()<Fs>(), true) : false) || ...);
+        (void)((name == Fs::name ? (f.template operator()<Fs>(), true) : false) || ...);
     } else {
         std::optional<R> out;
-        ((name == Fs::name ? (out.emplace(f.template operator()<Fs>()), true) : false) || ...);
+        (void)((name == Fs::name ? (out.emplace(f.template operator()<Fs>()), true) : false) || ...);
         return R(std::move(*out));
     }
 }
