@@ -14,6 +14,7 @@
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/envs/block_stacking.hpp"
+#include "mpirl/envs/pick_and_place.hpp"
 
 namespace mpirl::envs {
 
@@ -50,10 +51,8 @@ struct BlockStackingExpertOptions {
 /// Usage: `expert.reset(env, rng)` after `env.reset(rng)`, then
 /// `env.step(expert.act(env, rng))` every step. All randomness comes from
 /// the Rng passed in.
-class BlockStackingExpert {
+class BlockStackingExpert : public PickAndPlace<BlockStackingExpert, BlockStackingState, BlockStacking> {
 public:
-    enum class Stage { Lift, MoveOver, Descend, Grasp, Carry, CarryOver, Place, Release, Retreat, Hover };
-
     explicit BlockStackingExpert(BlockStackingExpertOptions opt = {}) : opt_(opt) {
         const auto positive = [](double v, const char* what) {
             if (!(std::isfinite(v) && v > 0.0))
@@ -82,23 +81,10 @@ public:
     }
 
     const BlockStackingExpertOptions& options() const { return opt_; }
-    Stage stage() const { return stage_; }
-    bool started() const { return started_; }
 
     /// Starts an episode of `env`'s current task from its current state.
     void reset(const BlockStacking& env, Rng& rng) { reset(env.task(), env.options().max_step, rng); }
-
-    /// Starts an episode of `task` (max_step: the environment's option).
-    void reset(Index task, double max_step, Rng& rng) {
-        pick_ = static_cast<std::size_t>(BlockStacking::task_pick(task));
-        place_ = static_cast<std::size_t>(BlockStacking::task_place(task));
-        if (!(std::isfinite(max_step) && max_step > 0.0))
-            throw InvalidArgument("BlockStackingExpert::reset: max_step must be finite and > 0");
-        max_step_ = max_step;
-        retreat_margin_ = rng.uniform(opt_.retreat_margin_min, opt_.retreat_margin_max);
-        started_ = true;
-        pending_restart_ = true;
-    }
+    using PickAndPlace::reset;  // reset(task, max_step, rng)
 
     /// The action for `env`'s current state.
     Vector<double> act(const BlockStacking& env, Rng& rng) { return act(env.state(), rng); }
@@ -107,63 +93,14 @@ public:
     Vector<double> act(const Vector<double>& obs, Rng& rng) { return act(BlockStacking::decode(obs), rng); }
 
     /// The action for state `s`: [dy, dz, grip].
-    Vector<double> act(const BlockStackingState& s, Rng& rng) {
-        if (!started_) throw StateError("BlockStackingExpert::act: call reset() at the start of each episode");
-        if (pending_restart_) {
-            pending_restart_ = false;
-            enter(Stage::Lift, s, rng);
-        }
-        update_stage(s, rng);
-        ++stage_steps_;
-
-        double grip = 1.0;
-        switch (stage_) {
-            case Stage::Grasp:
-            case Stage::Carry:
-            case Stage::CarryOver:
-            case Stage::Place: grip = -1.0; break;
-            case Stage::Lift: grip = holding(s) ? -1.0 : 1.0; break;
-            default: break;
-        }
-        const Target t = current_target(s);
-        Vector<double> a(3);
-        a(0) = p_control(t.y - s.gripper_y);
-        a(1) = p_control(t.z - s.gripper_z);
-        if (opt_.noise_std > 0.0) {
-            a(0) += opt_.noise_std * rng.normal();
-            a(1) += opt_.noise_std * rng.normal();
-        }
-        a(0) = std::clamp(a(0), -1.0, 1.0);
-        a(1) = std::clamp(a(1), -1.0, 1.0);
-        a(2) = grip;
-        return a;
-    }
+    Vector<double> act(const BlockStackingState& s, Rng& rng) { return command(s, rng); }
 
 private:
-    struct Target {
-        double y, z;
-    };
+    friend PickAndPlace;
+    static constexpr const char* name = "BlockStackingExpert";
 
-    bool holding(const BlockStackingState& s) const { return s.held == static_cast<int>(pick_); }
-
-    double p_control(double error) const {
-        return std::clamp(opt_.gain * error / max_step_, -opt_.max_action, opt_.max_action);
-    }
-
-    // Lowest palm height at which the gripper (and what it holds) passes over
-    // every other block with clearance_margin to spare.
-    double safe_height(const BlockStackingState& s) const {
-        double top = 0.0;
-        for (int k = 0; k < BlockStacking::num_blocks; ++k)
-            if (k != s.held) top = std::max(top, s.block_z[static_cast<std::size_t>(k)] + BlockStacking::block_half);
-        double reach = BlockStacking::finger_length;
-        if (s.held >= 0)
-            reach = std::max(reach, s.gripper_z - s.block_z[static_cast<std::size_t>(s.held)] + BlockStacking::block_half);
-        return std::min(top + reach + opt_.clearance_margin, BlockStacking::ceiling);
-    }
-
-    double travel_height(const BlockStackingState& s, Rng& rng) const {
-        return std::max(rng.uniform(opt_.travel_height_min, opt_.travel_height_max), safe_height(s));
+    std::array<double, 2> speed_limits(const BlockStackingState&, Target) const {
+        return {opt_.max_action, opt_.max_action};
     }
 
     // SPiRL's disturbed subgoal: a random point along start -> goal (20% to
@@ -183,16 +120,12 @@ private:
         n_sub_ = 1;
     }
 
-    void enter(Stage st, const BlockStackingState& s, Rng& rng) {
-        stage_ = st;
-        stage_steps_ = 0;
+    void on_enter(Stage st, const BlockStackingState& s, Rng& rng) {
         n_sub_ = 0;
         sub_i_ = 0;
-        hold_ = {s.gripper_y, s.gripper_z};
         switch (st) {
             case Stage::Lift:
             case Stage::Carry:
-                travel_z_ = travel_height(s, rng);
                 // Only above the blocks is a sideways detour harmless.
                 if (s.gripper_z >= safe_height(s)) add_subgoal(s.gripper_y, s.gripper_z, s.gripper_y, travel_z_, s, rng);
                 break;
@@ -202,16 +135,9 @@ private:
             case Stage::CarryOver:
                 add_subgoal(s.gripper_y, s.gripper_z, s.block_y[place_], travel_z_, s, rng);
                 break;
-            case Stage::Retreat:
-                hold_.z = std::min(s.block_z[pick_] + BlockStacking::lift_clearance + retreat_margin_,
-                                   BlockStacking::ceiling);
-                break;
+            case Stage::Retreat: hold_.z = retreat_z(s); break;
             default: break;
         }
-    }
-
-    bool near(const BlockStackingState& s, Target t, double tol_y, double tol_z) const {
-        return std::abs(s.gripper_y - t.y) < tol_y && std::abs(s.gripper_z - t.z) < tol_z;
     }
 
     // The final target of the current stage (before any pending subgoal).
@@ -235,7 +161,7 @@ private:
         }
     }
 
-    Target current_target(const BlockStackingState& s) const {
+    Target target(const BlockStackingState& s) const {
         if (sub_i_ < n_sub_) return sub_[static_cast<std::size_t>(sub_i_)];
         return final_target(s);
     }
@@ -244,7 +170,7 @@ private:
         const bool hold = holding(s);
         const bool carrying_stage = stage_ == Stage::Carry || stage_ == Stage::CarryOver || stage_ == Stage::Place;
         if (carrying_stage && !hold) return enter(Stage::Lift, s, rng);
-        if ((stage_ == Stage::Retreat || stage_ == Stage::Hover) && !BlockStacking::stacked_on(s, pick_, place_))
+        if ((stage_ == Stage::Retreat || stage_ == Stage::Hover) && !stacked(s))
             return enter(Stage::Lift, s, rng);
         if (stage_ != Stage::Hover && stage_steps_ > opt_.stage_timeout) return enter(Stage::Lift, s, rng);
 
@@ -281,11 +207,10 @@ private:
             case Stage::CarryOver:
                 if (near(s, f, align, tol)) enter(Stage::Place, s, rng);
                 break;
-            case Stage::Place: {
-                const double gap = (s.block_z[pick_] - s.block_z[place_]) - BlockStacking::block_width;
-                if (gap < 1e-6 && std::abs(s.block_y[pick_] - s.block_y[place_]) < align) enter(Stage::Release, s, rng);
+            case Stage::Place:
+                if (place_gap(s) < 1e-6 && std::abs(s.block_y[pick_] - s.block_y[place_]) < align)
+                    enter(Stage::Release, s, rng);
                 break;
-            }
             case Stage::Release:
                 if (s.held < 0 && s.opening > BlockStacking::open_threshold) enter(Stage::Retreat, s, rng);
                 break;
@@ -298,16 +223,7 @@ private:
     }
 
     BlockStackingExpertOptions opt_;
-    std::size_t pick_ = 0, place_ = 1;
-    double max_step_ = 0.05;
-    double retreat_margin_ = 0.1;
-    bool started_ = false;
-    bool pending_restart_ = false;
-    Stage stage_ = Stage::Lift;
-    Index stage_steps_ = 0;
     Index grasped_for_ = 0;
-    double travel_z_ = 0.4;
-    Target hold_{0.0, 0.4};
     std::array<Target, 1> sub_{};
     int n_sub_ = 0, sub_i_ = 0;
 };

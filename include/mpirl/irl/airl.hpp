@@ -86,22 +86,7 @@ public:
     static constexpr std::string_view name = "airl";
     static_assert(LogProbAgent<Agent>, "Airl: the agent must offer log_prob(obs, act) (log pi of executed actions)");
 
-    Airl(const Env& env, MultiTaskDataset<S> demos, Index target_task, AirlConfig cfg, Agent agent, std::uint64_t seed)
-        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "Airl"),
-          disc_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_),
-          policy_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer),
-          target_buffer_(detail::demo_buffer(this->demos_, {target_task})),
-          pool_buffer_(detail::demo_buffer(this->demos_, this->pool_)),
-          reward_{&disc_, &this->agent_, this->cfg_.reward_form} {}
-
-    /// The same with the default agent built from `agent_config`.
-    Airl(const Env& env, MultiTaskDataset<S> demos, Index target_task, AirlConfig cfg = {},
-         typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
-        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : Airl(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
-
-    Airl(const Airl&) = delete;  // the reward model points into this object
-    Airl& operator=(const Airl&) = delete;
+    using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
     AirlDiscriminator<S>& discriminator() { return disc_; }
     Reward& reward() { return reward_; }
@@ -202,10 +187,11 @@ private:
         policy_.load(r, "policy_transitions");
     }
 
-    AirlDiscriminator<S> disc_;
-    rl::ReplayBuffer<S> policy_;
-    rl::ReplayBuffer<S> target_buffer_, pool_buffer_;  // rebuilt from the demos at construction
-    Reward reward_;
+    AirlDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
+    rl::ReplayBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
+    rl::ReplayBuffer<S> target_buffer_ = detail::demo_buffer(this->demos_, {this->target_});
+    rl::ReplayBuffer<S> pool_buffer_ = detail::demo_buffer(this->demos_, this->pool_);
+    Reward reward_{&disc_, &this->agent_, this->cfg_.reward_form};
 };
 
 }  // namespace mpirl::irl

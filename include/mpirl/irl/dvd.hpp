@@ -70,24 +70,7 @@ public:
     using Reward = TargetDiscriminatorReward<S>;
     static constexpr std::string_view name = "dvd";
 
-    /// @param env         a prototype of the target environment
-    /// @param demos       target-task demos (task `target_task`) and the multi-task pool (every other
-    ///                    task; at least one, else InvalidArgument: the offline D needs other-task negatives)
-    /// @param agent       the RL algorithm, built for env's dimensions
-    Dvd(const Env& env, MultiTaskDataset<S> demos, Index target_task, DvdConfig cfg, Agent agent, std::uint64_t seed)
-        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "Dvd"),
-          disc_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), disc_options(this->cfg_, this->demos_),
-                this->rng_),
-          reward_((check_pool(), disc_), this->demos_, target_task, this->cfg_.conditioning) {}
-
-    /// The same with the default agent built from `agent_config`.
-    Dvd(const Env& env, MultiTaskDataset<S> demos, Index target_task, DvdConfig cfg = {},
-        typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
-        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : Dvd(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
-
-    Dvd(const Dvd&) = delete;  // the reward model holds pointers into this object
-    Dvd& operator=(const Dvd&) = delete;
+    using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
     MultiTaskDiscriminator<S>& discriminator() { return disc_; }
     Reward& reward() { return reward_; }
@@ -101,11 +84,11 @@ private:
         return o;
     }
 
-    void check_pool() const {
-        if (this->pool_.empty())
+    /// Run by the trainer's constructor: D's negatives are the pool's pairs.
+    static void check_pool(const DvdConfig&, const std::vector<Index>& pool, Index target) {
+        if (pool.empty())
             throw InvalidArgument("Dvd: needs multi-task demos (D_multi, at least one task besides the target task " +
-                                  std::to_string(this->target_) +
-                                  "): its discriminator's negatives are other tasks' pairs");
+                                  std::to_string(target) + "): its discriminator's negatives are other tasks' pairs");
     }
 
     // ---- the trainer's hooks ----
@@ -145,8 +128,8 @@ private:
         offline_.other_accuracy = r.read_f64("offline.other_acc");
     }
 
-    MultiTaskDiscriminator<S> disc_;
-    Reward reward_;
+    MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), disc_options(this->cfg_, this->demos_), this->rng_};
+    Reward reward_{disc_, this->demos_, this->target_, this->cfg_.conditioning};
     DvdOfflineStats offline_;
 };
 

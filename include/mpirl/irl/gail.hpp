@@ -84,27 +84,13 @@ public:
     using Reward = GailReward<S>;
     static constexpr std::string_view name = "gail";
 
-    /// @param env         a prototype of the target environment
-    /// @param demos       target-task demos (task `target_task`) and the multi-task pool (every other task)
-    /// @param agent       the RL algorithm, built for env's dimensions
-    Gail(const Env& env, MultiTaskDataset<S> demos, Index target_task, GailConfig cfg, Agent agent,
-         std::uint64_t seed)
-        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "Gail"),
-          disc_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_),
-          policy_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer),
-          reward_{&disc_, this->cfg_.reward_form} {
-        if (this->cfg_.disc_pretrain_steps > 0 && this->pool_.empty())
+    using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
+
+    /// Run by the trainer's constructor: D's offline pretraining needs a pool.
+    static void check_pool(const GailConfig& c, const std::vector<Index>& pool, Index) {
+        if (c.disc_pretrain_steps > 0 && pool.empty())
             throw InvalidArgument("Gail: disc_pretrain_steps > 0 needs multi-task demos (D_multi) besides the target task");
     }
-
-    /// The same with the default agent built from `agent_config`.
-    Gail(const Env& env, MultiTaskDataset<S> demos, Index target_task, GailConfig cfg = {},
-         typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
-        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : Gail(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
-
-    Gail(const Gail&) = delete;  // the reward model points into this object
-    Gail& operator=(const Gail&) = delete;
 
     Discriminator<S>& discriminator() { return disc_; }
     Reward& reward() { return reward_; }
@@ -176,9 +162,9 @@ private:
         policy_.load(r, "policy_pairs");
     }
 
-    Discriminator<S> disc_;
-    PairBuffer<S> policy_;
-    Reward reward_;
+    Discriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
+    PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
+    Reward reward_{&disc_, this->cfg_.reward_form};
     Matrix<S> tmp_obs_, tmp_act_;
 };
 

@@ -91,29 +91,9 @@ public:
     using S = typename Env::Scalar;
     using Reward = GoalProximityReward<S>;
     static constexpr std::string_view name = "goalpro";
+    static constexpr std::string_view display_name = "GoalPro";  // in messages
 
-    /// @param env         a prototype of the target environment
-    /// @param demos       target-task demos (task `target_task`); other tasks only set the
-    ///                    observation normaliser (GoalPro learns from the target demos alone)
-    /// @param agent       the RL algorithm, built for env's dimensions
-    GoalPro(const Env& env, MultiTaskDataset<S> demos, Index target_task, GoalProConfig cfg, Agent agent,
-            std::uint64_t seed)
-        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "GoalPro"),
-          prox_(this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_),
-          policy_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer),
-          reward_{&prox_} {
-        label_demo_states();
-    }
-
-    /// The same with the default agent built from `agent_config`.
-    GoalPro(const Env& env, MultiTaskDataset<S> demos, Index target_task, GoalProConfig cfg = {},
-            typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
-        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : GoalPro(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed),
-                  seed) {}
-
-    GoalPro(const GoalPro&) = delete;  // the reward model points into this object
-    GoalPro& operator=(const GoalPro&) = delete;
+    using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
     ProximityModel<S>& proximity() { return prox_; }
     Reward& reward() { return reward_; }
@@ -202,11 +182,12 @@ private:
         policy_.load(r, "policy_states");
     }
 
-    ProximityModel<S> prox_;
-    PairBuffer<S> policy_;  // recent policy states (their actions are kept but unused)
-    Reward reward_;
+    ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};
+    PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};  // recent policy states (their actions are kept but unused)
+    Reward reward_{&prox_};
     Matrix<S> demo_states_;
     Vector<S> demo_labels_;
+    bool labelled_ = (label_demo_states(), true);  // fills the two above at construction
     Matrix<S> batch_states_, tmp_obs_, tmp_act_;
     Vector<S> batch_labels_;
 };

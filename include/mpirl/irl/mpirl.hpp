@@ -76,27 +76,7 @@ public:
     using Reward = MpirlReward<S>;
     static constexpr std::string_view name = "mpirl";
 
-    /// @param env         a prototype of the target environment
-    /// @param demos       target-task demos (task `target_task`) and the multi-task pool (every other task)
-    /// @param agent       the RL algorithm, built for env's dimensions
-    Mpirl(const Env& env, MultiTaskDataset<S> demos, Index target_task, MpirlConfig cfg, Agent agent,
-          std::uint64_t seed)
-        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "Mpirl"),
-          disc_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_),
-          prox_(this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_),
-          dprox_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.proximity_data),
-          policy_(this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer),
-          disc_reward_(disc_, this->demos_, target_task, this->cfg_.conditioning),
-          reward_(disc_reward_, prox_, this->cfg_.reward) {}
-
-    /// The same with the default agent built from `agent_config`.
-    Mpirl(const Env& env, MultiTaskDataset<S> demos, Index target_task, MpirlConfig cfg = {},
-          typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
-        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : Mpirl(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
-
-    Mpirl(const Mpirl&) = delete;  // the reward models hold pointers into this object
-    Mpirl& operator=(const Mpirl&) = delete;
+    using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
     MultiTaskDiscriminator<S>& discriminator() { return disc_; }
     TargetDiscriminatorReward<S>& discriminator_reward() { return disc_reward_; }
@@ -198,12 +178,12 @@ private:
         policy_.load(r, "policy_pairs");
     }
 
-    MultiTaskDiscriminator<S> disc_;
-    ProximityModel<S> prox_;
-    ProximityDataset<S> dprox_;
-    PairBuffer<S> policy_;
-    TargetDiscriminatorReward<S> disc_reward_;
-    Reward reward_;
+    MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
+    ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};
+    ProximityDataset<S> dprox_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.proximity_data};
+    PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
+    TargetDiscriminatorReward<S> disc_reward_{disc_, this->demos_, this->target_, this->cfg_.conditioning};
+    Reward reward_{disc_reward_, prox_, this->cfg_.reward};
 };
 
 }  // namespace mpirl::irl

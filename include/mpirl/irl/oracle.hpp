@@ -42,16 +42,8 @@ public:
     using Reward = EnvironmentReward<S>;
     static constexpr std::string_view name = "oracle";
 
-    /// @param demos the target-task demos (BC) and any pool (used only to fit the normaliser, as the IRL methods do)
-    Oracle(const Env& env, MultiTaskDataset<S> demos, Index target_task, OracleConfig cfg, Agent agent,
-           std::uint64_t seed)
-        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "Oracle") {}
-
-    /// The same with the default agent built from `agent_config`.
-    Oracle(const Env& env, MultiTaskDataset<S> demos, Index target_task, OracleConfig cfg = {},
-           typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
-        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : Oracle(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
+    /// demos: the target-task demos (BC) and any pool (used only to fit the normaliser, as the IRL methods do)
+    using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
     Reward& reward() { return reward_; }
 

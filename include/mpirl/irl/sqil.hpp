@@ -87,20 +87,7 @@ public:
     static_assert(rl::OffPolicyAgent<Agent, Env>,
                   "Sqil: the agent must model rl::OffPolicyAgent (a replay buffer, updates on mixed batches)");
 
-    /// @param env         a prototype of the target environment
-    /// @param demos       target-task demos (task `target_task`) and the multi-task pool (every other task)
-    /// @param agent       the off-policy algorithm, built for env's dimensions
-    Sqil(const Env& env, MultiTaskDataset<S> demos, Index target_task, SqilConfig cfg, Agent agent,
-         std::uint64_t seed)
-        : Base(env, std::move(demos), target_task, std::move(cfg), std::move(agent), seed, "Sqil"),
-          target_buffer_(detail::demo_buffer(this->demos_, {target_task})),
-          pool_buffer_(detail::demo_buffer(this->demos_, this->pool_)) {}
-
-    /// The same with the default agent built from `agent_config`.
-    Sqil(const Env& env, MultiTaskDataset<S> demos, Index target_task, SqilConfig cfg = {},
-         typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
-        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
-        : Sqil(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
+    using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
     /// The target demos' transitions (reward 1) and D_multi's (reward 0).
     const rl::ReplayBuffer<S>& target_buffer() const { return target_buffer_; }
@@ -179,7 +166,8 @@ private:
         credit_ = credit;
     }
 
-    rl::ReplayBuffer<S> target_buffer_, pool_buffer_;
+    rl::ReplayBuffer<S> target_buffer_ = detail::demo_buffer(this->demos_, {this->target_});
+    rl::ReplayBuffer<S> pool_buffer_ = detail::demo_buffer(this->demos_, this->pool_);
     double credit_ = 0.0;
 };
 

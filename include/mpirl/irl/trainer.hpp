@@ -18,9 +18,13 @@
 //   void load_reward(ArchiveReader&);                       //   the trainer
 //
 // Each hook has a no-op default here. A method that learns differently
-// (SQIL) replaces pretrain() or iterate() as a whole.
+// (SQIL) replaces pretrain() or iterate() as a whole. A method inherits the
+// trainer's constructors (`using Base::Base;`), builds its reward model in
+// its members' initialisers (the trainer's members are ready by then), and
+// may check its demos with a static check_pool(cfg, pool, target).
 #pragma once
 
+#include <cctype>
 #include <chrono>
 #include <concepts>
 #include <cstdint>
@@ -156,6 +160,53 @@ public:
                   "an IRL method's agent must model rl::OnPolicyAgent (PPO-like: collect, update, bc_pretrain, "
                   "warmup_value, normalizer, set_demonstrations) or rl::OffPolicyAgent (SAC-like: collect into "
                   "its replay buffer, train on batches labelled by a reward model); see rl/algorithm.hpp");
+
+    // ---- construction (a method inherits these: `using Base::Base;`) ----
+
+    /// @param env   a prototype of the target environment (its task is set to `target_task`)
+    /// @param demos the target-task demos (task `target_task`) and the multi-task pool (every other task)
+    /// @param cfg   validated here (cfg.validate()), with the method's own
+    ///              static check_pool(cfg, pool, target) where it has one
+    /// @param agent the RL algorithm, built for env's dimensions
+    Trainer(const Env& env, MultiTaskDataset<S> demos, Index target_task, Config cfg, Agent agent, std::uint64_t seed)
+        : cfg_((cfg.validate(), std::move(cfg))),
+          eval_env_(with_task(env, target_task)),
+          vec_(eval_env_, cfg_.train.num_envs, rl::VecEnvOptions{.stagger_period = cfg_.train.stagger_period}),
+          rng_(seed),
+          seed_(seed),
+          demos_(std::move(demos)),
+          target_(target_task),
+          pool_((check_demos(demos_, target_task, eval_env_.obs_dim(), eval_env_.act_dim(), who()),
+                 pool_tasks(demos_, target_task))),
+          agent_(std::move(agent)) {
+        next_eval_ = cfg_.train.eval_interval;
+        next_checkpoint_ = cfg_.train.checkpoint_interval;
+        if (!rl::SaveableEnvironment<Env> && !cfg_.train.checkpoint_path.empty())
+            throw InvalidArgument(who() + ": checkpoint_path is set but the environment has no save/load "
+                                          "(rl::SaveableEnvironment)");
+        if constexpr (requires { Derived::check_pool(cfg_, pool_, target_); }) Derived::check_pool(cfg_, pool_, target_);
+    }
+
+    /// The same with the default agent built from `agent_config` (make_agent).
+    Trainer(const Env& env, MultiTaskDataset<S> demos, Index target_task, Config cfg = {},
+            typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
+        requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
+        : Trainer(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
+
+    Trainer(const Trainer&) = delete;  // the methods' reward models point into them
+    Trainer& operator=(const Trainer&) = delete;
+
+    /// The method's name in messages: its display_name where it has one
+    /// ("GoalPro"), else its registry name capitalised ("Gail").
+    static std::string who() {
+        if constexpr (requires { Derived::display_name; }) {
+            return std::string(Derived::display_name);
+        } else {
+            std::string s(Derived::name);
+            if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
+            return s;
+        }
+    }
 
     // ---- access ----
     const Config& config() const { return cfg_; }
@@ -297,30 +348,6 @@ public:
     }
 
 protected:
-    /// @param env   a prototype of the target environment (its task is set to `target_task`)
-    /// @param demos the target-task demos (task `target_task`) and the multi-task pool (every other task)
-    /// @param cfg   validated here (cfg.validate())
-    /// @param agent the RL algorithm, built for env's dimensions
-    /// @param who   the method's name in error messages
-    Trainer(const Env& env, MultiTaskDataset<S> demos, Index target_task, Config cfg, Agent agent,
-            std::uint64_t seed, std::string_view who)
-        : cfg_((cfg.validate(), std::move(cfg))),
-          eval_env_(with_task(env, target_task)),
-          vec_(eval_env_, cfg_.train.num_envs, rl::VecEnvOptions{.stagger_period = cfg_.train.stagger_period}),
-          rng_(seed),
-          seed_(seed),
-          demos_(std::move(demos)),
-          target_(target_task),
-          pool_((check_demos(demos_, target_task, eval_env_.obs_dim(), eval_env_.act_dim(), who),
-                 pool_tasks(demos_, target_task))),
-          agent_(std::move(agent)) {
-        next_eval_ = cfg_.train.eval_interval;
-        next_checkpoint_ = cfg_.train.checkpoint_interval;
-        if (!rl::SaveableEnvironment<Env> && !cfg_.train.checkpoint_path.empty())
-            throw InvalidArgument(std::string(who) +
-                                  ": checkpoint_path is set but the environment has no save/load (rl::SaveableEnvironment)");
-    }
-
     // ---- stage 1 ----
 
     /// The agent's initialisation from the demos, then pretrain_reward().

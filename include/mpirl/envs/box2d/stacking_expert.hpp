@@ -5,6 +5,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <string>
@@ -14,6 +15,7 @@
 #include "mpirl/core/types.hpp"
 #include "mpirl/envs/block_stacking.hpp"
 #include "mpirl/envs/box2d/stacking.hpp"
+#include "mpirl/envs/pick_and_place.hpp"
 
 namespace mpirl::envs {
 
@@ -48,9 +50,8 @@ struct Box2DStackingExpertOptions {
 ///
 /// Usage: `expert.reset(env, rng)` after `env.reset(rng)`, then
 /// `env.step(expert.act(env.observation(), rng))` every step.
-class Box2DStackingExpert {
+class Box2DStackingExpert : public PickAndPlace<Box2DStackingExpert, Box2DStackingState, BlockStacking> {
 public:
-    enum class Stage { Lift, MoveOver, Descend, Grasp, Carry, CarryOver, Place, Release, Retreat, Hover };
     using Env = Box2DBlockStacking;
 
     explicit Box2DStackingExpert(Box2DStackingExpertOptions opt = {}) : opt_(opt) {
@@ -76,23 +77,10 @@ public:
     }
 
     const Box2DStackingExpertOptions& options() const { return opt_; }
-    Stage stage() const { return stage_; }
-    bool started() const { return started_; }
 
     /// Starts an episode of `env`'s current task.
     void reset(const Env& env, Rng& rng) { reset(env.task(), env.options().max_step, rng); }
-
-    /// Starts an episode of `task` (max_step: the environment's option).
-    void reset(Index task, double max_step, Rng& rng) {
-        pick_ = static_cast<std::size_t>(BlockStacking::task_pick(task));
-        place_ = static_cast<std::size_t>(BlockStacking::task_place(task));
-        if (!(std::isfinite(max_step) && max_step > 0.0))
-            throw InvalidArgument("Box2DStackingExpert::reset: max_step must be finite and > 0");
-        max_step_ = max_step;
-        retreat_margin_ = rng.uniform(opt_.retreat_margin_min, opt_.retreat_margin_max);
-        started_ = true;
-        pending_restart_ = true;
-    }
+    using PickAndPlace::reset;  // reset(task, max_step, rng)
 
     /// The action for the environment's current scene.
     Vector<double> act(const Env& env, Rng& rng) { return act(env.state(), rng); }
@@ -121,66 +109,21 @@ public:
     }
 
     /// The action for scene `s`: [dy, dz, grip].
-    Vector<double> act(const Box2DStackingState& s, Rng& rng) {
-        if (!started_) throw StateError("Box2DStackingExpert::act: call reset() at the start of each episode");
-        if (pending_restart_) {
-            pending_restart_ = false;
-            enter(Stage::Lift, s, rng);
-        }
-        update_stage(s, rng);
-        ++stage_steps_;
-
-        double grip = 1.0;  // open
-        switch (stage_) {
-            case Stage::Grasp:
-            case Stage::Carry:
-            case Stage::CarryOver:
-            case Stage::Place: grip = -1.0; break;  // squeeze
-            case Stage::Lift: grip = holding(s) ? -1.0 : 1.0; break;
-            default: break;
-        }
-        const Target t = target(s);
-        double vz_limit = 1.0;
-        if ((stage_ == Stage::Descend || stage_ == Stage::Place) && s.gripper_z - t.z < opt_.slow_zone)
-            vz_limit = opt_.slow_speed;
-        Vector<double> a(3);
-        a(0) = p_control(t.y - s.gripper_y, 1.0);
-        a(1) = p_control(t.z - s.gripper_z, vz_limit);
-        if (opt_.noise_std > 0.0) {
-            a(0) += opt_.noise_std * rng.normal();
-            a(1) += opt_.noise_std * rng.normal();
-        }
-        a(0) = std::clamp(a(0), -1.0, 1.0);
-        a(1) = std::clamp(a(1), -1.0, 1.0);
-        a(2) = grip;
-        return a;
-    }
+    Vector<double> act(const Box2DStackingState& s, Rng& rng) { return command(s, rng); }
 
 private:
-    struct Target {
-        double y, z;
-    };
+    friend PickAndPlace;
+    static constexpr const char* name = "Box2DStackingExpert";
+
+    // The last part of a descent onto a block is slow.
+    std::array<double, 2> speed_limits(const Box2DStackingState& s, Target t) const {
+        const bool slow = (stage_ == Stage::Descend || stage_ == Stage::Place) && s.gripper_z - t.z < opt_.slow_zone;
+        return {1.0, slow ? opt_.slow_speed : 1.0};
+    }
 
     static bool near_grasp(const Box2DStackingState& s, std::size_t k) {
         return std::abs(s.block_y[k] - s.gripper_y) < 0.02 &&
                std::abs(s.block_z[k] - (s.gripper_z - BlockStacking::grasp_offset)) < BlockStacking::grasp_tolerance;
-    }
-    bool holding(const Box2DStackingState& s) const { return s.held == static_cast<int>(pick_); }
-
-    double p_control(double error, double limit) const {
-        return std::clamp(opt_.gain * error / max_step_, -limit, limit);
-    }
-
-    // Lowest palm height at which the gripper and what it holds pass over
-    // every other block with clearance_margin to spare.
-    double safe_height(const Box2DStackingState& s) const {
-        double top = 0.0;
-        for (int b = 0; b < Env::num_blocks; ++b)
-            if (b != s.held) top = std::max(top, s.block_z[static_cast<std::size_t>(b)] + BlockStacking::block_half);
-        double reach = Env::finger_length;
-        if (s.held >= 0)
-            reach = std::max(reach, s.gripper_z - s.block_z[static_cast<std::size_t>(s.held)] + BlockStacking::block_half);
-        return std::min(top + reach + opt_.clearance_margin, Env::palm_z_max);
     }
 
     // Grasp height: the block's centre grasp_offset below the palm.
@@ -199,32 +142,14 @@ private:
         has_via_ = true;
     }
 
-    void enter(Stage st, const Box2DStackingState& s, Rng& rng) {
-        stage_ = st;
-        stage_steps_ = 0;
-        hold_ = {s.gripper_y, s.gripper_z};
+    void on_enter(Stage st, const Box2DStackingState& s, Rng& rng) {
         switch (st) {
-            case Stage::Lift:
-            case Stage::Carry:
-                travel_z_ = std::max(rng.uniform(opt_.travel_height_min, opt_.travel_height_max), safe_height(s));
-                break;
             case Stage::MoveOver: plan_move(s.gripper_y, s.block_y[pick_], s, rng); break;
             case Stage::CarryOver:
                 plan_move(s.gripper_y, s.gripper_y + s.block_y[place_] - s.block_y[pick_], s, rng);
                 break;
             default: break;
         }
-    }
-
-    bool stacked(const Box2DStackingState& s) const {
-        return std::abs(s.block_y[pick_] - s.block_y[place_]) < BlockStacking::stack_tolerance_y &&
-               std::abs(s.block_z[pick_] - s.block_z[place_] - BlockStacking::block_width) <
-                   BlockStacking::stack_tolerance_z;
-    }
-
-    // The gap between the held block's bottom and the place block's top.
-    double place_gap(const Box2DStackingState& s) const {
-        return s.block_z[pick_] - s.block_z[place_] - BlockStacking::block_width;
     }
 
     void update_stage(const Box2DStackingState& s, Rng& rng) {
@@ -239,8 +164,7 @@ private:
                     enter(holding(s) ? Stage::CarryOver : Stage::MoveOver, s, rng);
                 break;
             case Stage::MoveOver:
-                if (has_via_ && std::abs(s.gripper_y - via_.y) < 0.02 && std::abs(s.gripper_z - via_.z) < 0.02)
-                    has_via_ = false;
+                if (has_via_ && near(s, via_, 0.02, 0.02)) has_via_ = false;
                 if (!has_via_ && std::abs(s.gripper_y - s.block_y[pick_]) < tol &&
                     s.opening > BlockStacking::max_opening - 0.01)
                     enter(Stage::Descend, s, rng);
@@ -258,8 +182,7 @@ private:
                 else if (std::abs(s.gripper_z - travel_z_) < 0.01) enter(Stage::CarryOver, s, rng);
                 break;
             case Stage::CarryOver:
-                if (has_via_ && std::abs(s.gripper_y - via_.y) < 0.02 && std::abs(s.gripper_z - via_.z) < 0.02)
-                    has_via_ = false;
+                if (has_via_ && near(s, via_, 0.02, 0.02)) has_via_ = false;
                 if (!holding(s)) enter(Stage::Lift, s, rng);
                 else if (!has_via_ && std::abs(s.block_y[pick_] - s.block_y[place_]) < tol &&
                          std::abs(s.velocity_y) < 0.05)
@@ -282,10 +205,6 @@ private:
                 if (!stacked(s)) enter(Stage::Lift, s, rng);  // the block slid off: pick it again
                 break;
         }
-    }
-
-    double retreat_z(const Box2DStackingState& s) const {
-        return std::min(s.block_z[pick_] + BlockStacking::lift_clearance + retreat_margin_, Env::palm_z_max);
     }
 
     Target target(const Box2DStackingState& s) const {
@@ -312,18 +231,8 @@ private:
     }
 
     Box2DStackingExpertOptions opt_;
-    std::size_t pick_ = 0;
-    std::size_t place_ = 1;
-    double max_step_ = 0.05;
-    double retreat_margin_ = 0.1;
-    double travel_z_ = 0.35;
-    bool started_ = false;
-    bool pending_restart_ = false;
     bool has_via_ = false;
     Target via_{0.0, 0.0};
-    Target hold_{0.0, 0.0};
-    Stage stage_ = Stage::Lift;
-    Index stage_steps_ = 0;
 };
 
 }  // namespace mpirl::envs
