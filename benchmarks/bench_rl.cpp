@@ -24,7 +24,6 @@ constexpr Index kEnvs = 8;
 mpirl::rl::PpoConfig ppo_config(int threads) {
     mpirl::rl::PpoConfig c;  // default 2x256 networks, 10 epochs
     c.minibatch_size = 64;
-    c.rollout_steps = kRollout;
     c.threads = threads;
     return c;
 }
@@ -97,7 +96,7 @@ void BM_PpoLoop(benchmark::State& state) {
     mpirl::rl::Ppo<float> ppo(env.obs_dim(), env.act_dim(), ppo_config(threads), rng);
     mpirl::rl::VecEnv<Env> vec(env, kEnvs);
     EnvironmentReward<float> reward;
-    for (auto _ : state) ppo.learn(vec, kRollout, reward, rng);
+    for (auto _ : state) ppo.learn(vec, {kRollout, kRollout}, reward, rng);
     state.SetItemsProcessed(state.iterations() * kRollout);
 }
 BENCHMARK(BM_PpoLoop)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -19,7 +19,6 @@ using Env = envs::PointGoal<float>;
 inline rl::PpoConfig ppo_config() {
     rl::PpoConfig c;
     c.hidden = {8};
-    c.rollout_steps = 16;
     c.minibatch_size = 8;
     c.normalize_reward = true;
     return c;

@@ -49,7 +49,7 @@ void archive_corpus(const fs::path& dir) {
     Rng rng(2);
     rl::Ppo<float> agent(env.obs_dim(), env.act_dim(), fuzz::ppo_config(), rng);
     rl::VecEnv<fuzz::Env> vec(env, fuzz::kNumEnvs);
-    agent.learn(vec, 128, reward, rng);  // finished and pending episodes, normaliser statistics
+    agent.learn(vec, {128, 16}, reward, rng);  // finished and pending episodes, normaliser statistics
     rl::save_training_state(dir / "training_state.bin", agent, vec, rng);
 
     // Edge cases of the header: empty, short, header only, future version.
@@ -69,7 +69,7 @@ void agents_corpus(const fs::path& dir) {
     Rng rng(4);
     rl::Ppo<float> ppo(env.obs_dim(), env.act_dim(), fuzz::ppo_config(), rng);
     rl::VecEnv<fuzz::Env> vec(env, fuzz::kNumEnvs);
-    ppo.learn(vec, 64, reward, rng);
+    ppo.learn(vec, {64, 16}, reward, rng);
     ppo.save(dir / "ppo.bin");
     rl::Sac<float> sac(env.obs_dim(), env.act_dim(), fuzz::sac_config(), rng);
     rl::VecEnv<fuzz::Env> vec2(env, fuzz::kNumEnvs);

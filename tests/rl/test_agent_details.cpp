@@ -56,7 +56,6 @@ std::vector<float> copy_of(std::span<const float> s) { return {s.begin(), s.end(
 PpoConfig tiny_ppo() {
     PpoConfig c;
     c.hidden = {16, 16};
-    c.rollout_steps = 256;
     c.minibatch_size = 64;
     c.epochs = 2;
     return c;
@@ -91,8 +90,8 @@ TEST_CASE("PPO over user networks: same training as the default Mlp networks, fl
     REQUIRE(ra == rb);
 
     VecEnv<PointGoal<float>> vec_a(env, 4), vec_b(env, 4);
-    a.learn(vec_a, 768, reward, ra);
-    b.learn(vec_b, 768, reward, rb);
+    a.learn(vec_a, {768, 256}, reward, ra);
+    b.learn(vec_b, {768, 256}, reward, rb);
     REQUIRE(b.updates() == 3);
     REQUIRE_FALSE(same(copy_of(b.policy_net().parameters()), copy_of(p.parameters())));  // it trained
     REQUIRE(same(a.policy_net().parameters(), b.policy_net().parameters()));
@@ -207,7 +206,7 @@ TEST_CASE("PPO: the learning rate anneals linearly over environment steps", "[rl
     Ppo<float> ppo(4, 2, c, rng);
     VecEnv<PointGoal<float>> vec(env, 4);
     std::vector<double> lrs;
-    ppo.learn(vec, 1024, reward, rng,
+    ppo.learn(vec, {1024, 256}, reward, rng,
               [&](Ppo<float>&, const rl::Rollout<float>&, const rl::PpoStats& st) { lrs.push_back(st.learning_rate); });
     // progress counts the steps before each rollout of 256
     REQUIRE(lrs.size() == 4);
@@ -223,7 +222,7 @@ TEST_CASE("PPO: the learning rate anneals linearly over environment steps", "[rl
     Ppo<float> spent(4, 2, c, rng2);
     VecEnv<PointGoal<float>> vec2(env, 4);
     const std::vector<float> p0 = copy_of(spent.policy_net().parameters());
-    spent.learn(vec2, 256, reward, rng2);
+    spent.learn(vec2, {256, 256}, reward, rng2);
     const std::vector<float> p1 = copy_of(spent.policy_net().parameters());
     auto max_change = [](const std::vector<float>& x, const std::vector<float>& y) {
         double m = 0;
@@ -232,7 +231,7 @@ TEST_CASE("PPO: the learning rate anneals linearly over environment steps", "[rl
     };
     REQUIRE(max_change(p0, p1) > 1e-5);  // the first update ran at the full rate
     rl::PpoStats last;
-    spent.learn(vec2, 256, reward, rng2, [&](Ppo<float>&, const rl::Rollout<float>&, const rl::PpoStats& st) { last = st; });
+    spent.learn(vec2, {256, 256}, reward, rng2, [&](Ppo<float>&, const rl::Rollout<float>&, const rl::PpoStats& st) { last = st; });
     REQUIRE(last.learning_rate < 1e-9);
     REQUIRE(max_change(p1, copy_of(spent.policy_net().parameters())) < 1e-6);
 }

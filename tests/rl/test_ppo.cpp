@@ -32,7 +32,6 @@ namespace {
 PpoConfig small_config() {
     PpoConfig c;
     c.hidden = {64, 64};
-    c.rollout_steps = 1024;
     c.minibatch_size = 128;
     c.normalize_reward = true;
     return c;
@@ -126,7 +125,7 @@ TEST_CASE("PPO learns PointGoal: >= 90% success within 30k steps", "[rl][ppo][le
     Ppo<float> ppo(env.obs_dim(), env.act_dim(), small_config(), rng);
     VecEnv<PointGoal<float>> vec(env, 8);
     EnvironmentReward<float> reward;
-    ppo.learn(vec, 30'000, reward, rng);
+    ppo.learn(vec, {30'000, 1024}, reward, rng);
     REQUIRE(ppo.total_steps() == 30'720);  // whole rollouts of 1024
     const double sr = success_rate(ppo, env, 100, 77);
     INFO("deterministic success rate " << sr);
@@ -140,7 +139,7 @@ TEST_CASE("PPO learns KeyDoor: >= 60% success within 150k steps", "[rl][ppo][lea
     Ppo<float> ppo(env.obs_dim(), env.act_dim(), small_config(), rng);
     VecEnv<KeyDoor<float>> vec(env, 8);
     EnvironmentReward<float> reward;
-    ppo.learn(vec, 150'000, reward, rng);
+    ppo.learn(vec, {150'000, 1024}, reward, rng);
     const double sr = success_rate(ppo, env, 100, 78);
     INFO("deterministic success rate " << sr);
     REQUIRE(sr >= 0.6);
@@ -149,7 +148,6 @@ TEST_CASE("PPO learns KeyDoor: >= 60% success within 150k steps", "[rl][ppo][lea
 TEST_CASE("PPO: save mid-training, restore, finish bit-identical to an uninterrupted run", "[rl][ppo][checkpoint]") {
     PpoConfig c = small_config();
     c.hidden = {16, 16};
-    c.rollout_steps = 256;
     c.minibatch_size = 64;
     c.epochs = 3;
     c.lr_anneal_steps = 2048;
@@ -160,12 +158,12 @@ TEST_CASE("PPO: save mid-training, restore, finish bit-identical to an uninterru
     Rng rng_a(5);
     Ppo<float> a(env.obs_dim(), env.act_dim(), c, rng_a);
     VecEnv<PointGoal<float>> vec_a(env, 4);
-    a.learn(vec_a, 1024, reward, rng_a);
+    a.learn(vec_a, {1024, 256}, reward, rng_a);
 
     Rng rng_b(5);
     Ppo<float> b(env.obs_dim(), env.act_dim(), c, rng_b);
     VecEnv<PointGoal<float>> vec_b(env, 4);
-    b.learn(vec_b, 512, reward, rng_b);
+    b.learn(vec_b, {512, 256}, reward, rng_b);
     const auto path = std::filesystem::temp_directory_path() / "mpirl_test_rl_ppo_resume.bin";
     rl::save_training_state(path, b, vec_b, rng_b);
 
@@ -188,7 +186,7 @@ TEST_CASE("PPO: save mid-training, restore, finish bit-identical to an uninterru
         REQUIRE_THROWS_WITH(rl::load_training_state(cut, "in memory", m, vec_m, rng_m),
                             Catch::StartsWith("in memory: ") && Catch::Contains("does not match its header"));
     }
-    c2.learn(vec_c, 512, reward, rng_c);
+    c2.learn(vec_c, {512, 256}, reward, rng_c);
     REQUIRE(c2.total_steps() == a.total_steps());
     REQUIRE(same_agent(a, c2));
     REQUIRE(rng_c == rng_a);
@@ -213,14 +211,13 @@ TEST_CASE("PPO: two threads give bit-identical parameters to one", "[rl][ppo]") 
     auto run = [](int threads) {
         PpoConfig c = small_config();
         c.hidden = {32, 32};
-        c.rollout_steps = 512;
         c.threads = threads;
         Rng rng(8);
         const KeyDoor<float> env;
         Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
         VecEnv<KeyDoor<float>> vec(env, 4);
         EnvironmentReward<float> reward;
-        ppo.learn(vec, 1024, reward, rng);
+        ppo.learn(vec, {1024, 512}, reward, rng);
         return ppo;
     };
     Ppo<float> one = run(1), two = run(2);
@@ -230,7 +227,6 @@ TEST_CASE("PPO: two threads give bit-identical parameters to one", "[rl][ppo]") 
 TEST_CASE("PPO: diagnostics of an update are consistent", "[rl][ppo]") {
     PpoConfig c = small_config();
     c.hidden = {32, 32};
-    c.rollout_steps = 512;
     c.minibatch_size = 100;  // 512 = 5 x 100 + 12: the last minibatch is partial
     c.epochs = 4;
     Rng rng(3);
@@ -375,4 +371,23 @@ TEST_CASE("PPO: mismatched environments, bad observations and bad rewards raise 
     PpoConfig wrong = c;
     wrong.minibatch_size = 0;
     REQUIRE_THROWS_WITH(Ppo<float>(4, 2, wrong, rng), Catch::Contains("minibatch_size"));
+}
+
+TEST_CASE("PPO: learn's rollout length is its own, and a bad one is refused", "[rl][ppo]") {
+    PpoConfig c = small_config();
+    c.hidden = {16};
+    Rng rng(5);
+    const PointGoal<float> env;
+    Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
+    VecEnv<PointGoal<float>> vec(env, 4);
+    EnvironmentReward<float> reward;
+    std::vector<Index> sizes;
+    ppo.learn(vec, {600, 200}, reward, rng, [&](Ppo<float>&, const rl::Rollout<float>& r, const rl::PpoStats&) {
+        sizes.push_back(r.size());
+    });
+    REQUIRE(sizes == std::vector<Index>{200, 200, 200});
+    REQUIRE(ppo.updates() == 3);
+    REQUIRE_THROWS_AS(ppo.learn(vec, {600, 0}, reward, rng), InvalidArgument);
+    REQUIRE_THROWS_AS(ppo.learn(vec, {-1, 200}, reward, rng), InvalidArgument);
+    REQUIRE(ppo.updates() == 3);
 }

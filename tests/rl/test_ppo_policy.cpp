@@ -258,7 +258,6 @@ namespace {
 PpoConfig point_config() {
     PpoConfig c;
     c.hidden = {32, 32};
-    c.rollout_steps = 512;
     c.minibatch_size = 64;
     c.epochs = 4;
     return c;

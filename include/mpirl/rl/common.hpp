@@ -3,7 +3,11 @@
 // network offers it, and optional training callbacks.
 #pragma once
 
+#include <string>
 #include <type_traits>
+
+#include "mpirl/core/error.hpp"
+#include "mpirl/core/types.hpp"
 
 namespace mpirl::rl {
 
@@ -38,5 +42,22 @@ struct NoCallback {
 };
 
 }  // namespace detail
+
+/// The length of Ppo::learn's loop: `total` more environment steps, in
+/// rollouts of `rollout` steps over all envs (rounded up to a multiple of
+/// their number), one update each. The IRL methods drive their own loop
+/// with irl::TrainOptions instead; the agent's configuration holds no length.
+struct LearnSteps {
+    Index total = 0;
+    Index rollout = 2048;  ///< SB3's n_steps x n_envs default
+
+    /// learn(vec, n, ...) reads as n steps in rollouts of 2048; learn(vec, {n, r}, ...) sets both.
+    LearnSteps(Index total_steps, Index rollout_steps = 2048) : total(total_steps), rollout(rollout_steps) {}
+
+    void validate() const {
+        if (total < 0) throw InvalidArgument("LearnSteps: total must be >= 0, got " + std::to_string(total));
+        if (rollout < 1) throw InvalidArgument("LearnSteps: rollout must be >= 1, got " + std::to_string(rollout));
+    }
+};
 
 }  // namespace mpirl::rl

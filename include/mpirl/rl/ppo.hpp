@@ -82,9 +82,6 @@ struct PpoConfig {
     double policy_head_gain = 0.01;  ///< orthogonal-init gain of the policy's output layer (hidden layers: sqrt 2)
     double value_head_gain = 1.0;    ///< orthogonal-init gain of the value's output layer
 
-    // collection
-    Index rollout_steps = 2048;  ///< environment steps per rollout in learn(), over all envs (rounded up to a multiple of N)
-
     // optimisation
     double learning_rate = 3e-4;  ///< Adam step size for policy, log-std and value
     double adam_eps = 1e-5;       ///< Adam epsilon (PyTorch's 1e-8 is too small for PPO)
@@ -230,7 +227,7 @@ struct PpoStats {
 ///   auto rollout = ppo.collect(vec_env, 2048, rng);   // acts, stores raw and normalised obs
 ///   label_rollout(rollout, reward_model, rng);        // any RewardModel
 ///   PpoStats st = ppo.update(rollout, rng);
-/// or in one call: ppo.learn(vec_env, steps, reward_model, rng, callback).
+/// or in one call: ppo.learn(vec_env, {steps, 2048}, reward_model, rng, callback).
 ///
 /// @tparam S         float or double
 /// @tparam PolicyNet obs_dim -> act_dim network (the pre-bounding mean); models Network
@@ -636,16 +633,18 @@ public:
                bc_w * mb_bc_loss_;
     }
 
-    /// collect -> label -> update until `steps` more environment steps have
-    /// been taken. After each update, callback(ppo, rollout, stats) runs; a
-    /// callback returning true stops training.
+    /// collect -> label -> update until `steps.total` more environment steps
+    /// have been taken, `steps.rollout` per update. After each update,
+    /// callback(ppo, rollout, stats) runs; a callback returning true stops
+    /// training. learn(vec, n, ...) is learn(vec, LearnSteps{n}, ...).
     template <class Env, class Model, class Callback = detail::NoCallback>
         requires RewardModel<Model, S>
-    void learn(VecEnv<Env>& vec, Index steps, Model& model, Rng& rng, Callback&& callback = {}) {
+    void learn(VecEnv<Env>& vec, LearnSteps steps, Model& model, Rng& rng, Callback&& callback = {}) {
+        steps.validate();
         Index done = 0;
         Rollout<S> rollout;
-        while (done < steps) {
-            collect(vec, cfg_.rollout_steps, rng, rollout);
+        while (done < steps.total) {
+            collect(vec, steps.rollout, rng, rollout);
             label_rollout(rollout, model, rng);
             const PpoStats st = update(rollout, rng);
             done += rollout.size();
@@ -890,7 +889,6 @@ private:
     void validate() const {
         auto bad = [](const std::string& what) { throw InvalidArgument("PpoConfig: " + what); };
         if (obs_dim_ < 1 || act_dim_ < 1) bad("obs_dim and act_dim must be >= 1");
-        if (cfg_.rollout_steps < 1) bad("rollout_steps must be >= 1");
         if (cfg_.epochs < 1) bad("epochs must be >= 1");
         if (cfg_.minibatch_size < 1) bad("minibatch_size must be >= 1");
         if (!(cfg_.clip_range > 0)) bad("clip_range must be > 0");
