@@ -113,21 +113,7 @@ private:
                              : static_cast<Index>(std::lround(this->cfg_.multitask_negative_fraction * double(n)));
         const AirlBatch<S> pos = batch_of(target_buffer_, n);
         AirlBatch<S> neg = batch_of(policy_, n - n_pool, true);
-        if (n_pool > 0) {
-            const AirlBatch<S> p = batch_of(pool_buffer_, n_pool);
-            const Index m = neg.size();
-            auto cat = [m, n](Matrix<S>& a, const Matrix<S>& b) {
-                a.conservativeResize(Eigen::NoChange, n);
-                a.rightCols(n - m) = b;
-            };
-            cat(neg.obs, p.obs);
-            cat(neg.act, p.act);
-            cat(neg.next_obs, p.next_obs);
-            neg.done.conservativeResize(n);
-            neg.done.tail(n - m) = p.done;
-            neg.log_pi.conservativeResize(n);
-            neg.log_pi.tail(n - m) = p.log_pi;
-        }
+        if (n_pool > 0) neg.append(batch_of(pool_buffer_, n_pool));
         return disc_.update(pos, neg);
     }
 
@@ -143,29 +129,29 @@ private:
         policy_.add(t, std::span<const std::uint8_t>(rollout.terminated));
     }
 
-    /// On-policy agents: r = f - log pi with log pi as the rollout recorded it
+    /// r = f - log pi; on-policy agents with log pi as the rollout recorded it
     /// (of the raw sample: a saturated action's tanh loses the raw sample,
     /// so recomputing log pi from the executed action would misstate it by
-    /// orders of magnitude). Off-policy agents: the reward model, recomputing.
+    /// orders of magnitude).
     void label(rl::Rollout<S>& rollout) {
-        if constexpr (rl::OnPolicyAgent<Agent, Env>) {
-            Vector<S> r = disc_.f(rollout.obs, rollout.env_actions, rollout.next_obs);
-            if (reward_.form == AirlRewardForm::LogitMinusLogPi) r -= rollout.log_probs;
-            check_finite(r, "Airl: rewards");
-            rollout.rewards = std::move(r);
-            rollout.labelled = true;
-        } else {
-            rl::label_rollout(rollout, reward_, this->rng_);
-        }
+        Vector<S> r = disc_.f(rollout.obs, rollout.env_actions, rollout.next_obs);
+        if (reward_.form == AirlRewardForm::LogitMinusLogPi) r -= log_pi_of(rollout).transpose();
+        check_finite(r, "Airl: rewards");
+        rollout.rewards = std::move(r);
+        rollout.labelled = true;
+    }
+
+    /// log pi of a rollout's actions: as recorded (on-policy agents), else recomputed.
+    RowVector<S> log_pi_of(const rl::Rollout<S>& rollout) {
+        if constexpr (rl::OnPolicyAgent<Agent, Env>)
+            return rollout.log_probs.transpose();
+        else
+            return this->agent_.log_prob(rollout.obs, rollout.env_actions);
     }
 
     void reward_diagnostics(const rl::Rollout<S>& rollout, IterationInfo& info) {
         const Vector<S> f = disc_.f(rollout.obs, rollout.env_actions, rollout.next_obs);
-        RowVector<S> lp;
-        if constexpr (rl::OnPolicyAgent<Agent, Env>)
-            lp = rollout.log_probs.transpose();
-        else
-            lp = this->agent_.log_prob(rollout.obs, rollout.env_actions);
+        const RowVector<S> lp = log_pi_of(rollout);
         double d = 0;
         for (Index j = 0; j < f.size(); ++j) d += nn::sigmoid(double(f(j)) - double(lp(j)));
         info.diagnostics["reward/f"] = static_cast<double>(f.mean());
@@ -178,14 +164,8 @@ private:
         timer.lap("disc_update");
     }
 
-    void save_reward(ArchiveWriter& w) const {
-        disc_.save(w, "disc");
-        policy_.save(w, "policy_transitions");
-    }
-    void load_reward(ArchiveReader& r) {
-        disc_.load(r, "disc");
-        policy_.load(r, "policy_transitions");
-    }
+    /// Checkpointed with the trainer's state.
+    static auto parts(auto& m) { return std::tuple{Part{"disc", m.disc_}, Part{"policy_transitions", m.policy_}}; }
 
     AirlDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
     rl::ReplayBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};

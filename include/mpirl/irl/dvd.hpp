@@ -54,6 +54,21 @@ struct DvdOfflineStats {
     double loss = 0.0;             ///< mean over the last min(steps, 20) steps
     double expert_accuracy = 0.0;  ///< same-task pairs with D > 0.5, same steps
     double other_accuracy = 0.0;   ///< other-task pairs with D < 0.5, same steps
+
+    void save(ArchiveWriter& w, std::string_view key) const {
+        const std::string k(key);
+        w.write_i64(k + ".steps", steps);
+        w.write_f64(k + ".loss", loss);
+        w.write_f64(k + ".expert_acc", expert_accuracy);
+        w.write_f64(k + ".other_acc", other_accuracy);
+    }
+    void load(ArchiveReader& r, std::string_view key) {
+        const std::string k(key);
+        steps = r.read_i64(k + ".steps");
+        loss = r.read_f64(k + ".loss");
+        expert_accuracy = r.read_f64(k + ".expert_acc");
+        other_accuracy = r.read_f64(k + ".other_acc");
+    }
 };
 
 /// DVD over an environment type and an RL algorithm type.
@@ -113,20 +128,8 @@ private:
         info.diagnostics["reward/D"] = static_cast<double>(rollout.rewards.mean());
     }
 
-    void save_reward(ArchiveWriter& w) const {
-        disc_.save(w, "disc");
-        w.write_i64("offline.steps", offline_.steps);
-        w.write_f64("offline.loss", offline_.loss);
-        w.write_f64("offline.expert_acc", offline_.expert_accuracy);
-        w.write_f64("offline.other_acc", offline_.other_accuracy);
-    }
-    void load_reward(ArchiveReader& r) {
-        disc_.load(r, "disc");
-        offline_.steps = r.read_i64("offline.steps");
-        offline_.loss = r.read_f64("offline.loss");
-        offline_.expert_accuracy = r.read_f64("offline.expert_acc");
-        offline_.other_accuracy = r.read_f64("offline.other_acc");
-    }
+    /// Checkpointed with the trainer's state.
+    static auto parts(auto& m) { return std::tuple{Part{"disc", m.disc_}, Part{"offline", m.offline_}}; }
 
     MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), disc_options(this->cfg_, this->demos_), this->rng_};
     Reward reward_{disc_, this->demos_, this->target_, this->cfg_.conditioning};

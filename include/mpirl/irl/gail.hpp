@@ -153,14 +153,8 @@ private:
         timer.lap("disc_update");
     }
 
-    void save_reward(ArchiveWriter& w) const {
-        disc_.save(w, "disc");
-        policy_.save(w, "policy_pairs");
-    }
-    void load_reward(ArchiveReader& r) {
-        disc_.load(r, "disc");
-        policy_.load(r, "policy_pairs");
-    }
+    /// Checkpointed with the trainer's state.
+    static auto parts(auto& m) { return std::tuple{Part{"disc", m.disc_}, Part{"policy_pairs", m.policy_}}; }
 
     Discriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
     PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};

@@ -173,14 +173,8 @@ private:
         timer.lap("prox_update");
     }
 
-    void save_reward(ArchiveWriter& w) const {
-        prox_.save(w, "prox");
-        policy_.save(w, "policy_states");
-    }
-    void load_reward(ArchiveReader& r) {
-        prox_.load(r, "prox");
-        policy_.load(r, "policy_states");
-    }
+    /// Checkpointed with the trainer's state.
+    static auto parts(auto& m) { return std::tuple{Part{"prox", m.prox_}, Part{"policy_states", m.policy_}}; }
 
     ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};
     PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};  // recent policy states (their actions are kept but unused)

@@ -165,18 +165,9 @@ private:
         }
     }
 
-    void save_reward(ArchiveWriter& w) const {
-        disc_.save(w, "disc");
-        prox_.save(w, "prox");
-        dprox_.save(w, "dprox");
-        policy_.save(w, "policy_pairs");
-    }
-    void load_reward(ArchiveReader& r) {
-        disc_.load(r, "disc");
-        prox_.load(r, "prox");
-        dprox_.load(r, "dprox");
-        policy_.load(r, "policy_pairs");
-    }
+    /// Checkpointed with the trainer's state.
+    static auto parts(auto& m) { return std::tuple{Part{"disc", m.disc_}, Part{"prox", m.prox_}, Part{"dprox", m.dprox_},
+                                                 Part{"policy_pairs", m.policy_}}; }
 
     MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
     ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};

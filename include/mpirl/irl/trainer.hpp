@@ -14,8 +14,8 @@
 //   void label(rl::Rollout<S>&);                            // default: reward() labels it
 //   void reward_diagnostics(const rl::Rollout<S>&, IterationInfo&);  // after labelling
 //   void update_reward(IterationInfo&, PhaseTimer&);        // after the policy update
-//   void save_reward(ArchiveWriter&) const;                 // what the method owns beyond
-//   void load_reward(ArchiveReader&);                       //   the trainer
+//   static auto parts(auto& self);                          // what the method owns beyond the
+//                                                           //   trainer, as a tuple of Part{key, member}
 //
 // Each hook has a no-op default here. A method that learns differently
 // (SQIL) replaces pretrain() or iterate() as a whole. A method inherits the
@@ -31,6 +31,7 @@
 #include <filesystem>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -139,6 +140,17 @@ void add_rollout_stats(IterationInfo& info, const rl::Rollout<S>& r) {
     info.diagnostics["rollout/success"] = succ / n;
     info.diagnostics["rollout/return"] = ret / n;
 }
+
+/// A piece of a method's state that its checkpoints hold: anything with
+/// save(ArchiveWriter&, key) and load(ArchiveReader&, key) (a reward model,
+/// a buffer), saved and restored under `key`.
+template <class T>
+struct Part {
+    std::string_view key;
+    T& value;
+};
+template <class T>
+Part(std::string_view, T&) -> Part<T>;
 
 /// The trainer of the online methods (see the file comment).
 /// @tparam Derived the method (CRTP); names itself `static constexpr std::string_view name`
@@ -411,11 +423,11 @@ protected:
 
     void save_state(ArchiveWriter& w) const {
         agent_.save(w, "agent");
-        self().save_reward(w);
+        std::apply([&](const auto&... p) { (p.value.save(w, p.key), ...); }, Derived::parts(self()));
     }
     void load_state(ArchiveReader& r) {
         agent_.load(r, "agent");
-        self().load_reward(r);
+        std::apply([&](const auto&... p) { (p.value.load(r, p.key), ...); }, Derived::parts(self()));
     }
 
     // ---- the hooks' defaults ----
@@ -424,8 +436,7 @@ protected:
     void label(rl::Rollout<S>& rollout) { rl::label_rollout(rollout, self().reward(), rng_); }
     void reward_diagnostics(const rl::Rollout<S>&, IterationInfo&) {}
     void update_reward(IterationInfo&, PhaseTimer&) {}
-    void save_reward(ArchiveWriter&) const {}
-    void load_reward(ArchiveReader&) {}
+    static std::tuple<> parts(const Trainer&) { return {}; }
 
     /// The Rng of stage 1's behaviour cloning: its own stream of the seed, so
     /// that every PPO-based method (and the Oracle) of a seed starts from the

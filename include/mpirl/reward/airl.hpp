@@ -54,6 +54,21 @@ struct AirlBatch {
     Vector<S> done;    ///< n entries or empty (no terminal states)
     RowVector<S> log_pi;  ///< 1 x n
     Index size() const { return obs.cols(); }
+
+    /// Appends the transitions of `other` (whose `done` must be set alike).
+    void append(const AirlBatch& other) {
+        const Index m = size(), n = m + other.size();
+        auto cat = [m, n](auto& a, const auto& b) {
+            a.conservativeResize(Eigen::NoChange, n);
+            a.rightCols(n - m) = b;
+        };
+        cat(obs, other.obs);
+        cat(act, other.act);
+        cat(next_obs, other.next_obs);
+        cat(log_pi, other.log_pi);
+        done.conservativeResize(done.size() + other.done.size());
+        done.tail(other.done.size()) = other.done;
+    }
 };
 
 template <class Scalar = float>
