@@ -197,9 +197,7 @@ public:
     /// Restores what save() wrote into an object built with the same
     /// configuration and target demos; FormatError names what differs.
     void load(const std::filesystem::path& path) try {
-        ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
-        const std::string m = r.read_string("method");
-        if (m != name) r.fail("method", "is '" + m + "', this is " + std::string(name));
+        ArchiveReader r = open_checkpoint(path, name);
         const bool cloned = r.read_bool("pretrained");
         const double wall = r.read_f64("wall");
         std::vector<EvalPoint> history = read_history(r, 1);  // BC evaluates once
@@ -220,11 +218,7 @@ public:
     }
 
     /// Loads `path` if it exists (resuming a run); returns whether it did.
-    bool resume_if_present(const std::filesystem::path& path) {
-        if (!std::filesystem::exists(path)) return false;
-        load(path);
-        return true;
-    }
+    bool resume_if_present(const std::filesystem::path& path) { return irl::resume_if_present(*this, path); }
 
 private:
     void clone() {

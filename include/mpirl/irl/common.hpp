@@ -264,6 +264,22 @@ std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_tas
 inline constexpr std::string_view kMethodStateMagic = "MPIRLIRL";
 inline constexpr std::uint32_t kMethodStateVersion = 1;
 
+/// Opens a method's checkpoint (a FormatError if it is not one, or another method's).
+inline ArchiveReader open_checkpoint(const std::filesystem::path& path, std::string_view method) {
+    ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
+    const std::string m = r.read_string("method");
+    if (m != method) r.fail("method", "is '" + m + "', this is " + std::string(method));
+    return r;
+}
+
+/// Loads `path` into `method` if it exists (resuming a run); returns whether it did.
+template <class Method>
+bool resume_if_present(Method& method, const std::filesystem::path& path) {
+    if (!std::filesystem::exists(path)) return false;
+    method.load(path);
+    return true;
+}
+
 /// Writes an evaluation history into a method's archive ("history.*").
 inline void write_history(ArchiveWriter& w, const std::vector<EvalPoint>& history) {
     w.write_u64("history.size", history.size());

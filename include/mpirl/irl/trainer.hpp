@@ -330,9 +330,7 @@ public:
     /// Restores what save() wrote into a method built with the same
     /// configuration and demonstrations; FormatError names what differs.
     void load(const std::filesystem::path& path) try {
-        ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
-        const std::string m = r.read_string("method");
-        if (m != Derived::name) r.fail("method", "is '" + m + "', this is " + std::string(Derived::name));
+        ArchiveReader r = open_checkpoint(path, Derived::name);
         iteration_ = r.read_i64("iteration");
         pretrained_ = r.read_bool("pretrained");
         wall_ = r.read_f64("wall");
@@ -353,11 +351,7 @@ public:
     }
 
     /// Loads `path` if it exists (resuming a run); returns whether it did.
-    bool resume_if_present(const std::filesystem::path& path) {
-        if (!std::filesystem::exists(path)) return false;
-        load(path);
-        return true;
-    }
+    bool resume_if_present(const std::filesystem::path& path) { return irl::resume_if_present(self(), path); }
 
 protected:
     // ---- stage 1 ----
