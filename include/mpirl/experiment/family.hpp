@@ -34,6 +34,7 @@
 #include "mpirl/core/environment.hpp"
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/rng.hpp"
+#include "mpirl/data/collect.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/experiment/settings.hpp"
 
@@ -138,6 +139,17 @@ MultiTaskDataset<float> seed_demos(const Settings& s, const typename F::Env& env
         demos.add(F::demos(env, t, s.pool_demos, r));
     }
     return demos;
+}
+
+/// An expert's demos of one task of a double-precision environment (a
+/// family's ScalarCast inner environment), cast to float. `act` is a
+/// collect() actor (data/collect.hpp).
+template <class Inner, class Act>
+TaskDataset<float> float_demos(Inner env, Index task, Act&& act, Index n, Rng& rng) {
+    env.set_task(task);
+    TaskDataset<float> out;
+    for (const auto& d : collect(env, act, n, rng).demos) out.add(d.template cast<float>());
+    return out;
 }
 
 /// A list of families, for a runner that picks one by name at run time.

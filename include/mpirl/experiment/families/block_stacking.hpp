@@ -10,11 +10,11 @@
 #include <vector>
 
 #include "mpirl/core/rng.hpp"
-#include "mpirl/data/collect.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/envs/block_stacking.hpp"
 #include "mpirl/envs/block_stacking_expert.hpp"
 #include "mpirl/envs/cast.hpp"
+#include "mpirl/experiment/family.hpp"
 #include "mpirl/experiment/settings.hpp"
 
 namespace mpirl::experiment {
@@ -38,17 +38,13 @@ struct BlockStackingFamily {
     static Index default_target_demos(const Env&, Index) { return 25; }
     static Index horizon(const Env& env) { return env.inner().options().horizon; }
     static TaskDataset<float> demos(const Env& env, Index task, Index n, Rng& rng) {
-        Inner inner = env.inner();
-        inner.set_task(task);
         // The expert keeps per-episode state; collect() calls reset() after each env.reset.
         struct Act {
             envs::BlockStackingExpert expert;
             void reset(const Inner& e, Rng& r) { expert.reset(e, r); }
             VectorD operator()(const Inner& e, const VectorD&, Rng& r) { return expert.act(e, r); }
         } act;
-        TaskDataset<float> out;
-        for (const auto& d : collect(inner, act, n, rng).demos) out.add(d.template cast<float>());
-        return out;
+        return float_demos(env.inner(), task, act, n, rng);
     }
 };
 

@@ -12,11 +12,11 @@
 
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/rng.hpp"
-#include "mpirl/data/collect.hpp"
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/envs/box2d/tabletop.hpp"
 #include "mpirl/envs/box2d/tabletop_expert.hpp"
 #include "mpirl/envs/cast.hpp"
+#include "mpirl/experiment/family.hpp"
 #include "mpirl/experiment/settings.hpp"
 
 namespace mpirl::experiment {
@@ -61,15 +61,11 @@ struct TabletopFamily {
     }
     static Index horizon(const Env& env) { return env.inner().options().horizon; }
     static TaskDataset<float> demos(const Env& env, Index task, Index n, Rng& rng) {
-        Inner inner = env.inner();
-        inner.set_task(task);
         struct Act {
             envs::TabletopExpert expert;
             VectorD operator()(const Inner& e, const VectorD&, Rng&) { return expert.act(e); }
         } act;
-        TaskDataset<float> out;
-        for (const auto& d : collect(inner, act, n, rng).demos) out.add(d.template cast<float>());
-        return out;
+        return float_demos(env.inner(), task, act, n, rng);
     }
 };
 
