@@ -409,7 +409,7 @@ TEST_CASE("GAIL: after its updates D scores demo pairs above policy and random-a
     cfg.disc_updates = 50;
     irl::Gail<Env> m(small_env(), demos, kTarget, cfg, small_ppo(), 1);
     m.train();
-    auto [obs, act] = irl::stack_pairs_of(demos, {kTarget});
+    auto [obs, act] = stack_pairs_of(demos, {kTarget});
     MatrixF random_act(act.rows(), act.cols());
     Rng rng(11);
     rng.fill_uniform(random_act, -1.0, 1.0);

@@ -91,7 +91,7 @@ Column column(const MatrixF& m, Index j) { return Column(m.col(j).data(), m.col(
 
 // Every [s; a] of the given tasks' demos.
 std::set<Column> demo_pairs(const MultiTaskDataset<float>& d, const std::vector<Index>& tasks) {
-    auto [obs, act] = irl::stack_pairs_of(d, tasks);
+    auto [obs, act] = stack_pairs_of(d, tasks);
     MatrixF x(obs.rows() + act.rows(), obs.cols());
     x << obs, act;
     std::set<Column> out;
@@ -133,7 +133,7 @@ Trajectory<float> wrong_dims_demo(Index task) {
 
 TEST_CASE("SQIL: a few iterations end to end with finite diagnostics and the utd ratio's gradient steps", "[irl][sqil]") {
     auto demos = make_demos(2, 2);
-    const auto [t_obs, t_act] = irl::stack_pairs_of(demos, {kTarget});
+    const auto [t_obs, t_act] = stack_pairs_of(demos, {kTarget});
     irl::Sqil<Env> m(small_env(), demos, kTarget, small_sqil(800), small_sac(), 3);
     REQUIRE(m.uses_pool());
     REQUIRE(m.target_buffer().size() == 200);
@@ -174,7 +174,7 @@ TEST_CASE("SQIL: batches are half target demos with reward 1, 40% replay and 10%
     irl::Sqil<Env> m(small_env(), demos, kTarget, small_sqil(200), small_sac(), 4);
     m.train();  // one iteration fills the agent's replay buffer
     const std::set<Column> target = demo_pairs(demos, {kTarget});
-    const std::set<Column> pool = demo_pairs(demos, irl::pool_tasks(demos, kTarget));
+    const std::set<Column> pool = demo_pairs(demos, pool_tasks(demos, kTarget));
     const std::set<Column> replay = replay_pairs(m.agent().replay_buffer());
     Rng rng(8);
     const rl::ReplaySample<float> b = m.sample_batch(256, rng);
@@ -283,7 +283,7 @@ TEST_CASE("SQIL: bad configurations and demonstrations throw", "[irl][sqil]") {
 
 TEST_CASE("BC: cloning fits the target demos and ignores D_multi", "[irl][bc]") {
     auto demos = make_demos(2, 2);
-    const auto [t_obs, t_act] = irl::stack_pairs_of(demos, {kTarget});
+    const auto [t_obs, t_act] = stack_pairs_of(demos, {kTarget});
     irl::BcConfig cfg;
     cfg.train.eval_episodes = 3;
     irl::Bc<Env> bc(small_env(), demos, kTarget, cfg, small_ppo(), 5);
@@ -331,7 +331,7 @@ TEST_CASE("BC: a checkpoint round trip gives identical actions and history", "[i
     const fs::path ckpt = dir / "bc_roundtrip.bin";
     fs::remove(ckpt);
     auto demos = make_demos(2, 0);
-    const auto [t_obs, t_act] = irl::stack_pairs_of(demos, {kTarget});
+    const auto [t_obs, t_act] = stack_pairs_of(demos, {kTarget});
     irl::BcConfig cfg;
     cfg.bc.epochs = 50;
     cfg.train.eval_episodes = 2;

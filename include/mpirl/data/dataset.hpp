@@ -340,4 +340,29 @@ private:
     std::map<Index, TaskDataset<S>> tasks_;
 };
 
+/// All (s, a) pairs of the given tasks of a dataset, concatenated.
+template <class S>
+std::pair<Matrix<S>, Matrix<S>> stack_pairs_of(const MultiTaskDataset<S>& data, const std::vector<Index>& tasks) {
+    Index n = 0;
+    for (Index t : tasks) n += data.task(t).num_transitions();
+    Matrix<S> obs(data.obs_dim(), n), act(data.act_dim(), n);
+    Index c = 0;
+    for (Index t : tasks)
+        for (const auto& d : data.task(t).demos()) {
+            obs.middleCols(c, d.length()) = d.observations().leftCols(d.length());
+            act.middleCols(c, d.length()) = d.actions();
+            c += d.length();
+        }
+    return {std::move(obs), std::move(act)};
+}
+
+/// The other tasks of a dataset (D_multi's task ids).
+template <class S>
+std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_task) {
+    std::vector<Index> out;
+    for (Index t : demos.task_ids())
+        if (t != target_task) out.push_back(t);
+    return out;
+}
+
 }  // namespace mpirl

@@ -169,8 +169,8 @@ private:
 
     AirlDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
     rl::ReplayBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
-    rl::ReplayBuffer<S> target_buffer_ = detail::demo_buffer(this->demos_, {this->target_});
-    rl::ReplayBuffer<S> pool_buffer_ = detail::demo_buffer(this->demos_, this->pool_);
+    rl::ReplayBuffer<S> target_buffer_ = rl::demo_replay_buffer(this->demos_, {this->target_});
+    rl::ReplayBuffer<S> pool_buffer_ = rl::demo_replay_buffer(this->demos_, this->pool_);
     Reward reward_{&disc_, &this->agent_, this->cfg_.reward_form};
 };
 

@@ -1,8 +1,7 @@
 // mpirl/irl/common.hpp
 // What every IRL method shares: the training options (step budget, rollout
 // size, evaluation and checkpoint schedule), the evaluation record, the
-// callbacks, a bounded buffer of recent policy pairs, the demos' checks and
-// the history records of the checkpoints. The online loop itself is the
+// callbacks, the demos' checks and the history records of the checkpoints. The online loop itself is the
 // Trainer (irl/trainer.hpp).
 #pragma once
 
@@ -25,6 +24,7 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/dataset.hpp"
+#include "mpirl/data/pair_buffer.hpp"
 #include "mpirl/rl/replay_buffer.hpp"
 
 namespace mpirl::irl {
@@ -139,83 +139,6 @@ void run_disc_steps(Index steps, Step&& step, IterationInfo& info) {
     info.diagnostics["disc/other_acc"] = acc_o / m;
 }
 
-/// A bounded FIFO of the most recent policy (s, a) pairs: the negatives of
-/// the discriminators.
-template <class S>
-class PairBuffer {
-public:
-    PairBuffer(Index obs_dim, Index act_dim, Index capacity) : obs_(obs_dim, capacity), act_(act_dim, capacity) {
-        if (capacity < 1) throw InvalidArgument("PairBuffer: capacity must be >= 1");
-    }
-    Index size() const { return size_; }
-    Index capacity() const { return obs_.cols(); }
-
-    void add(const Eigen::Ref<const Matrix<S>>& obs, const Eigen::Ref<const Matrix<S>>& act) {
-        check_shape(obs, obs_.rows(), -1, "PairBuffer observations");
-        check_shape(act, act_.rows(), obs.cols(), "PairBuffer actions");
-        for (Index j = 0; j < obs.cols(); ++j) {
-            obs_.col(next_) = obs.col(j);
-            act_.col(next_) = act.col(j);
-            next_ = (next_ + 1) % capacity();
-            size_ = std::min(size_ + 1, capacity());
-        }
-    }
-    /// The stored pairs (obs_dim x size, act_dim x size), in storage order.
-    Matrix<S> observations() const { return obs_.leftCols(size_); }
-    Matrix<S> actions() const { return act_.leftCols(size_); }
-
-    void sample(Index n, Rng& rng, Matrix<S>& obs, Matrix<S>& act) const {
-        if (size_ == 0) throw StateError("PairBuffer::sample: the buffer is empty");
-        obs.resize(obs_.rows(), n);
-        act.resize(act_.rows(), n);
-        for (Index k = 0; k < n; ++k) {
-            const Index j = rng.index(size_);
-            obs.col(k) = obs_.col(j);
-            act.col(k) = act_.col(j);
-        }
-    }
-
-    void save(ArchiveWriter& w, std::string_view prefix) const {
-        const std::string p(prefix);
-        w.write_i64(p + ".size", size_);
-        w.write_i64(p + ".next", next_);
-        w.write_array(p + ".obs", Matrix<S>(obs_.leftCols(size_)));
-        w.write_array(p + ".act", Matrix<S>(act_.leftCols(size_)));
-    }
-    void load(ArchiveReader& r, std::string_view prefix) {
-        const std::string p(prefix);
-        const Index size = r.read_i64(p + ".size"), next = r.read_i64(p + ".next");
-        if (size < 0 || size > capacity() || next < 0 || next >= capacity())
-            r.fail(p + ".size", "does not fit a buffer of capacity " + std::to_string(capacity()));
-        const Matrix<S> o = r.read_array<S>(p + ".obs", obs_.rows(), size);
-        const Matrix<S> a = r.read_array<S>(p + ".act", act_.rows(), size);
-        obs_.leftCols(size) = o;
-        act_.leftCols(size) = a;
-        size_ = size;
-        next_ = next;
-    }
-
-private:
-    Matrix<S> obs_, act_;
-    Index size_ = 0, next_ = 0;
-};
-
-/// All (s, a) pairs of the given tasks of a dataset, concatenated.
-template <class S>
-std::pair<Matrix<S>, Matrix<S>> stack_pairs_of(const MultiTaskDataset<S>& data, const std::vector<Index>& tasks) {
-    Index n = 0;
-    for (Index t : tasks) n += data.task(t).num_transitions();
-    Matrix<S> obs(data.obs_dim(), n), act(data.act_dim(), n);
-    Index c = 0;
-    for (Index t : tasks)
-        for (const auto& d : data.task(t).demos()) {
-            obs.middleCols(c, d.length()) = d.observations().leftCols(d.length());
-            act.middleCols(c, d.length()) = d.actions();
-            c += d.length();
-        }
-    return {std::move(obs), std::move(act)};
-}
-
 /// Checks the demonstrations every method is given: the target task present
 /// and non-empty, dimensions those of the environment.
 template <class S>
@@ -230,35 +153,6 @@ void check_demos(const MultiTaskDataset<S>& demos, Index target_task, Index obs_
                          std::to_string(act_dim));
     for (Index t : demos.task_ids())
         if (demos.task(t).empty()) throw InvalidArgument(w + ": task " + std::to_string(t) + " has an empty dataset");
-}
-
-namespace detail {
-/// A replay buffer holding every (s, a, s') of the given tasks' demos with
-/// terminal = 0 (demos end by truncation; a terminal demo state would also
-/// cut the value of expert behaviour short, the trap a fixed horizon avoids).
-/// The demos' rewards are not stored (SQIL replaces them by constants).
-template <class S>
-rl::ReplayBuffer<S> demo_buffer(const MultiTaskDataset<S>& data, const std::vector<Index>& tasks) {
-    Index n = 0;
-    for (Index t : tasks) n += data.task(t).num_transitions();
-    rl::ReplayBuffer<S> buf(data.obs_dim(), data.act_dim(), std::max<Index>(n, 1));
-    for (Index t : tasks) {
-        TransitionBatch<S> tr = data.task(t).all_transitions();
-        tr.env_reward.setZero();
-        const std::vector<std::uint8_t> terminal(static_cast<std::size_t>(tr.size()), 0);
-        buf.add(tr, std::span<const std::uint8_t>(terminal));
-    }
-    return buf;
-}
-}  // namespace detail
-
-/// The other tasks of a dataset (D_multi's task ids).
-template <class S>
-std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_task) {
-    std::vector<Index> out;
-    for (Index t : demos.task_ids())
-        if (t != target_task) out.push_back(t);
-    return out;
 }
 
 inline constexpr std::string_view kMethodStateMagic = "MPIRLIRL";

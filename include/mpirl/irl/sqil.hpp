@@ -166,8 +166,8 @@ private:
         credit_ = credit;
     }
 
-    rl::ReplayBuffer<S> target_buffer_ = detail::demo_buffer(this->demos_, {this->target_});
-    rl::ReplayBuffer<S> pool_buffer_ = detail::demo_buffer(this->demos_, this->pool_);
+    rl::ReplayBuffer<S> target_buffer_ = rl::demo_replay_buffer(this->demos_, {this->target_});
+    rl::ReplayBuffer<S> pool_buffer_ = rl::demo_replay_buffer(this->demos_, this->pool_);
     double credit_ = 0.0;
 };
 

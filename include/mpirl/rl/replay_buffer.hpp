@@ -17,6 +17,7 @@
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
+#include "mpirl/data/dataset.hpp"
 
 namespace mpirl::rl {
 
@@ -286,6 +287,24 @@ ReplaySample<S> sample_mixed(std::span<const MixSource<S>> mix, Index n, Model& 
     }
     check_finite(rewards, "sample_mixed: rewards");
     return out;
+}
+
+/// A replay buffer holding every (s, a, s') of the given tasks' demos with
+/// terminal = 0 (demos end by truncation; a terminal demo state would also
+/// cut the value of expert behaviour short, the trap a fixed horizon avoids).
+/// The demos' rewards are not stored (SQIL replaces them by constants).
+template <class S>
+ReplayBuffer<S> demo_replay_buffer(const MultiTaskDataset<S>& data, const std::vector<Index>& tasks) {
+    Index n = 0;
+    for (Index t : tasks) n += data.task(t).num_transitions();
+    ReplayBuffer<S> buf(data.obs_dim(), data.act_dim(), std::max<Index>(n, 1));
+    for (Index t : tasks) {
+        TransitionBatch<S> tr = data.task(t).all_transitions();
+        tr.env_reward.setZero();
+        const std::vector<std::uint8_t> terminal(static_cast<std::size_t>(tr.size()), 0);
+        buf.add(tr, std::span<const std::uint8_t>(terminal));
+    }
+    return buf;
 }
 
 }  // namespace mpirl::rl
