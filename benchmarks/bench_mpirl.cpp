@@ -49,16 +49,16 @@ const Env& large_maze() {
 }
 
 /// The demos, recorded once per process (as examples/maze2d_mpirl.cpp does).
-const mpirl::MultiTaskDataset<float>& demos() {
-    static const mpirl::MultiTaskDataset<float> data = [] {
+const mpirl::data::MultiTaskDataset<float>& demos() {
+    static const mpirl::data::MultiTaskDataset<float> data = [] {
         Env env = large_maze();
         mpirl::envs::Maze2DExpert expert;
         auto act = [&expert](const Env& e, const mpirl::VectorF&, mpirl::Rng& r) { return expert.act(e, r); };
-        mpirl::MultiTaskDataset<float> d;
+        mpirl::data::MultiTaskDataset<float> d;
         for (Index t = 0; t < env.num_tasks(); ++t) {
             env.set_task(t);
             mpirl::Rng rng(101 + static_cast<std::uint64_t>(t));
-            for (auto& demo : mpirl::collect(env, act, t == kTarget ? kTargetDemos : kPoolDemos, rng).demos)
+            for (auto& demo : mpirl::data::collect(env, act, t == kTarget ? kTargetDemos : kPoolDemos, rng).demos)
                 d.add(std::move(demo));
         }
         return d;

@@ -148,19 +148,19 @@ template <class Env, class Expert>
 int run(Env& env, Expert& expert, const Args& args, const std::vector<Index>& tasks,
         const std::function<std::string(Index)>& name) {
     static_assert(mpirl::MultiTaskEnvironment<Env>);
-    static_assert(mpirl::ExpertFor<Expert, Env>);
-    mpirl::CollectOptions opt;
+    static_assert(mpirl::data::ExpertFor<Expert, Env>);
+    mpirl::data::CollectOptions opt;
     opt.successful_only = args.successful_only;
 
     mpirl::Rng rng(args.seed);
-    std::vector<mpirl::Trajectory<double>> demos;
+    std::vector<mpirl::data::Trajectory<double>> demos;
     Index runs = 0, wins = 0;
     std::printf("%-22s %6s %6s %9s %8s\n", "task", "demos", "runs", "success", "steps");
     for (Index task : tasks) {
         env.set_task(task);
         // One stream per task, so a task's demos do not depend on the tasks before it.
         mpirl::Rng task_rng(rng.split());
-        auto res = mpirl::collect(env, expert, args.count, task_rng, opt);
+        auto res = mpirl::data::collect(env, expert, args.count, task_rng, opt);
         Index steps = 0;
         for (const auto& d : res.demos) steps += d.length();
         std::printf("%-22s %6zu %6ld %8.1f%% %8.1f\n", name(task).c_str(), res.demos.size(),
@@ -177,7 +177,7 @@ int run(Env& env, Expert& expert, const Args& args, const std::vector<Index>& ta
                 runs ? 100.0 * static_cast<double>(wins) / static_cast<double>(runs) : 0.0, static_cast<long>(runs));
     if (demos.empty()) throw mpirl::StateError("no demos to write");
 
-    mpirl::DemoFileMetadata meta;
+    mpirl::data::DemoFileMetadata meta;
     meta.env_name = args.env == "maze2d" ? "maze2d-" + args.layout : args.env;
     meta.dataset_id = args.dataset_id.empty() ? meta.env_name + "-expert-v0" : args.dataset_id;
     std::ostringstream algo;
@@ -185,16 +185,16 @@ int run(Env& env, Expert& expert, const Args& args, const std::vector<Index>& ta
          << (args.successful_only ? ", successful episodes only" : "") << ")";
     meta.algorithm_name = algo.str();
     for (Index t = 0; t < env.num_tasks(); ++t) meta.task_names.push_back(name(t));
-    mpirl::DemoSaveOptions save;
+    mpirl::data::DemoSaveOptions save;
     save.overwrite = args.overwrite;
-    mpirl::DemoFileMetadata written;
+    mpirl::data::DemoFileMetadata written;
     if (args.float64) {
-        written = mpirl::save_demos(args.out, demos, meta, save);
+        written = mpirl::data::save_demos(args.out, demos, meta, save);
     } else {
-        std::vector<mpirl::Trajectory<float>> f;
+        std::vector<mpirl::data::Trajectory<float>> f;
         f.reserve(demos.size());
         for (const auto& d : demos) f.push_back(d.cast<float>());
-        written = mpirl::save_demos(args.out, f, meta, save);
+        written = mpirl::data::save_demos(args.out, f, meta, save);
     }
     std::printf("wrote %ld demos (%ld steps, obs_dim %ld, act_dim %ld) to %s\n",
                 static_cast<long>(written.total_episodes), static_cast<long>(written.total_steps),

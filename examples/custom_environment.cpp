@@ -39,11 +39,11 @@ int main() {
     auto expert = [](const Line& e, const mpirl::VectorF& obs, mpirl::Rng&) {
         return mpirl::VectorF::Constant(1, std::clamp(20.0f * (e.goal() - obs(0)), -1.0f, 1.0f));
     };
-    mpirl::MultiTaskDataset<float> demos;             // target task 0, pool task 1
+    mpirl::data::MultiTaskDataset<float> demos;             // target task 0, pool task 1
     mpirl::Rng rng(0);                                // same seed, same result
     for (mpirl::Index task : {0, 1}) {
         env.set_task(task);
-        for (auto& d : mpirl::collect(env, expert, task == 0 ? 2 : 50, rng).demos) demos.add(std::move(d));
+        for (auto& d : mpirl::data::collect(env, expert, task == 0 ? 2 : 50, rng).demos) demos.add(std::move(d));
     }
     mpirl::irl::MpirlConfig cfg;                      // the paper's defaults
     cfg.train.total_steps = 40000;

@@ -35,10 +35,10 @@ struct PointGoalFamily {
     }
     static Index default_target_demos(const Env&, Index) { return 2; }
     static Index horizon(const Env& env) { return env.horizon(); }
-    static mpirl::TaskDataset<float> demos(Env env, Index task, Index n, mpirl::Rng& rng) {
+    static mpirl::data::TaskDataset<float> demos(Env env, Index task, Index n, mpirl::Rng& rng) {
         env.set_task(task);
         auto expert = [](const Env& e, const mpirl::VectorF&, mpirl::Rng&) { return e.expert_action(); };
-        return mpirl::TaskDataset<float>(mpirl::collect(env, expert, n, rng).demos);
+        return mpirl::data::TaskDataset<float>(mpirl::data::collect(env, expert, n, rng).demos);
     }
     // Optional: this family's own defaults for what the user does not set.
     static void defaults(ex::Settings& s) {

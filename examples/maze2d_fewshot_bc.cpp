@@ -92,7 +92,7 @@ int main(int argc, char** argv) try {
     for (int seed = 0; seed < a.seeds; ++seed) {
         mpirl::Rng rng(1000 + static_cast<std::uint64_t>(seed));
         auto act_on_env = [&expert](const Env& e, const mpirl::VectorF&, mpirl::Rng& r) { return expert.act(e, r); };
-        const auto demos = mpirl::collect(env, act_on_env, a.demos, rng);
+        const auto demos = mpirl::data::collect(env, act_on_env, a.demos, rng);
         mpirl::MatrixF obs, act;
         mpirl::Index total = 0;
         for (const auto& d : demos.demos) total += d.length();
@@ -110,7 +110,7 @@ int main(int argc, char** argv) try {
         const double loss = agent.bc_pretrain(obs, act, bc, rng);
         agent.normalizer().freeze();
         mpirl::Rng eval_rng(5000 + static_cast<std::uint64_t>(seed));
-        const auto r = mpirl::evaluate_policy(env, agent, eval_rng, {a.episodes, 1000000});
+        const auto r = mpirl::eval::evaluate_policy(env, agent, eval_rng, {a.episodes, 1000000});
         rates.push_back(r.success_rate);
         std::printf("  seed %d: %ld demo steps, BC loss %.4f, success %.0f%% (%ld/%ld)\n", seed,
                     static_cast<long>(total), loss, 100.0 * r.success_rate,
@@ -147,8 +147,8 @@ int main(int argc, char** argv) try {
     std::printf("expert success %.0f%%; BC from %ld demos: %.0f%% +- %.0f%% over %d seeds\n",
                 100.0 * expert_wins / double(a.episodes), static_cast<long>(a.demos), 100.0 * mean,
                 100.0 * std::sqrt(var), a.seeds);
-    std::printf("wrote %s; wall time %s, peak memory %.0f MiB\n", a.png.c_str(), mpirl::format_duration(wall).c_str(),
-                mpirl::peak_rss_mib());
+    std::printf("wrote %s; wall time %s, peak memory %.0f MiB\n", a.png.c_str(), mpirl::eval::format_duration(wall).c_str(),
+                mpirl::eval::peak_rss_mib());
     return 0;
 } catch (const std::exception& e) {
     std::fprintf(stderr, "maze2d_fewshot_bc: %s\n", e.what());

@@ -55,16 +55,16 @@ struct Args {
     bool anneal = false;
 };
 
-mpirl::MultiTaskDataset<S> make_demos(Env env, const Args& a) {
+mpirl::data::MultiTaskDataset<S> make_demos(Env env, const Args& a) {
     mpirl::envs::Maze2DExpert expert;
     auto act = [&expert](const Env& e, const mpirl::VectorF&, mpirl::Rng& r) { return expert.act(e, r); };
-    mpirl::MultiTaskDataset<S> demos;
+    mpirl::data::MultiTaskDataset<S> demos;
     for (mpirl::Index t = 0; t < env.num_tasks(); ++t) {
         const mpirl::Index n = t == a.target ? a.target_demos : a.pool_demos;
         if (n == 0) continue;
         env.set_task(t);
         mpirl::Rng rng(a.seed * 7919 + 101 + static_cast<std::uint64_t>(t));
-        for (auto& d : mpirl::collect(env, act, n, rng).demos) demos.add(std::move(d));
+        for (auto& d : mpirl::data::collect(env, act, n, rng).demos) demos.add(std::move(d));
     }
     return demos;
 }
@@ -166,13 +166,13 @@ int main(int argc, char** argv) try {
                     static_cast<long>(m.env_steps()));
 
     const bool append = a.resume && std::filesystem::exists(out / "learning_curve.csv") && !m.history().empty();
-    mpirl::CsvWriter csv(out / "learning_curve.csv", {"env_steps", "success_rate", "return", "wall_s"}, append);
+    mpirl::eval::CsvWriter csv(out / "learning_curve.csv", {"env_steps", "success_rate", "return", "wall_s"}, append);
     if (!append)
         for (const auto& e : m.history()) csv.row({double(e.env_steps), e.success_rate, e.mean_return, e.wall_seconds});
-    mpirl::ProgressLine progress(a.steps);
+    mpirl::eval::ProgressLine progress(a.steps);
     mpirl::Index next_heatmap = a.heatmap_interval > 0 ? (m.env_steps() / a.heatmap_interval + 1) * a.heatmap_interval : 0;
     bool first_eval_written = !m.history().empty();
-    std::optional<mpirl::FinalEvaluation> start_eval;  // the final evaluation's episodes, on the stage-1 policy
+    std::optional<mpirl::eval::FinalEvaluation> start_eval;  // the final evaluation's episodes, on the stage-1 policy
     m.add_callback([&](const mpirl::irl::IterationInfo& it) {
         if (it.iteration == 0 && it.evaluation) start_eval = m.evaluate_final();
         if (it.evaluation) {
@@ -198,21 +198,21 @@ int main(int argc, char** argv) try {
                  final_point.wall_seconds});
 
     // The learning curve as SVG, from the whole history (resumed runs included).
-    mpirl::LinePlot plot;
+    mpirl::eval::LinePlot plot;
     plot.title = "MPIRL on Maze2D " + a.layout + ", task " + std::to_string(a.target) + ", " +
                  std::to_string(a.target_demos) + " target demos";
     plot.x_label = "environment steps";
     plot.y_label = "success rate";
     plot.y_min = 0.0;
     plot.y_max = 1.0;
-    mpirl::PlotSeries series;
+    mpirl::eval::PlotSeries series;
     series.name = "MPIRL (seed " + std::to_string(a.seed) + ")";
     for (const auto& e : m.history()) {
         series.x.push_back(double(e.env_steps));
         series.y.push_back(e.success_rate);
     }
     plot.series.push_back(series);
-    mpirl::write_svg(out / "learning_curve.svg", plot);
+    mpirl::eval::write_svg(out / "learning_curve.svg", plot);
     write_heatmaps(m, out, "");
 
     const auto final_eval = m.evaluate_final();
@@ -233,7 +233,7 @@ int main(int argc, char** argv) try {
                 100.0 * final_eval.deterministic.success_rate, static_cast<long>(final_eval.episodes),
                 100.0 * final_eval.stochastic.success_rate);
     std::printf("wrote %s/{learning_curve.csv,learning_curve.svg,heatmap_D.png,heatmap_P.png}\n", a.out.c_str());
-    std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::format_duration(wall).c_str(), mpirl::peak_rss_mib());
+    std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::eval::format_duration(wall).c_str(), mpirl::eval::peak_rss_mib());
     return 0;
 } catch (const std::exception& e) {
     std::fprintf(stderr, "maze2d_mpirl: %s\n", e.what());

@@ -82,12 +82,12 @@ mpirl::Vector<S> point_expert(const PointEnv<S>& env, const mpirl::Vector<S>& ob
 
 /// A recorded episode with distinctive values, for round-trip tests.
 template <class S>
-mpirl::Trajectory<S> make_trajectory(mpirl::Index steps, mpirl::Index task, std::uint64_t seed,
+mpirl::data::Trajectory<S> make_trajectory(mpirl::Index steps, mpirl::Index task, std::uint64_t seed,
                                      mpirl::Index obs_dim = 4, mpirl::Index act_dim = 2) {
     mpirl::Rng rng(seed);
     mpirl::Vector<S> o(obs_dim);
     rng.fill_normal(o);
-    mpirl::Trajectory<S> tr;
+    mpirl::data::Trajectory<S> tr;
     tr.set_task_id(task);
     tr.set_seed(seed);
     tr.begin(o);

@@ -35,15 +35,15 @@ struct EndlessEnv {
 
 }  // namespace
 
-static_assert(ExpertFor<decltype(expert), PointEnv<double>>);
-static_assert(ExpertFor<CountingExpert, PointEnv<double>>);
-static_assert(!ExpertFor<int, PointEnv<double>>);
+static_assert(data::ExpertFor<decltype(expert), PointEnv<double>>);
+static_assert(data::ExpertFor<CountingExpert, PointEnv<double>>);
+static_assert(!data::ExpertFor<int, PointEnv<double>>);
 
 TEST_CASE("collect: the expert's demos reach the task's target and run to the horizon", "[data][collect]") {
     PointEnv<double> env(40);
     env.set_task(3);
     Rng rng(10);
-    const auto res = collect(env, expert, 12, rng);
+    const auto res = data::collect(env, expert, 12, rng);
     REQUIRE(res.demos.size() == 12);
     REQUIRE(res.episodes_run == 12);
     REQUIRE(res.success_rate() == 1.0);
@@ -55,7 +55,7 @@ TEST_CASE("collect: the expert's demos reach the task's target and run to the ho
         // Holding the goal after success, as the episode conventions ask.
         REQUIRE(std::hypot(d.observations()(0, 40) - 1.0, d.observations()(1, 40) + 1.0) < 0.1);
     }
-    TaskDataset<double> ds(std::vector<Trajectory<double>>(res.demos.begin(), res.demos.end()));
+    data::TaskDataset<double> ds(std::vector<data::Trajectory<double>>(res.demos.begin(), res.demos.end()));
     REQUIRE(ds.num_transitions() == 480);
 }
 
@@ -63,13 +63,13 @@ TEST_CASE("collect: one seed fixes the collection and each seed replays its epis
     PointEnv<double> env;
     env.set_task(1);
     Rng a(77), b(77);
-    CollectOptions opt;
+    data::CollectOptions opt;
     opt.action_noise = 0.3;
-    const auto ra = collect(env, expert, 5, a, opt);
-    const auto rb = collect(env, expert, 5, b, opt);
+    const auto ra = data::collect(env, expert, 5, a, opt);
+    const auto rb = data::collect(env, expert, 5, b, opt);
     for (std::size_t i = 0; i < 5; ++i) REQUIRE(ra.demos[i] == rb.demos[i]);
     REQUIRE_FALSE(ra.demos[0] == ra.demos[1]);
-    const auto replay = record_episode(env, expert, ra.demos[3].seed(), opt);
+    const auto replay = data::record_episode(env, expert, ra.demos[3].seed(), opt);
     REQUIRE(replay == ra.demos[3]);
 }
 
@@ -77,10 +77,10 @@ TEST_CASE("collect: action noise perturbs the executed and recorded actions with
     PointEnv<double> env;
     Rng rng(3);
     const std::uint64_t seed = rng();
-    const auto clean = record_episode(env, expert, seed);
-    CollectOptions opt;
+    const auto clean = data::record_episode(env, expert, seed);
+    data::CollectOptions opt;
     opt.action_noise = 0.5;
-    const auto noisy = record_episode(env, expert, seed, opt);
+    const auto noisy = data::record_episode(env, expert, seed, opt);
     REQUIRE(clean.observation(0) == noisy.observation(0));  // same start: same seed
     REQUIRE((clean.actions() - noisy.actions()).norm() > 1.0);
     REQUIRE(noisy.actions().cwiseAbs().maxCoeff() <= 1.0);
@@ -97,14 +97,14 @@ TEST_CASE("collect: successful_only drops failures and stops at max_attempts", "
     // With 15 steps the expert reaches the target only from nearby starts.
     PointEnv<double> env(15);
     Rng rng(1);
-    const auto all = collect(env, expert, 40, rng);
+    const auto all = data::collect(env, expert, 40, rng);
     REQUIRE(all.success_rate() > 0.2);
     REQUIRE(all.success_rate() < 0.8);
 
-    CollectOptions opt;
+    data::CollectOptions opt;
     opt.successful_only = true;
     Rng rng2(1);
-    const auto kept = collect(env, expert, 5, rng2, opt);
+    const auto kept = data::collect(env, expert, 5, rng2, opt);
     REQUIRE(kept.demos.size() == 5);
     REQUIRE(kept.episodes_run > 5);  // failures were run and dropped
     REQUIRE(kept.successes == 5);
@@ -112,7 +112,7 @@ TEST_CASE("collect: successful_only drops failures and stops at max_attempts", "
 
     opt.max_attempts = 4;
     Rng rng3(1);
-    const auto capped = collect(env, expert, 10, rng3, opt);
+    const auto capped = data::collect(env, expert, 10, rng3, opt);
     REQUIRE(capped.episodes_run == 4);
     REQUIRE(static_cast<Index>(capped.demos.size()) == capped.successes);
     REQUIRE(capped.demos.size() < 4);
@@ -122,7 +122,7 @@ TEST_CASE("collect: the expert's reset hook runs once per episode", "[data][coll
     PointEnv<double> env;
     CountingExpert e;
     Rng rng(2);
-    collect(env, e, 4, rng);
+    data::collect(env, e, 4, rng);
     REQUIRE(e.resets == 4);
 }
 
@@ -130,24 +130,24 @@ TEST_CASE("collect: bad experts, options and endless episodes are errors", "[dat
     PointEnv<double> env;
     Rng rng(1);
     auto wrong = [](const PointEnv<double>&, const VectorD&, Rng&) { return VectorD::Zero(3).eval(); };
-    REQUIRE_THROWS_WITH(collect(env, wrong, 1, rng), Catch::Contains("returned 3") && Catch::Contains("expects 2"));
-    CollectOptions bad;
+    REQUIRE_THROWS_WITH(data::collect(env, wrong, 1, rng), Catch::Contains("returned 3") && Catch::Contains("expects 2"));
+    data::CollectOptions bad;
     bad.action_noise = -1;
-    REQUIRE_THROWS_AS(collect(env, expert, 1, rng, bad), InvalidArgument);
-    REQUIRE_THROWS_AS(collect(env, expert, -1, rng), InvalidArgument);
+    REQUIRE_THROWS_AS(data::collect(env, expert, 1, rng, bad), InvalidArgument);
+    REQUIRE_THROWS_AS(data::collect(env, expert, -1, rng), InvalidArgument);
 
     EndlessEnv endless;
     auto zero = [](const EndlessEnv&, const VectorD&, Rng&) { return VectorD::Zero(1).eval(); };
-    CollectOptions cap;
+    data::CollectOptions cap;
     cap.max_steps = 50;
-    REQUIRE_THROWS_WITH(collect(endless, zero, 1, rng, cap), Catch::Contains("50 steps"));
+    REQUIRE_THROWS_WITH(data::collect(endless, zero, 1, rng, cap), Catch::Contains("50 steps"));
 }
 
 TEST_CASE("Trajectory: cast converts the scalar type and keeps the flags", "[data][trajectory]") {
     PointEnv<double> env;
     Rng rng(4);
-    const auto d = collect(env, expert, 1, rng).demos.front();
-    const Trajectory<float> f = d.cast<float>();
+    const auto d = data::collect(env, expert, 1, rng).demos.front();
+    const data::Trajectory<float> f = d.cast<float>();
     REQUIRE(f.observations() == d.observations().cast<float>());
     REQUIRE(f.truncations() == d.truncations());
     REQUIRE(f.seed() == d.seed());

@@ -15,19 +15,19 @@ using mpirl_test::make_trajectory;
 namespace {
 
 // Demos whose observations encode (demo, step) so samples can be traced back.
-Trajectory<double> tagged_demo(Index demo, Index steps, Index task = 0) {
+data::Trajectory<double> tagged_demo(Index demo, Index steps, Index task = 0) {
     MatrixD obs(2, steps + 1);
     for (Index t = 0; t <= steps; ++t) obs.col(t) << static_cast<double>(demo), static_cast<double>(t);
     MatrixD act(1, steps);
     for (Index t = 0; t < steps; ++t) act(0, t) = static_cast<double>(100 * demo + t);
     std::vector<bool> flags(static_cast<std::size_t>(steps), false);
-    return Trajectory<double>(obs, act, VectorD::Zero(steps), flags, flags, demo % 2 == 0, task, 0);
+    return data::Trajectory<double>(obs, act, VectorD::Zero(steps), flags, flags, demo % 2 == 0, task, 0);
 }
 
 }  // namespace
 
 TEST_CASE("TaskDataset: counts demos and transitions, checks dims on insertion", "[data][dataset]") {
-    TaskDataset<float> d;
+    data::TaskDataset<float> d;
     REQUIRE(d.empty());
     REQUIRE(d.task_id() == -1);
     d.add(make_trajectory<float>(5, 1, 1));
@@ -47,13 +47,13 @@ TEST_CASE("TaskDataset: counts demos and transitions, checks dims on insertion",
     REQUIRE_THROWS_WITH(d.add(make_trajectory<float>(0, 1, 3)), Catch::Contains("no steps"));
     REQUIRE(d.size() == 2);  // rejected demos leave the dataset unchanged
 
-    TaskDataset<float> fixed(3);
+    data::TaskDataset<float> fixed(3);
     REQUIRE_THROWS_AS(fixed.add(make_trajectory<float>(5, 1, 3)), InvalidArgument);
-    REQUIRE_THROWS_AS(TaskDataset<float>(-2), InvalidArgument);
+    REQUIRE_THROWS_AS(data::TaskDataset<float>(-2), InvalidArgument);
 }
 
 TEST_CASE("TaskDataset: sampling from an empty dataset is a StateError", "[data][dataset]") {
-    const TaskDataset<float> d(4);
+    const data::TaskDataset<float> d(4);
     Rng rng(1);
     REQUIRE_THROWS_AS(d.sample_demo(rng), StateError);
     REQUIRE_THROWS_WITH(d.sample_pairs(3, rng), Catch::Contains("task 4") && Catch::Contains("no demos"));
@@ -62,7 +62,7 @@ TEST_CASE("TaskDataset: sampling from an empty dataset is a StateError", "[data]
 }
 
 TEST_CASE("TaskDataset: sampling is deterministic for a seed", "[data][dataset]") {
-    TaskDataset<double> d;
+    data::TaskDataset<double> d;
     for (Index i = 0; i < 5; ++i) d.add(tagged_demo(i, 3 + i));
     Rng a(42), b(42), c(43);
     const auto pa = d.sample_pairs(64, a);
@@ -76,7 +76,7 @@ TEST_CASE("TaskDataset: sampling is deterministic for a seed", "[data][dataset]"
 }
 
 TEST_CASE("TaskDataset: pairs and transitions are consistent samples of the demos", "[data][dataset]") {
-    TaskDataset<double> d;
+    data::TaskDataset<double> d;
     for (Index i = 0; i < 4; ++i) d.add(tagged_demo(i, 2 + 3 * i));
     Rng rng(7);
     const auto b = d.sample_transitions(500, rng);
@@ -97,7 +97,7 @@ TEST_CASE("TaskDataset: pairs and transitions are consistent samples of the demo
 TEST_CASE("TaskDataset: pairs are uniform over transitions, demos uniform over demos", "[data][dataset]") {
     // Demo 0 has 1 step, demo 1 has 3: pairs come from demo 0 a quarter of the
     // time; whole demos are drawn half and half.
-    TaskDataset<double> d;
+    data::TaskDataset<double> d;
     d.add(tagged_demo(0, 1));
     d.add(tagged_demo(1, 3));
     Rng rng(2024);
@@ -115,7 +115,7 @@ TEST_CASE("TaskDataset: pairs are uniform over transitions, demos uniform over d
 }
 
 TEST_CASE("TaskDataset: all pairs and transitions list every step in demo order", "[data][dataset]") {
-    TaskDataset<double> d;
+    data::TaskDataset<double> d;
     d.add(tagged_demo(0, 2));
     d.add(tagged_demo(1, 3));
     const auto p = d.all_pairs();
@@ -131,7 +131,7 @@ TEST_CASE("TaskDataset: all pairs and transitions list every step in demo order"
 }
 
 TEST_CASE("TaskDataset: take and split keep file order", "[data][dataset]") {
-    TaskDataset<double> d;
+    data::TaskDataset<double> d;
     for (Index i = 0; i < 5; ++i) d.add(tagged_demo(i, 2));
     const auto few = d.take(2);
     REQUIRE(few.size() == 2);
@@ -150,7 +150,7 @@ TEST_CASE("TaskDataset: take and split keep file order", "[data][dataset]") {
 }
 
 TEST_CASE("MultiTaskDataset: routes demos by task and samples per task", "[data][dataset]") {
-    MultiTaskDataset<double> m;
+    data::MultiTaskDataset<double> m;
     m.add(tagged_demo(0, 3, 2));
     m.add(tagged_demo(1, 4, 0));
     m.add(tagged_demo(2, 5, 2));
@@ -178,14 +178,14 @@ TEST_CASE("MultiTaskDataset: routes demos by task and samples per task", "[data]
     REQUIRE(others.task_ids() == std::vector<Index>{0});
     REQUIRE(m.select({2}).num_demos() == 2);
 
-    MultiTaskDataset<double> merged;
+    data::MultiTaskDataset<double> merged;
     merged.merge(m);
     merged.merge(m);
     REQUIRE(merged.task(2).size() == 4);
 }
 
 TEST_CASE("MultiTaskDataset: errors name the task and the mismatch", "[data][dataset]") {
-    MultiTaskDataset<float> m;
+    data::MultiTaskDataset<float> m;
     Rng rng(1);
     REQUIRE_THROWS_AS(m.sample_task(rng), StateError);
     REQUIRE_THROWS_WITH(m.task(0), Catch::Contains("no demos of task 0") && Catch::Contains("none"));
@@ -194,7 +194,7 @@ TEST_CASE("MultiTaskDataset: errors name the task and the mismatch", "[data][dat
     REQUIRE_THROWS_WITH(m.add(make_trajectory<float>(4, 2, 1, 5, 2)),
                         Catch::Contains("task 2") && Catch::Contains("obs_dim 5") && Catch::Contains("has 4"));
     REQUIRE_THROWS_AS(m.add(make_trajectory<float>(4, 1, 1, 4, 3)), ShapeError);
-    REQUIRE_THROWS_WITH(m.add(TaskDataset<float>(5)), Catch::Contains("task 5") && Catch::Contains("empty"));
+    REQUIRE_THROWS_WITH(m.add(data::TaskDataset<float>(5)), Catch::Contains("task 5") && Catch::Contains("empty"));
     REQUIRE_THROWS_AS(m.without(7), InvalidArgument);
     REQUIRE(m.num_tasks() == 1);
 }

@@ -53,20 +53,20 @@ struct StackingExpert {
     VectorD operator()(const BlockStacking& env, const VectorD&, Rng& rng) { return expert.act(env, rng); }
 };
 
-static_assert(ExpertFor<MazeExpert, Maze2D>);
-static_assert(ExpertFor<StackingExpert, BlockStacking>);
+static_assert(data::ExpertFor<MazeExpert, Maze2D>);
+static_assert(data::ExpertFor<StackingExpert, BlockStacking>);
 
 // `per_task` demos of each task in `tasks`, one Rng stream per task (as
 // collect_demos does); every demo must succeed.
 template <class Env, class Expert>
-std::vector<Trajectory<double>> expert_demos(Env& env, Expert& expert, const std::vector<Index>& tasks,
+std::vector<data::Trajectory<double>> expert_demos(Env& env, Expert& expert, const std::vector<Index>& tasks,
                                              Index per_task, std::uint64_t seed) {
     Rng rng(seed);
-    std::vector<Trajectory<double>> out;
+    std::vector<data::Trajectory<double>> out;
     for (Index task : tasks) {
         env.set_task(task);
         Rng task_rng(rng.split());
-        auto res = collect(env, expert, per_task, task_rng);
+        auto res = data::collect(env, expert, per_task, task_rng);
         INFO("task " << task);
         REQUIRE(res.episodes_run == per_task);
         REQUIRE(res.successes == per_task);
@@ -83,22 +83,22 @@ std::vector<Trajectory<double>> expert_demos(Env& env, Expert& expert, const std
 // Writes `demos` as float32 (collect_demos' default), loads them back
 // against env, and checks the file holds exactly the float casts.
 template <class Env>
-void round_trip(const fs::path& p, const Env& env, const std::vector<Trajectory<double>>& demos,
+void round_trip(const fs::path& p, const Env& env, const std::vector<data::Trajectory<double>>& demos,
                 const std::string& env_name) {
-    std::vector<Trajectory<float>> f;
+    std::vector<data::Trajectory<float>> f;
     for (const auto& d : demos) f.push_back(d.cast<float>());
-    DemoFileMetadata meta;
+    data::DemoFileMetadata meta;
     meta.env_name = env_name;
     meta.dataset_id = env_name + "-expert-v0";
-    const DemoFileMetadata written = save_demos(p, f, meta);
+    const data::DemoFileMetadata written = data::save_demos(p, f, meta);
     REQUIRE(written.obs_dim == env.obs_dim());
     REQUIRE(written.act_dim == env.act_dim());
 
-    DemoLoadOptions against;
+    data::DemoLoadOptions against;
     against.expected_obs_dim = env.obs_dim();
     against.expected_act_dim = env.act_dim();
     against.expected_env_name = env_name;
-    const DemoFile<float> back = load_demos<float>(p, against);
+    const data::DemoFile<float> back = data::load_demos<float>(p, against);
     REQUIRE(back.metadata.env_name == env_name);
     REQUIRE(back.episodes.size() == f.size());
     for (std::size_t i = 0; i < f.size(); ++i) REQUIRE(back.episodes[i] == f[i]);
@@ -130,34 +130,34 @@ TEST_CASE("Demo files: Maze2D and Block Stacking expert demos round trip, load a
     round_trip(stack_file, stack, stack_demos, "block_stacking");
 
     SECTION("a file is refused against the other environment's dims or name") {
-        DemoLoadOptions wrong;
+        data::DemoLoadOptions wrong;
         wrong.expected_obs_dim = stack.obs_dim();
-        REQUIRE_THROWS_AS(load_demos<float>(maze_file, wrong), FormatError);
-        REQUIRE_THROWS_WITH(load_demos<float>(maze_file, wrong),
+        REQUIRE_THROWS_AS(data::load_demos<float>(maze_file, wrong), FormatError);
+        REQUIRE_THROWS_WITH(data::load_demos<float>(maze_file, wrong),
                             Catch::Contains("obs_dim") && Catch::Contains("is 12") && Catch::Contains("17"));
-        DemoLoadOptions wrong_act;
+        data::DemoLoadOptions wrong_act;
         wrong_act.expected_act_dim = stack.act_dim();
-        REQUIRE_THROWS_WITH(load_demos<float>(maze_file, wrong_act),
+        REQUIRE_THROWS_WITH(data::load_demos<float>(maze_file, wrong_act),
                             Catch::Contains("act_dim") && Catch::Contains("is 2"));
-        DemoLoadOptions wrong_name;
+        data::DemoLoadOptions wrong_name;
         wrong_name.expected_env_name = "block_stacking";
-        REQUIRE_THROWS_WITH(load_demos<float>(maze_file, wrong_name), Catch::Contains("maze2d-umaze"));
+        REQUIRE_THROWS_WITH(data::load_demos<float>(maze_file, wrong_name), Catch::Contains("maze2d-umaze"));
         // Two files of different environments do not make one dataset.
-        REQUIRE_THROWS_AS(load_multi_task_dataset<float>(std::vector<fs::path>{maze_file, stack_file}), FormatError);
+        REQUIRE_THROWS_AS(data::load_multi_task_dataset<float>(std::vector<fs::path>{maze_file, stack_file}), FormatError);
     }
 
     SECTION("the file splits into the target task's D and the pool D_multi") {
-        const MultiTaskDataset<float> all = load_multi_task_dataset<float>(stack_file);
+        const data::MultiTaskDataset<float> all = data::load_multi_task_dataset<float>(stack_file);
         REQUIRE(all.num_tasks() == 4);
-        const TaskDataset<float>& d = all.task(BlockStacking::target_task);
-        const MultiTaskDataset<float> pool = all.without(BlockStacking::target_task);
+        const data::TaskDataset<float>& d = all.task(BlockStacking::target_task);
+        const data::MultiTaskDataset<float> pool = all.without(BlockStacking::target_task);
         REQUIRE(d.size() == 3);
         REQUIRE(pool.task_ids() == std::vector<Index>{5, 13, 16});
         REQUIRE(pool.num_demos() == 9);
         REQUIRE(d.success_rate() == 1.0);
         // Pairs sampled from one task come from that task's demos.
         Rng rng(3);
-        const PairBatch<float> b = pool.sample_pairs(16, 8, rng);
+        const data::PairBatch<float> b = pool.sample_pairs(16, 8, rng);
         for (Index k = 0; k < b.obs.cols(); ++k) {
             bool found = false;
             for (const auto& demo : pool.task(16).demos())
@@ -169,12 +169,12 @@ TEST_CASE("Demo files: Maze2D and Block Stacking expert demos round trip, load a
 
     SECTION("each demo replays exactly from its recorded seed, after other episodes ran") {
         maze.set_task(2);
-        const Trajectory<double>& md = maze_demos[7];  // task 2, second demo
+        const data::Trajectory<double>& md = maze_demos[7];  // task 2, second demo
         REQUIRE(md.task_id() == 2);
-        REQUIRE(record_episode(maze, maze_expert, md.seed()) == md);
+        REQUIRE(data::record_episode(maze, maze_expert, md.seed()) == md);
         stack.set_task(BlockStacking::multi_tasks[1]);
-        const Trajectory<double>& sd = stack_demos[7];  // black_on_blue, second demo
+        const data::Trajectory<double>& sd = stack_demos[7];  // black_on_blue, second demo
         REQUIRE(sd.task_id() == BlockStacking::multi_tasks[1]);
-        REQUIRE(record_episode(stack, stack_expert, sd.seed()) == sd);
+        REQUIRE(data::record_episode(stack, stack_expert, sd.seed()) == sd);
     }
 }

@@ -43,12 +43,12 @@ fs::path temp_file(const std::string& name) {
 }
 
 template <class S = float>
-std::vector<Trajectory<S>> sample_episodes() {
+std::vector<data::Trajectory<S>> sample_episodes() {
     return {make_trajectory<S>(6, 1, 11), make_trajectory<S>(9, 0, 12), make_trajectory<S>(4, 1, 13)};
 }
 
-DemoFileMetadata sample_meta() {
-    DemoFileMetadata m;
+data::DemoFileMetadata sample_meta() {
+    data::DemoFileMetadata m;
     m.dataset_id = "point-expert-v0";
     m.env_name = "point";
     m.task_names = {"north-east", "north-west", "south-west", "south-east"};
@@ -57,7 +57,7 @@ DemoFileMetadata sample_meta() {
 
 fs::path write_sample(const std::string& name) {
     const fs::path p = temp_file(name);
-    save_demos(p, sample_episodes(), sample_meta());
+    data::save_demos(p, sample_episodes(), sample_meta());
     return p;
 }
 
@@ -122,8 +122,8 @@ void write_bytes(const fs::path& p, const std::vector<char>& bytes) {
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
 }
 
-DemoLoadOptions expect_dims(Index obs, Index act) {
-    DemoLoadOptions o;
+data::DemoLoadOptions expect_dims(Index obs, Index act) {
+    data::DemoLoadOptions o;
     o.expected_obs_dim = obs;
     o.expected_act_dim = act;
     return o;
@@ -132,11 +132,11 @@ DemoLoadOptions expect_dims(Index obs, Index act) {
 // Breaks a fresh sample file with `edit`; loading must throw a FormatError
 // whose message contains every fragment.
 void expect_format_error(const std::string& name, const std::function<void(hid_t)>& edit,
-                         const std::vector<std::string>& fragments, const DemoLoadOptions& opts = {}) {
+                         const std::vector<std::string>& fragments, const data::DemoLoadOptions& opts = {}) {
     const fs::path p = write_sample(name + ".hdf5");
     edit_file(p, edit);
     try {
-        (void)load_demos<float>(p, opts);
+        (void)data::load_demos<float>(p, opts);
         FAIL("loading a file with " << name << " did not throw");
     } catch (const FormatError& e) {
         const std::string msg = e.what();
@@ -154,13 +154,13 @@ TEMPLATE_TEST_CASE("HDF5: round trip is bit-exact", "[data][hdf5]", float, doubl
     auto eps = sample_episodes<S>();
     eps[1].set_seed(std::numeric_limits<std::uint64_t>::max() - 3);
     eps[2].set_success(true);
-    const auto written = save_demos(p, eps, sample_meta());
+    const auto written = data::save_demos(p, eps, sample_meta());
     REQUIRE(written.total_episodes == 3);
     REQUIRE(written.total_steps == 19);
     REQUIRE(written.obs_dim == 4);
     REQUIRE_FALSE(fs::exists(p.string() + ".tmp"));
 
-    const DemoFile<S> f = load_demos<S>(p);
+    const data::DemoFile<S> f = data::load_demos<S>(p);
     REQUIRE(f.episodes.size() == 3);
     for (std::size_t i = 0; i < 3; ++i) REQUIRE(f.episodes[i] == eps[i]);
     REQUIRE(f.metadata.dataset_id == "point-expert-v0");
@@ -177,8 +177,8 @@ TEMPLATE_TEST_CASE("HDF5: round trip is bit-exact", "[data][hdf5]", float, doubl
 TEST_CASE("HDF5: float64 files load as float", "[data][hdf5]") {
     const fs::path p = temp_file("double.hdf5");
     const auto eps = sample_episodes<double>();
-    save_demos(p, eps, sample_meta());
-    const auto f = load_demos<float>(p);
+    data::save_demos(p, eps, sample_meta());
+    const auto f = data::load_demos<float>(p);
     REQUIRE(f.episodes[1].observations().isApprox(eps[1].observations().cast<float>()));
     REQUIRE(f.episodes[1].observations() == eps[1].observations().cast<float>());
 }
@@ -186,22 +186,22 @@ TEST_CASE("HDF5: float64 files load as float", "[data][hdf5]") {
 TEST_CASE("HDF5: datasets load by task and from several files", "[data][hdf5]") {
     const fs::path a = write_sample("tasks_a.hdf5");
     const fs::path b = temp_file("tasks_b.hdf5");
-    save_demos(b, std::vector<Trajectory<float>>{make_trajectory<float>(5, 3, 21)}, sample_meta());
+    data::save_demos(b, std::vector<data::Trajectory<float>>{make_trajectory<float>(5, 3, 21)}, sample_meta());
 
-    const auto t1 = load_task_dataset<float>(a, 1);
+    const auto t1 = data::load_task_dataset<float>(a, 1);
     REQUIRE(t1.size() == 2);
     REQUIRE(t1.demo(1) == sample_episodes()[2]);
-    REQUIRE_THROWS_WITH(load_task_dataset<float>(a, 2), Catch::Contains("no demos of task 2") &&
+    REQUIRE_THROWS_WITH(data::load_task_dataset<float>(a, 2), Catch::Contains("no demos of task 2") &&
                                                             Catch::Contains("tasks 1, 0"));
 
-    const auto m = load_multi_task_dataset<float>({a, b});
+    const auto m = data::load_multi_task_dataset<float>({a, b});
     REQUIRE(m.task_ids() == std::vector<Index>{0, 1, 3});
     REQUIRE(m.num_demos() == 4);
 
     // Saving a dataset and reading it back gives the same demos per task.
     const fs::path c = temp_file("tasks_c.hdf5");
-    save_demos(c, m, sample_meta());
-    const auto m2 = load_multi_task_dataset<float>(c);
+    data::save_demos(c, m, sample_meta());
+    const auto m2 = data::load_multi_task_dataset<float>(c);
     REQUIRE(m2.task(1).demo(0) == m.task(1).demo(0));
     REQUIRE(m2.num_transitions() == m.num_transitions());
 
@@ -209,54 +209,54 @@ TEST_CASE("HDF5: datasets load by task and from several files", "[data][hdf5]") 
     const fs::path other_env = temp_file("tasks_env.hdf5");
     auto meta = sample_meta();
     meta.env_name = "maze2d";
-    save_demos(other_env, sample_episodes(), meta);
-    REQUIRE_THROWS_WITH(load_multi_task_dataset<float>({a, other_env}),
+    data::save_demos(other_env, sample_episodes(), meta);
+    REQUIRE_THROWS_WITH(data::load_multi_task_dataset<float>({a, other_env}),
                         Catch::Contains("maze2d") && Catch::Contains("point"));
     const fs::path other_dims = temp_file("tasks_dims.hdf5");
-    save_demos(other_dims, std::vector<Trajectory<float>>{make_trajectory<float>(5, 0, 1, 6, 2)}, sample_meta());
-    REQUIRE_THROWS_AS(load_multi_task_dataset<float>({a, other_dims}), ShapeError);
-    REQUIRE_THROWS_WITH(load_multi_task_dataset<float>({a, other_dims}), Catch::Contains(other_dims.string()));
+    data::save_demos(other_dims, std::vector<data::Trajectory<float>>{make_trajectory<float>(5, 0, 1, 6, 2)}, sample_meta());
+    REQUIRE_THROWS_AS(data::load_multi_task_dataset<float>({a, other_dims}), ShapeError);
+    REQUIRE_THROWS_WITH(data::load_multi_task_dataset<float>({a, other_dims}), Catch::Contains(other_dims.string()));
 }
 
 TEST_CASE("HDF5: an existing file is not overwritten unless asked", "[data][hdf5]") {
     const fs::path p = write_sample("overwrite.hdf5");
     const auto before = read_bytes(p);
-    const std::vector<Trajectory<float>> one{make_trajectory<float>(3, 0, 99)};
-    REQUIRE_THROWS_AS(save_demos(p, one, sample_meta()), IoError);
-    REQUIRE_THROWS_WITH(save_demos(p, one, sample_meta()), Catch::Contains("exists") && Catch::Contains("overwrite"));
+    const std::vector<data::Trajectory<float>> one{make_trajectory<float>(3, 0, 99)};
+    REQUIRE_THROWS_AS(data::save_demos(p, one, sample_meta()), IoError);
+    REQUIRE_THROWS_WITH(data::save_demos(p, one, sample_meta()), Catch::Contains("exists") && Catch::Contains("overwrite"));
     REQUIRE(read_bytes(p) == before);
-    save_demos(p, one, sample_meta(), DemoSaveOptions{.overwrite = true});
-    REQUIRE(load_demos<float>(p).episodes.size() == 1);
+    data::save_demos(p, one, sample_meta(), data::DemoSaveOptions{.overwrite = true});
+    REQUIRE(data::load_demos<float>(p).episodes.size() == 1);
 }
 
 TEST_CASE("HDF5: invalid episodes are refused before anything is written", "[data][hdf5]") {
     const fs::path p = temp_file("refused.hdf5");
-    REQUIRE_THROWS_AS(save_demos(p, std::vector<Trajectory<float>>{}, sample_meta()), InvalidArgument);
+    REQUIRE_THROWS_AS(data::save_demos(p, std::vector<data::Trajectory<float>>{}, sample_meta()), InvalidArgument);
     auto eps = sample_episodes();
     eps.push_back(make_trajectory<float>(3, 0, 5, 5, 2));
-    REQUIRE_THROWS_WITH(save_demos(p, eps, sample_meta()), Catch::Contains("episode 3") && Catch::Contains("obs_dim 5"));
+    REQUIRE_THROWS_WITH(data::save_demos(p, eps, sample_meta()), Catch::Contains("episode 3") && Catch::Contains("obs_dim 5"));
     MatrixF obs = MatrixF::Zero(4, 3);
     obs(2, 1) = std::numeric_limits<float>::quiet_NaN();
     const std::vector<bool> flags(2, false);
-    const std::vector<Trajectory<float>> nan{Trajectory<float>(obs, MatrixF::Zero(2, 2), VectorF::Zero(2), flags, flags)};
-    REQUIRE_THROWS_AS(save_demos(p, nan, sample_meta()), NumericError);
-    const std::vector<Trajectory<float>> far_task{make_trajectory<float>(3, 9, 5)};
-    REQUIRE_THROWS_WITH(save_demos(p, far_task, sample_meta()), Catch::Contains("task id 9"));
-    const std::vector<Trajectory<float>> no_steps{Trajectory<float>(MatrixF::Zero(4, 1), MatrixF::Zero(2, 0),
+    const std::vector<data::Trajectory<float>> nan{data::Trajectory<float>(obs, MatrixF::Zero(2, 2), VectorF::Zero(2), flags, flags)};
+    REQUIRE_THROWS_AS(data::save_demos(p, nan, sample_meta()), NumericError);
+    const std::vector<data::Trajectory<float>> far_task{make_trajectory<float>(3, 9, 5)};
+    REQUIRE_THROWS_WITH(data::save_demos(p, far_task, sample_meta()), Catch::Contains("task id 9"));
+    const std::vector<data::Trajectory<float>> no_steps{data::Trajectory<float>(MatrixF::Zero(4, 1), MatrixF::Zero(2, 0),
                                                                     VectorF::Zero(0), {}, {})};
-    REQUIRE_THROWS_WITH(save_demos(p, no_steps, sample_meta()), Catch::Contains("no steps"));
+    REQUIRE_THROWS_WITH(data::save_demos(p, no_steps, sample_meta()), Catch::Contains("no steps"));
     REQUIRE_FALSE(fs::exists(p));
     REQUIRE_FALSE(fs::exists(p.string() + ".tmp"));
 
     // An unwritable destination is an IoError and leaves no temporary file.
     const fs::path missing_dir = temp_file("no_such_dir") / "demos.hdf5";
-    REQUIRE_THROWS_AS(save_demos(missing_dir, sample_episodes(), sample_meta()), IoError);
+    REQUIRE_THROWS_AS(data::save_demos(missing_dir, sample_episodes(), sample_meta()), IoError);
 }
 
 TEST_CASE("HDF5: files that are missing, foreign, truncated or corrupted", "[data][hdf5]") {
     const fs::path missing = temp_file("does_not_exist.hdf5");
     try {
-        (void)load_demos<float>(missing);
+        (void)data::load_demos<float>(missing);
         FAIL("no exception");
     } catch (const FormatError&) {
         FAIL("a missing file is an IoError, not a FormatError");
@@ -266,8 +266,8 @@ TEST_CASE("HDF5: files that are missing, foreign, truncated or corrupted", "[dat
 
     const fs::path text = temp_file("text.hdf5");
     std::ofstream(text) << "observations,actions\n1,2\n";
-    REQUIRE_THROWS_AS(load_demos<float>(text), FormatError);
-    REQUIRE_THROWS_WITH(load_demos<float>(text), Catch::Contains("not an HDF5 file"));
+    REQUIRE_THROWS_AS(data::load_demos<float>(text), FormatError);
+    REQUIRE_THROWS_WITH(data::load_demos<float>(text), Catch::Contains("not an HDF5 file"));
 
     const fs::path good = write_sample("to_truncate.hdf5");
     const auto bytes = read_bytes(good);
@@ -276,8 +276,8 @@ TEST_CASE("HDF5: files that are missing, foreign, truncated or corrupted", "[dat
         write_bytes(cut, std::vector<char>(bytes.begin(), bytes.begin() + static_cast<std::ptrdiff_t>(
                                                                                keep * static_cast<double>(bytes.size()))));
         INFO("kept " << keep << " of the file");
-        REQUIRE_THROWS_AS(load_demos<float>(cut), FormatError);
-        REQUIRE_THROWS_WITH(load_demos<float>(cut), Catch::Contains(cut.string()));
+        REQUIRE_THROWS_AS(data::load_demos<float>(cut), FormatError);
+        REQUIRE_THROWS_WITH(data::load_demos<float>(cut), Catch::Contains(cut.string()));
     }
 
     // Zeroed superblock: the signature is gone.
@@ -285,17 +285,17 @@ TEST_CASE("HDF5: files that are missing, foreign, truncated or corrupted", "[dat
     std::fill(corrupt.begin(), corrupt.begin() + 16, '\0');
     const fs::path bad = temp_file("corrupt.hdf5");
     write_bytes(bad, corrupt);
-    REQUIRE_THROWS_AS(load_demos<float>(bad), FormatError);
+    REQUIRE_THROWS_AS(data::load_demos<float>(bad), FormatError);
 
     // A flipped byte inside an array: the Fletcher-32 checksum catches it.
     {
         auto eps = sample_episodes();
         MatrixF obs = eps[1].observations();
         obs(2, 3) = 12345.678f;
-        eps[1] = Trajectory<float>(obs, eps[1].actions(), eps[1].rewards(), eps[1].terminations(),
+        eps[1] = data::Trajectory<float>(obs, eps[1].actions(), eps[1].rewards(), eps[1].terminations(),
                                    eps[1].truncations(), false, 0, 12);
         const fs::path marked = temp_file("marked.hdf5");
-        save_demos(marked, eps, sample_meta());
+        data::save_demos(marked, eps, sample_meta());
         auto raw = read_bytes(marked);
         const float marker = 12345.678f;
         char pattern[sizeof(float)];
@@ -305,8 +305,8 @@ TEST_CASE("HDF5: files that are missing, foreign, truncated or corrupted", "[dat
         *at ^= 0x01;  // still a finite float: only the checksum can tell
         const fs::path flipped = temp_file("flipped.hdf5");
         write_bytes(flipped, raw);
-        REQUIRE_THROWS_AS(load_demos<float>(flipped), FormatError);
-        REQUIRE_THROWS_WITH(load_demos<float>(flipped), Catch::Contains("episode_1/observations"));
+        REQUIRE_THROWS_AS(data::load_demos<float>(flipped), FormatError);
+        REQUIRE_THROWS_WITH(data::load_demos<float>(flipped), Catch::Contains("episode_1/observations"));
     }
 
     // An HDF5 file that is not a Minari-layout demo file.
@@ -315,7 +315,7 @@ TEST_CASE("HDF5: files that are missing, foreign, truncated or corrupted", "[dat
     const hid_t g = H5Gcreate2(f, "images", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
     H5Gclose(g);
     H5Fclose(f);
-    REQUIRE_THROWS_WITH(load_demos<float>(foreign), Catch::Contains("dataset_id") && Catch::Contains("Minari"));
+    REQUIRE_THROWS_WITH(data::load_demos<float>(foreign), Catch::Contains("dataset_id") && Catch::Contains("Minari"));
 }
 
 TEST_CASE("HDF5: malformed episodes name the file, episode and field", "[data][hdf5]") {
@@ -383,7 +383,7 @@ TEST_CASE("HDF5: malformed episodes name the file, episode and field", "[data][h
                             {"episode_0/observations", "obs_dim 4, expected 6"}, expect_dims(6, -1));
         expect_format_error("env_name", [](hid_t) {}, {"env_name", "'point'", "'maze2d'"},
                             [] {
-                                DemoLoadOptions o;
+                                data::DemoLoadOptions o;
                                 o.expected_env_name = "maze2d";
                                 return o;
                             }());
@@ -441,7 +441,7 @@ TEST_CASE("HDF5: malformed episodes name the file, episode and field", "[data][h
 TEST_CASE("HDF5: no corrupted block crashes the reader or loads changed data", "[data][hdf5][slow]") {
     const fs::path p = temp_file("sweep.hdf5");
     const auto eps = sample_episodes();
-    save_demos(p, eps, sample_meta());
+    data::save_demos(p, eps, sample_meta());
     const auto bytes = read_bytes(p);
     const fs::path bad = temp_file("sweep_bad.hdf5");
     int rejected = 0, unchanged = 0;
@@ -450,7 +450,7 @@ TEST_CASE("HDF5: no corrupted block crashes the reader or loads changed data", "
         for (std::size_t i = off; i < std::min(off + 32, c.size()); ++i) c[i] ^= 0x5a;
         write_bytes(bad, c);
         try {
-            const auto f = load_demos<float>(bad);
+            const auto f = data::load_demos<float>(bad);
             INFO("block at byte " << off << " loaded");
             REQUIRE(f.episodes.size() == eps.size());
             for (std::size_t e = 0; e < eps.size(); ++e) REQUIRE(f.episodes[e] == eps[e]);
@@ -499,7 +499,7 @@ TEST_CASE("HDF5: integer flags and a signed seed, as other writers store them, l
         delete_attr(f, "episode_0", "success");
         delete_attr(f, "episode_0", "task_id");
     });
-    const auto d = load_demos<float>(p);
+    const auto d = data::load_demos<float>(p);
     REQUIRE(d.episodes[0].terminations() == std::vector<bool>{false, false, false, false, false, true});
     REQUIRE(d.episodes[0].seed() == 77);
     REQUIRE(d.episodes[0].task_id() == 0);
@@ -571,13 +571,13 @@ TEST_CASE("HDF5: a demo save that fails on write names the reason and keeps the 
           "[data][hdf5][fault]") {
     const fs::path p = write_sample("full_disk.hdf5");
     const auto before = read_bytes(p);
-    std::vector<Trajectory<float>> many;
+    std::vector<data::Trajectory<float>> many;
     for (int k = 0; k < 40; ++k) many.push_back(make_trajectory<float>(50, k % 2, static_cast<std::uint64_t>(k)));
     const auto r = mpirl_test::run_with_file_size_limit(static_cast<rlim_t>(before.size()), [&] {
         try {
-            DemoSaveOptions o;
+            data::DemoSaveOptions o;
             o.overwrite = true;
-            save_demos(p, many, sample_meta(), o);
+            data::save_demos(p, many, sample_meta(), o);
         } catch (const IoError& e) {
             return std::string(e.what());
         }
@@ -587,7 +587,7 @@ TEST_CASE("HDF5: a demo save that fails on write names the reason and keeps the 
     CHECK(r.text == "save_demos: failed writing '" + p.string() + ".tmp': File too large");
     CHECK(read_bytes(p) == before);
     CHECK_FALSE(fs::exists(p.string() + ".tmp"));
-    CHECK(load_demos<float>(p).episodes.size() == 3);
+    CHECK(data::load_demos<float>(p).episodes.size() == 3);
 }
 
 // Writes the file that tests/data/check_h5py.py reads with h5py (the ctest
@@ -596,7 +596,7 @@ TEST_CASE("HDF5: a demo save that fails on write names the reason and keeps the 
 TEST_CASE("HDF5: file for the h5py check", "[data][hdf5][h5py]") {
     const char* env = std::getenv("MPIRL_H5PY_FILE");
     const fs::path p = env ? fs::path(env) : temp_file("h5py_check.hdf5");
-    std::vector<Trajectory<float>> eps;
+    std::vector<data::Trajectory<float>> eps;
     for (Index e = 0; e < 2; ++e) {
         const Index T = 5 + 2 * e;
         MatrixF obs(3, T + 1);
@@ -611,12 +611,12 @@ TEST_CASE("HDF5: file for the h5py check", "[data][hdf5][h5py]") {
         (e == 0 ? term : trunc).back() = true;
         eps.emplace_back(obs, act, rew, term, trunc, e == 0, 1 - e, e == 0 ? 123u : (1ULL << 63) + 5);
     }
-    DemoFileMetadata meta;
+    data::DemoFileMetadata meta;
     meta.dataset_id = "point-h5py-v0";
     meta.env_name = "point";
     meta.task_names = {"left", "right"};
-    save_demos(p, eps, meta, DemoSaveOptions{.overwrite = true});
-    const auto back = load_demos<float>(p);
+    data::save_demos(p, eps, meta, data::DemoSaveOptions{.overwrite = true});
+    const auto back = data::load_demos<float>(p);
     REQUIRE(back.episodes[0] == eps[0]);
     REQUIRE(back.episodes[1] == eps[1]);
 }

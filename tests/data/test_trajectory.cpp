@@ -15,7 +15,7 @@ TEMPLATE_TEST_CASE("Trajectory: recording an episode keeps every step in order",
     PointEnv<S> env(100);
     env.set_task(2);
     Rng rng(5);
-    Trajectory<S> tr;
+    data::Trajectory<S> tr;
     tr.set_task_id(env.task());
     tr.set_seed(5);
     const Vector<S> o0 = env.reset(rng);
@@ -49,13 +49,13 @@ TEMPLATE_TEST_CASE("Trajectory: recording an episode keeps every step in order",
     REQUIRE(tr.seed() == 5);
     tr.validate();
 
-    const Trajectory<S> copy = tr;
+    const data::Trajectory<S> copy = tr;
     tr.shrink_to_fit();
     REQUIRE(tr == copy);
 }
 
 TEST_CASE("Trajectory: success latches once the condition held at any step", "[data][trajectory]") {
-    Trajectory<float> tr;
+    data::Trajectory<float> tr;
     tr.begin(VectorF::Zero(2));
     StepResult<float> r;
     r.obs = VectorF::Zero(2);
@@ -70,7 +70,7 @@ TEST_CASE("Trajectory: success latches once the condition held at any step", "[d
 }
 
 TEST_CASE("Trajectory: push rejects bad steps with a clear error", "[data][trajectory]") {
-    Trajectory<float> tr;
+    data::Trajectory<float> tr;
     StepResult<float> r;
     r.obs = VectorF::Zero(3);
     REQUIRE_THROWS_AS(tr.push(VectorF::Zero(2), r), StateError);
@@ -110,38 +110,38 @@ TEST_CASE("Trajectory: construction from arrays checks T+1 vs T", "[data][trajec
     const MatrixF act = MatrixF::Ones(2, 4);
     const VectorF rew = VectorF::Ones(4);
     const std::vector<bool> flags(4, false);
-    const Trajectory<float> ok(obs, act, rew, flags, flags, true, 1, 99);
+    const data::Trajectory<float> ok(obs, act, rew, flags, flags, true, 1, 99);
     REQUIRE(ok.length() == 4);
     REQUIRE(ok.success());
     REQUIRE(ok.task_id() == 1);
     REQUIRE(ok.seed() == 99);
 
-    REQUIRE_THROWS_WITH(Trajectory<float>(obs, MatrixF::Ones(2, 5), rew, flags, flags),
+    REQUIRE_THROWS_WITH(data::Trajectory<float>(obs, MatrixF::Ones(2, 5), rew, flags, flags),
                         Catch::Contains("actions") && Catch::Contains("expected shape 2x4"));
-    REQUIRE_THROWS_WITH(Trajectory<float>(obs, act, VectorF::Ones(5), flags, flags), Catch::Contains("rewards"));
-    REQUIRE_THROWS_WITH(Trajectory<float>(obs, act, rew, std::vector<bool>(3), flags),
+    REQUIRE_THROWS_WITH(data::Trajectory<float>(obs, act, VectorF::Ones(5), flags, flags), Catch::Contains("rewards"));
+    REQUIRE_THROWS_WITH(data::Trajectory<float>(obs, act, rew, std::vector<bool>(3), flags),
                         Catch::Contains("terminations has 3 entries, expected 4"));
-    REQUIRE_THROWS_WITH(Trajectory<float>(obs, act, rew, flags, std::vector<bool>(5)),
+    REQUIRE_THROWS_WITH(data::Trajectory<float>(obs, act, rew, flags, std::vector<bool>(5)),
                         Catch::Contains("truncations has 5 entries"));
-    REQUIRE_THROWS_AS(Trajectory<float>(MatrixF(3, 0), MatrixF(2, 0), VectorF(0), {}, {}), ShapeError);
-    REQUIRE_THROWS_AS(Trajectory<float>(obs, act, rew, flags, flags, false, -1), InvalidArgument);
+    REQUIRE_THROWS_AS(data::Trajectory<float>(MatrixF(3, 0), MatrixF(2, 0), VectorF(0), {}, {}), ShapeError);
+    REQUIRE_THROWS_AS(data::Trajectory<float>(obs, act, rew, flags, flags, false, -1), InvalidArgument);
 }
 
 TEST_CASE("Trajectory: validate names the episode and the field", "[data][trajectory]") {
     MatrixF obs = MatrixF::Ones(3, 5);
     obs(1, 2) = std::numeric_limits<float>::quiet_NaN();
-    const Trajectory<float> bad_obs(obs, MatrixF::Ones(2, 4), VectorF::Ones(4), std::vector<bool>(4),
+    const data::Trajectory<float> bad_obs(obs, MatrixF::Ones(2, 4), VectorF::Ones(4), std::vector<bool>(4),
                                     std::vector<bool>(4));
     REQUIRE_THROWS_AS(bad_obs.validate("demo 7"), NumericError);
     REQUIRE_THROWS_WITH(bad_obs.validate("demo 7"), Catch::Contains("demo 7") && Catch::Contains("observations"));
 
     VectorF rew = VectorF::Ones(4);
     rew(3) = std::numeric_limits<float>::infinity();
-    const Trajectory<float> bad_rew(MatrixF::Ones(3, 5), MatrixF::Ones(2, 4), rew, std::vector<bool>(4),
+    const data::Trajectory<float> bad_rew(MatrixF::Ones(3, 5), MatrixF::Ones(2, 4), rew, std::vector<bool>(4),
                                     std::vector<bool>(4));
     REQUIRE_THROWS_WITH(bad_rew.validate("demo 2"), Catch::Contains("demo 2") && Catch::Contains("rewards"));
 
-    REQUIRE_THROWS_WITH(Trajectory<float>().validate("demo 0"), Catch::Contains("demo 0") && Catch::Contains("empty"));
+    REQUIRE_THROWS_WITH(data::Trajectory<float>().validate("demo 0"), Catch::Contains("demo 0") && Catch::Contains("empty"));
 }
 
 TEST_CASE("Trajectory: accessors check their index", "[data][trajectory]") {

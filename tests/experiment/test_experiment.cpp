@@ -35,10 +35,10 @@ struct PointFamily {
     static std::vector<Index> default_pool(const Env&, Index target) { return {target == 0 ? Index(2) : Index(0)}; }
     static Index default_target_demos(const Env&, Index) { return 3; }
     static Index horizon(const Env& env) { return env.horizon(); }
-    static TaskDataset<float> demos(Env env, Index task, Index n, Rng& rng) {
+    static data::TaskDataset<float> demos(Env env, Index task, Index n, Rng& rng) {
         env.set_task(task);
         auto act = [](const Env& e, const VectorF&, Rng&) { return e.expert_action(); };
-        return TaskDataset<float>(collect(env, act, n, rng).demos);
+        return data::TaskDataset<float>(data::collect(env, act, n, rng).demos);
     }
     static void defaults(ex::Settings& s) { s.pool_demos = 4; }
 };

@@ -45,13 +45,13 @@ int main(int argc, char** argv) {
     fs::remove(path);
 
     using mpirl_test::make_trajectory;
-    const std::vector<mpirl::Trajectory<float>> few{make_trajectory<float>(6, 1, 11), make_trajectory<float>(9, 0, 12)};
-    std::vector<mpirl::Trajectory<float>> many;
+    const std::vector<mpirl::data::Trajectory<float>> few{make_trajectory<float>(6, 1, 11), make_trajectory<float>(9, 0, 12)};
+    std::vector<mpirl::data::Trajectory<float>> many;
     for (int k = 0; k < 40; ++k) many.push_back(make_trajectory<float>(50, k % 2, static_cast<std::uint64_t>(k)));
-    mpirl::DemoSaveOptions overwrite;
+    mpirl::data::DemoSaveOptions overwrite;
     overwrite.overwrite = true;
 
-    mpirl::save_demos(path, few);
+    mpirl::data::save_demos(path, few);
     const std::vector<char> before = read_bytes(path);
 
     // From here on no file may grow past the good file's size.
@@ -61,7 +61,7 @@ int main(int argc, char** argv) {
 
     for (int attempt = 0; attempt < 2; ++attempt) {
         try {
-            mpirl::save_demos(path, many, {}, overwrite);
+            mpirl::data::save_demos(path, many, {}, overwrite);
             return fail("a save past the file size limit succeeded");
         } catch (const mpirl::IoError& e) {
             const std::string msg = e.what();
@@ -73,8 +73,8 @@ int main(int argc, char** argv) {
     if (fs::exists(path.string() + ".tmp")) return fail("a temporary file was left behind");
 
     // HDF5 is still usable: the old file loads, and a save that fits works.
-    if (mpirl::load_demos<float>(path).episodes.size() != few.size()) return fail("the previous file does not load");
-    mpirl::save_demos(path, few, {}, overwrite);
+    if (mpirl::data::load_demos<float>(path).episodes.size() != few.size()) return fail("the previous file does not load");
+    mpirl::data::save_demos(path, few, {}, overwrite);
     if (read_bytes(path) != before) return fail("a save after the failure wrote different bytes");
 
     fs::remove_all(dir);

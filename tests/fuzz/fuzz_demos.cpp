@@ -40,17 +40,17 @@ void check_no_open_ids() {
 
 void load(const fs::path& path) {
     try {
-        (void)mpirl::load_demos<float>(path);
+        (void)mpirl::data::load_demos<float>(path);
     } catch (const mpirl::Error&) {
         check_no_open_ids();
         return;
     }
     check_no_open_ids();
     try {  // a file that loads: again as double, with the dims checked against options
-        mpirl::DemoLoadOptions o;
+        mpirl::data::DemoLoadOptions o;
         o.expected_obs_dim = 4;
         o.expected_act_dim = 2;
-        (void)mpirl::load_demos<double>(path, o);
+        (void)mpirl::data::load_demos<double>(path, o);
     } catch (const mpirl::Error&) {
     }
     check_no_open_ids();

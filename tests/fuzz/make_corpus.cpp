@@ -81,7 +81,7 @@ void agents_corpus(const fs::path& dir) {
 
 // ------------------------------------------------------------------ demo files
 
-Trajectory<float> episode(Index T, Index task, std::uint64_t seed) {
+data::Trajectory<float> episode(Index T, Index task, std::uint64_t seed) {
     MatrixF obs(4, T + 1), act(2, T);
     VectorF rew(T);
     Rng rng(seed);
@@ -90,7 +90,7 @@ Trajectory<float> episode(Index T, Index task, std::uint64_t seed) {
     for (Index t = 0; t < T; ++t) rew(t) = -0.1f * static_cast<float>(t);
     std::vector<bool> term(static_cast<std::size_t>(T), false), trunc(static_cast<std::size_t>(T), false);
     term.back() = true;
-    return Trajectory<float>(obs, act, rew, term, trunc, true, task, seed);
+    return data::Trajectory<float>(obs, act, rew, term, trunc, true, task, seed);
 }
 
 /// Opens a copy of `src` read-write to break one rule in it.
@@ -132,17 +132,17 @@ struct Edit {
 
 void demos_corpus(const fs::path& dir) {
     fs::create_directories(dir);
-    DemoFileMetadata meta;
+    data::DemoFileMetadata meta;
     meta.env_name = "point-goal";
     const fs::path valid = dir / "valid.hdf5";
-    save_demos(valid, std::vector<Trajectory<float>>{episode(3, 0, 1), episode(2, 1, 2)}, meta,
-               DemoSaveOptions{.overwrite = true});
+    data::save_demos(valid, std::vector<data::Trajectory<float>>{episode(3, 0, 1), episode(2, 1, 2)}, meta,
+               data::DemoSaveOptions{.overwrite = true});
     meta.task_names = {"left", "right"};
-    save_demos(dir / "valid_task_names.hdf5", std::vector<Trajectory<float>>{episode(1, 1, 3)}, meta,
-               DemoSaveOptions{.overwrite = true});
-    std::vector<Trajectory<double>> doubles{Trajectory<double>(
+    data::save_demos(dir / "valid_task_names.hdf5", std::vector<data::Trajectory<float>>{episode(1, 1, 3)}, meta,
+               data::DemoSaveOptions{.overwrite = true});
+    std::vector<data::Trajectory<double>> doubles{data::Trajectory<double>(
         MatrixD::Zero(4, 3), MatrixD::Ones(2, 2), VectorD::Zero(2), {false, true}, {false, false})};
-    save_demos(dir / "valid_double.hdf5", doubles, DemoFileMetadata{}, DemoSaveOptions{.overwrite = true});
+    data::save_demos(dir / "valid_double.hdf5", doubles, data::DemoFileMetadata{}, data::DemoSaveOptions{.overwrite = true});
 
     const hsize_t two[2] = {3, 4}, one = 3, steps2[2] = {3, 2};
     const float nan3[3] = {0, std::numeric_limits<float>::quiet_NaN(), 0};

@@ -33,22 +33,22 @@ Env small_maze(Index horizon = 100) {
 
 /// `per_task[t]` expert demos of task t (none when 0), as make_demos in
 /// examples/maze2d_mpirl.cpp.
-MultiTaskDataset<float> expert_demos(Env env, const std::vector<Index>& per_task, std::uint64_t seed) {
+data::MultiTaskDataset<float> expert_demos(Env env, const std::vector<Index>& per_task, std::uint64_t seed) {
     envs::Maze2DExpert expert;
     auto act = [&expert](const Env& e, const VectorF&, Rng& r) { return expert.act(e, r); };
-    MultiTaskDataset<float> demos;
+    data::MultiTaskDataset<float> demos;
     for (Index t = 0; t < static_cast<Index>(per_task.size()); ++t) {
         const Index n = per_task[static_cast<std::size_t>(t)];
         if (n == 0) continue;
         env.set_task(t);
         Rng rng(seed * 7919 + 101 + static_cast<std::uint64_t>(t));
-        for (auto& d : collect(env, act, n, rng).demos) demos.add(std::move(d));
+        for (auto& d : data::collect(env, act, n, rng).demos) demos.add(std::move(d));
     }
     return demos;
 }
 
 /// 2 target demos of task 0 and 4 demos of each other task of the U maze.
-MultiTaskDataset<float> small_demos(const Env& env) { return expert_demos(env, {2, 4, 4, 4}, 3); }
+data::MultiTaskDataset<float> small_demos(const Env& env) { return expert_demos(env, {2, 4, 4, 4}, 3); }
 
 irl::MpirlConfig small_config() {
     irl::MpirlConfig c;
@@ -262,7 +262,7 @@ TEST_CASE("MPIRL with SAC as the agent: D and P learn and SAC trains on R = D + 
 
 TEST_CASE("MPIRL: a run resumed from a mid-run checkpoint equals an uninterrupted run", "[irl][mpirl][checkpoint]") {
     const Env env = small_maze();
-    const MultiTaskDataset<float> demos = small_demos(env);
+    const data::MultiTaskDataset<float> demos = small_demos(env);
     const Probe probe = make_probe(env, 32);
     const auto dir = temp_dir("mpirl_test_irl_mpirl_resume");
     irl::MpirlConfig cfg = small_config();
@@ -346,7 +346,7 @@ TEST_CASE("MPIRL: a run resumed from a mid-run checkpoint equals an uninterrupte
 
 TEST_CASE("MPIRL ablations: discriminator only has P = 0, proximity only has R = lambda P", "[irl][mpirl][ablation]") {
     const Env env = small_maze();
-    const MultiTaskDataset<float> demos = small_demos(env);
+    const data::MultiTaskDataset<float> demos = small_demos(env);
     const Probe p = make_probe(env, 48);
     TransitionBatch<float> batch;
     batch.obs = p.obs;
@@ -461,7 +461,7 @@ TEST_CASE("MPIRL: pretrained P rises towards the target goal along a corridor", 
 
 TEST_CASE("MPIRL: bad demos and bad config values raise clear errors", "[irl][mpirl][errors]") {
     const Env env = small_maze();
-    const MultiTaskDataset<float> demos = small_demos(env);
+    const data::MultiTaskDataset<float> demos = small_demos(env);
     const irl::MpirlConfig cfg = small_config();
 
     auto message_of = [&](auto&& make) -> std::string {
@@ -482,13 +482,13 @@ TEST_CASE("MPIRL: bad demos and bad config values raise clear errors", "[irl][mp
         REQUIRE_THROWS_AS(Method(env, expert_demos(two, {2, 2}, 1), 0, cfg, small_ppo(), 1), ShapeError);
     }
     SECTION("a target task without demos is an InvalidArgument naming it") {
-        const MultiTaskDataset<float> pool = demos.without(0);
+        const data::MultiTaskDataset<float> pool = demos.without(0);
         const std::string msg = message_of([&] { Method(env, pool, 0, cfg, small_ppo(), 1); });
         INFO(msg);
         REQUIRE(contains(msg, "target task 0"));
     }
     SECTION("an empty dataset is an InvalidArgument") {
-        const std::string msg = message_of([&] { Method(env, MultiTaskDataset<float>{}, 0, cfg, small_ppo(), 1); });
+        const std::string msg = message_of([&] { Method(env, data::MultiTaskDataset<float>{}, 0, cfg, small_ppo(), 1); });
         INFO(msg);
         REQUIRE(contains(msg, "no demonstrations"));
     }

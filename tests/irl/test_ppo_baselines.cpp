@@ -40,17 +40,17 @@ Env small_env() {
 }
 
 /// `n_target` demos of the target task and `n_pool` of each other task.
-MultiTaskDataset<float> make_demos(Index n_target, Index n_pool) {
+data::MultiTaskDataset<float> make_demos(Index n_target, Index n_pool) {
     Env env = small_env();
     envs::Maze2DExpert expert;
     auto act = [&expert](const Env& e, const VectorF&, Rng& r) { return expert.act(e, r); };
-    MultiTaskDataset<float> demos;
+    data::MultiTaskDataset<float> demos;
     for (Index t = 0; t < env.num_tasks(); ++t) {
         const Index n = t == kTarget ? n_target : n_pool;
         if (n == 0) continue;
         env.set_task(t);
         Rng rng(101 + static_cast<std::uint64_t>(t));
-        for (auto& d : collect(env, act, n, rng).demos) demos.add(std::move(d));
+        for (auto& d : data::collect(env, act, n, rng).demos) demos.add(std::move(d));
     }
     return demos;
 }
@@ -196,7 +196,7 @@ bool same(std::span<const float> a, std::span<const float> b) {
 /// fresh method resumed from it for the rest; the final agents and
 /// histories must be identical.
 template <class Method, class MakeConfig>
-void check_resume(MakeConfig make_config, const MultiTaskDataset<float>& demos, const std::string& tag) {
+void check_resume(MakeConfig make_config, const data::MultiTaskDataset<float>& demos, const std::string& tag) {
     const std::filesystem::path ckpt =
         std::filesystem::temp_directory_path() / ("mpirl_test_ppo_baselines_" + tag + ".ckpt");
     std::filesystem::remove(ckpt);
@@ -237,11 +237,11 @@ void check_resume(MakeConfig make_config, const MultiTaskDataset<float>& demos, 
 }
 
 /// Target demos whose observations have one entry too many.
-MultiTaskDataset<float> wrong_dim_demos() {
+data::MultiTaskDataset<float> wrong_dim_demos() {
     const Index obs_dim = small_env().obs_dim() + 1, T = 10;
-    MultiTaskDataset<float> d;
+    data::MultiTaskDataset<float> d;
     for (Index task : {Index{0}, Index{1}}) {
-        Trajectory<float> tr(MatrixF::Zero(obs_dim, T + 1), MatrixF::Zero(2, T), VectorF::Zero(T),
+        data::Trajectory<float> tr(MatrixF::Zero(obs_dim, T + 1), MatrixF::Zero(2, T), VectorF::Zero(T),
                              std::vector<bool>(T, false), std::vector<bool>(T, false), false, task, 0);
         d.add(std::move(tr));
     }
@@ -249,7 +249,7 @@ MultiTaskDataset<float> wrong_dim_demos() {
 }
 
 /// A rollout-like batch of demo transitions.
-TransitionBatch<float> demo_batch(const MultiTaskDataset<float>& demos, Index n, float env_reward) {
+TransitionBatch<float> demo_batch(const data::MultiTaskDataset<float>& demos, Index n, float env_reward) {
     Rng rng(5);
     TransitionBatch<float> b = demos.task(kTarget).sample_transitions(n, rng);
     b.env_reward.setConstant(env_reward);
@@ -304,7 +304,7 @@ TEST_CASE("AIRL: its reward is f - log pi of the agent, or f alone", "[irl][airl
     const VectorF f = m.discriminator().f(b.obs, b.act, b.next_obs);
     const VectorF lp = m.agent().log_prob(b.obs, b.act).transpose();
     CHECK((m.reward().label(b, rng) - (f - lp)).cwiseAbs().maxCoeff() < 1e-5f);
-    m.reward().form = irl::AirlRewardForm::F;
+    m.reward().form = reward::AirlRewardForm::F;
     CHECK(m.reward().label(b, rng) == f);
     // the environment's reward is never read
     CHECK(m.reward().label(demo_batch(demos, 64, 7.f), rng) == f);
@@ -409,7 +409,7 @@ TEST_CASE("GAIL: after its updates D scores demo pairs above policy and random-a
     cfg.disc_updates = 50;
     irl::Gail<Env> m(small_env(), demos, kTarget, cfg, small_ppo(), 1);
     m.train();
-    auto [obs, act] = stack_pairs_of(demos, {kTarget});
+    auto [obs, act] = data::stack_pairs_of(demos, {kTarget});
     MatrixF random_act(act.rows(), act.cols());
     Rng rng(11);
     rng.fill_uniform(random_act, -1.0, 1.0);
@@ -519,7 +519,7 @@ TEST_CASE("PPO-based methods: one BC start per seed, and fine-tuning with the de
     std::filesystem::remove(ckpt);
     CHECK(same(resumed.agent().policy_net().parameters(), full.agent().policy_net().parameters()));
     CHECK(resumed.agent().bc_weight() == full.agent().bc_weight());
-    const FinalEvaluation a = full.evaluate_final(), b = resumed.evaluate_final();
+    const eval::FinalEvaluation a = full.evaluate_final(), b = resumed.evaluate_final();
     CHECK(a.episodes == 100);
     CHECK(a.deterministic.returns == b.deterministic.returns);
     CHECK(a.stochastic.returns == b.stochastic.returns);
@@ -562,8 +562,8 @@ TEST_CASE("Agent contracts: PPO is on-policy, SAC off-policy, and every method's
     STATIC_REQUIRE_FALSE(rl::OffPolicyAgent<rl::Ppo<float>, Env>);
     STATIC_REQUIRE(rl::OffPolicyAgent<rl::Sac<float>, Env>);
     STATIC_REQUIRE_FALSE(rl::OnPolicyAgent<rl::Sac<float>, Env>);
-    STATIC_REQUIRE(irl::LogProbAgent<rl::Ppo<float>>);
-    STATIC_REQUIRE(irl::LogProbAgent<rl::Sac<float>>);
+    STATIC_REQUIRE(rl::LogProbAgent<rl::Ppo<float>>);
+    STATIC_REQUIRE(rl::LogProbAgent<rl::Sac<float>>);
     const auto demos = make_demos(2, 3);
     const rl::PpoConfig p = small_ppo();
     irl::Oracle<Env> oracle(small_env(), demos, kTarget, oracle_config(0), p, 4);

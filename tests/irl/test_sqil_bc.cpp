@@ -33,17 +33,17 @@ Env small_env() {
 }
 
 // n_target demos of the target task and n_pool of each other task.
-MultiTaskDataset<float> make_demos(Index n_target, Index n_pool, std::uint64_t seed = 11) {
+data::MultiTaskDataset<float> make_demos(Index n_target, Index n_pool, std::uint64_t seed = 11) {
     Env env = small_env();
     envs::Maze2DExpert expert;
     auto act = [&expert](const Env& e, const VectorF&, Rng& r) { return expert.act(e, r); };
-    MultiTaskDataset<float> demos;
+    data::MultiTaskDataset<float> demos;
     for (Index t = 0; t < env.num_tasks(); ++t) {
         const Index n = t == kTarget ? n_target : n_pool;
         if (n == 0) continue;
         env.set_task(t);
         Rng rng(seed * 7919 + static_cast<std::uint64_t>(t));
-        for (auto& d : collect(env, act, n, rng).demos) demos.add(std::move(d));
+        for (auto& d : data::collect(env, act, n, rng).demos) demos.add(std::move(d));
     }
     return demos;
 }
@@ -90,8 +90,8 @@ using Column = std::vector<float>;
 Column column(const MatrixF& m, Index j) { return Column(m.col(j).data(), m.col(j).data() + m.rows()); }
 
 // Every [s; a] of the given tasks' demos.
-std::set<Column> demo_pairs(const MultiTaskDataset<float>& d, const std::vector<Index>& tasks) {
-    auto [obs, act] = stack_pairs_of(d, tasks);
+std::set<Column> demo_pairs(const data::MultiTaskDataset<float>& d, const std::vector<Index>& tasks) {
+    auto [obs, act] = data::stack_pairs_of(d, tasks);
     MatrixF x(obs.rows() + act.rows(), obs.cols());
     x << obs, act;
     std::set<Column> out;
@@ -123,9 +123,9 @@ double mean_q(rl::Sac<float>& sac, const MatrixF& obs, const MatrixF& act) {
 }
 
 // A demo with one observation entry too many for Maze2D.
-Trajectory<float> wrong_dims_demo(Index task) {
+data::Trajectory<float> wrong_dims_demo(Index task) {
     const Index T = 5;
-    return Trajectory<float>(MatrixF::Zero(5, T + 1), MatrixF::Zero(2, T), VectorF::Zero(T), std::vector<bool>(T, false),
+    return data::Trajectory<float>(MatrixF::Zero(5, T + 1), MatrixF::Zero(2, T), VectorF::Zero(T), std::vector<bool>(T, false),
                              std::vector<bool>(T, false), false, task);
 }
 
@@ -133,7 +133,7 @@ Trajectory<float> wrong_dims_demo(Index task) {
 
 TEST_CASE("SQIL: a few iterations end to end with finite diagnostics and the utd ratio's gradient steps", "[irl][sqil]") {
     auto demos = make_demos(2, 2);
-    const auto [t_obs, t_act] = stack_pairs_of(demos, {kTarget});
+    const auto [t_obs, t_act] = data::stack_pairs_of(demos, {kTarget});
     irl::Sqil<Env> m(small_env(), demos, kTarget, small_sqil(800), small_sac(), 3);
     REQUIRE(m.uses_pool());
     REQUIRE(m.target_buffer().size() == 200);
@@ -272,7 +272,7 @@ TEST_CASE("SQIL: bad configurations and demonstrations throw", "[irl][sqil]") {
     REQUIRE_THROWS_AS(irl::Sqil<Env>(small_env(), demos, kTarget, cfg, small_sac(), 1), InvalidArgument);
     REQUIRE_THROWS_AS(irl::Sqil<Env>(small_env(), demos.without(kTarget), kTarget, small_sqil(200), small_sac(), 1),
                       InvalidArgument);
-    MultiTaskDataset<float> wrong;
+    data::MultiTaskDataset<float> wrong;
     wrong.add(wrong_dims_demo(kTarget));
     REQUIRE_THROWS_AS(irl::Sqil<Env>(small_env(), wrong, kTarget, small_sqil(200), small_sac(), 1), ShapeError);
     // the reward model of constant-reward batches must never be called
@@ -283,7 +283,7 @@ TEST_CASE("SQIL: bad configurations and demonstrations throw", "[irl][sqil]") {
 
 TEST_CASE("BC: cloning fits the target demos and ignores D_multi", "[irl][bc]") {
     auto demos = make_demos(2, 2);
-    const auto [t_obs, t_act] = stack_pairs_of(demos, {kTarget});
+    const auto [t_obs, t_act] = data::stack_pairs_of(demos, {kTarget});
     irl::BcConfig cfg;
     cfg.train.eval_episodes = 3;
     irl::Bc<Env> bc(small_env(), demos, kTarget, cfg, small_ppo(), 5);
@@ -331,7 +331,7 @@ TEST_CASE("BC: a checkpoint round trip gives identical actions and history", "[i
     const fs::path ckpt = dir / "bc_roundtrip.bin";
     fs::remove(ckpt);
     auto demos = make_demos(2, 0);
-    const auto [t_obs, t_act] = stack_pairs_of(demos, {kTarget});
+    const auto [t_obs, t_act] = data::stack_pairs_of(demos, {kTarget});
     irl::BcConfig cfg;
     cfg.bc.epochs = 50;
     cfg.train.eval_episodes = 2;
@@ -361,7 +361,7 @@ TEST_CASE("BC: a checkpoint round trip gives identical actions and history", "[i
 TEST_CASE("BC: an empty target dataset and mismatched dimensions throw", "[irl][bc]") {
     auto demos = make_demos(1, 1);
     REQUIRE_THROWS_AS(irl::Bc<Env>(small_env(), demos.without(kTarget), kTarget, {}, small_ppo(), 1), InvalidArgument);
-    MultiTaskDataset<float> wrong;
+    data::MultiTaskDataset<float> wrong;
     wrong.add(wrong_dims_demo(kTarget));
     REQUIRE_THROWS_AS(irl::Bc<Env>(small_env(), wrong, kTarget, {}, small_ppo(), 1), ShapeError);
     irl::BcConfig cfg;

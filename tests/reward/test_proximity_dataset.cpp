@@ -8,7 +8,7 @@
 #include <filesystem>
 
 using namespace mpirl;
-using Dataset = ProximityDataset<double>;
+using Dataset = reward::ProximityDataset<double>;
 
 namespace {
 
@@ -20,8 +20,8 @@ MatrixD corridor(Index n, double offset = 0.0) {
 }
 MatrixD zeros_act(Index n) { return MatrixD::Zero(1, n); }
 
-ProximityOptions opts(double gamma, RelabelMode mode = RelabelMode::Overwrite) {
-    ProximityOptions o;
+reward::ProximityOptions opts(double gamma, reward::RelabelMode mode = reward::RelabelMode::Overwrite) {
+    reward::ProximityOptions o;
     o.gamma = gamma;
     o.mode = mode;
     o.relabel_batch = 1;
@@ -81,13 +81,13 @@ TEST_CASE("Proximity: a predicted anchor propagates backwards and clips at -1", 
 }
 
 TEST_CASE("Proximity: overwrite mode replaces, keep-max mode keeps the better label", "[reward][proximity]") {
-    for (auto mode : {RelabelMode::Overwrite, RelabelMode::KeepMax}) {
+    for (auto mode : {reward::RelabelMode::Overwrite, reward::RelabelMode::KeepMax}) {
         Dataset d(1, 1, opts(0.1, mode));
         d.add_multitask(corridor(5), zeros_act(5));
         d.relabel_from(0, 4, true, 0.0);  // labels -0.4 .. 0
         d.relabel_from(0, 2, false, -0.9);  // a worse estimate at state 2
         const auto& tr = d.trajectory(0);
-        if (mode == RelabelMode::Overwrite) {
+        if (mode == reward::RelabelMode::Overwrite) {
             REQUIRE(tr.labels(2) == Approx(-0.9));
             REQUIRE(tr.labels(1) == Approx(-1.0));
             REQUIRE(tr.labels(0) == Approx(-1.0));
@@ -102,7 +102,7 @@ TEST_CASE("Proximity: overwrite mode replaces, keep-max mode keeps the better la
 
 TEST_CASE("Proximity: frozen expert states keep 0 and restart the count", "[reward][proximity]") {
     for (bool restart : {true, false}) {
-        ProximityOptions o = opts(0.1);
+        reward::ProximityOptions o = opts(0.1);
         o.restart_at_expert = restart;
         Dataset d(1, 1, o);
         d.add_multitask(corridor(6), zeros_act(6));
@@ -134,7 +134,7 @@ TEST_CASE("Proximity: target demos are never relabelled", "[reward][proximity]")
 }
 
 TEST_CASE("Proximity: relabel() anchors at a drawn state using batched predictions", "[reward][proximity]") {
-    ProximityOptions o = opts(0.05);
+    reward::ProximityOptions o = opts(0.05);
     o.relabel_batch = 16;
     Dataset d(1, 1, o);
     d.add_multitask(corridor(20), zeros_act(20));
@@ -175,7 +175,7 @@ TEST_CASE("Proximity: relabel() anchors at a drawn state using batched predictio
 }
 
 TEST_CASE("Proximity: sampling mixes target states at the set fraction", "[reward][proximity]") {
-    ProximityOptions o = opts(0.1);
+    reward::ProximityOptions o = opts(0.1);
     o.target_fraction = 0.25;
     Dataset d(1, 1, o);
     d.add_target(corridor(10, 1000.0), zeros_act(10));
@@ -196,14 +196,14 @@ TEST_CASE("Proximity: sampling mixes target states at the set fraction", "[rewar
 }
 
 TEST_CASE("Proximity: the policy FIFO drops the oldest segments beyond capacity", "[reward][proximity]") {
-    ProximityOptions o = opts(0.1);
+    reward::ProximityOptions o = opts(0.1);
     o.policy_capacity = 25;
     Dataset d(1, 1, o);
     d.add_multitask(corridor(5), zeros_act(5));
     for (int k = 0; k < 4; ++k) d.add_policy(corridor(10, 10.0 * k), zeros_act(10), VectorD::Constant(10, -0.3));
     REQUIRE(d.num_policy_states() == 20);
     REQUIRE(d.num_trajectories() == 3);
-    REQUIRE(d.trajectory(0).source == ProximitySource::MultiTask);
+    REQUIRE(d.trajectory(0).source == reward::ProximitySource::MultiTask);
     REQUIRE(d.trajectory(1).states(0, 0) == 20.0);  // segments 0 and 1 dropped
     REQUIRE(d.trajectory(2).labels.isApproxToConstant(-0.3));
 }
@@ -231,7 +231,7 @@ TEST_CASE("Proximity: checkpoint round trip restores labels and flags", "[reward
 
 TEST_CASE("Proximity: bad input raises clear errors", "[reward][proximity]") {
     REQUIRE_THROWS_AS(Dataset(0, 1), InvalidArgument);
-    ProximityOptions bad;
+    reward::ProximityOptions bad;
     bad.gamma = 0.0;
     REQUIRE_THROWS_WITH(Dataset(1, 1, bad), Catch::Contains("gamma"));
     Dataset d(2, 1, opts(0.1));

@@ -21,7 +21,7 @@ namespace {
 
 // A synthetic task family on a 2-D plane: task k moves from a random start
 // in direction (cos th_k, sin th_k) with action = that direction.
-Trajectory<float> synthetic_demo(Index task, Index T, Rng& rng, Index num_tasks) {
+data::Trajectory<float> synthetic_demo(Index task, Index T, Rng& rng, Index num_tasks) {
     const double th = 2.0 * 3.14159265358979 * static_cast<double>(task) / static_cast<double>(num_tasks);
     MatrixF obs(2, T + 1), act(2, T);
     obs(0, 0) = static_cast<float>(rng.uniform(-1, 1));
@@ -31,12 +31,12 @@ Trajectory<float> synthetic_demo(Index task, Index T, Rng& rng, Index num_tasks)
         act(1, t) = static_cast<float>(std::sin(th) + 0.05 * rng.normal());
         obs.col(t + 1) = obs.col(t) + 0.05f * act.col(t);
     }
-    return Trajectory<float>(obs, act, VectorF::Zero(T), std::vector<bool>(T, false), std::vector<bool>(T, false), true,
+    return data::Trajectory<float>(obs, act, VectorF::Zero(T), std::vector<bool>(T, false), std::vector<bool>(T, false), true,
                              task, 0);
 }
 
-MultiTaskDataset<float> synthetic_dataset(Index num_tasks, Index demos, Index T, Rng& rng) {
-    MultiTaskDataset<float> d;
+data::MultiTaskDataset<float> synthetic_dataset(Index num_tasks, Index demos, Index T, Rng& rng) {
+    data::MultiTaskDataset<float> d;
     for (Index k = 0; k < num_tasks; ++k)
         for (Index i = 0; i < demos; ++i) d.add(synthetic_demo(k, T, rng, num_tasks));
     return d;
@@ -47,9 +47,9 @@ MultiTaskDataset<float> synthetic_dataset(Index num_tasks, Index demos, Index T,
 TEST_CASE("GAIL reward forms match their closed forms", "[reward][gail]") {
     VectorD z(3);
     z << -2.0, 0.0, 3.0;
-    const VectorD a = gail_reward<double>(z, GailRewardForm::NegLogOneMinusD);
-    const VectorD b = gail_reward<double>(z, GailRewardForm::LogD);
-    const VectorD c = gail_reward<double>(z, GailRewardForm::Logit);
+    const VectorD a = gail_reward<double>(z, reward::GailRewardForm::NegLogOneMinusD);
+    const VectorD b = gail_reward<double>(z, reward::GailRewardForm::LogD);
+    const VectorD c = gail_reward<double>(z, reward::GailRewardForm::Logit);
     for (Index i = 0; i < 3; ++i) {
         const double d = 1.0 / (1.0 + std::exp(-z(i)));
         REQUIRE(a(i) == Approx(-std::log(1.0 - d)));
@@ -59,15 +59,15 @@ TEST_CASE("GAIL reward forms match their closed forms", "[reward][gail]") {
     // stable far in the tails
     VectorD big(2);
     big << -80.0, 80.0;
-    REQUIRE(gail_reward<double>(big, GailRewardForm::NegLogOneMinusD).allFinite());
-    REQUIRE(gail_reward<double>(big, GailRewardForm::LogD)(0) == Approx(-80.0));
+    REQUIRE(gail_reward<double>(big, reward::GailRewardForm::NegLogOneMinusD).allFinite());
+    REQUIRE(gail_reward<double>(big, reward::GailRewardForm::LogD)(0) == Approx(-80.0));
 }
 
 TEST_CASE("Discriminator separates expert from other pairs", "[reward][discriminator]") {
     Rng rng(11);
-    DiscriminatorOptions o;
+    reward::DiscriminatorOptions o;
     o.hidden = {64, 64};
-    Discriminator<float> d(2, 1, o, rng);
+    reward::Discriminator<float> d(2, 1, o, rng);
     auto draw = [&](double cx, Index n, MatrixF& obs, MatrixF& act) {
         obs.resize(2, n);
         act.resize(1, n);
@@ -81,7 +81,7 @@ TEST_CASE("Discriminator separates expert from other pairs", "[reward][discrimin
     draw(1.0, 512, eo, ea);
     draw(-1.0, 512, oo, oa);
     d.fit_input_scaler(eo, ea);
-    DiscriminatorStats st;
+    reward::DiscriminatorStats st;
     for (int i = 0; i < 150; ++i) {
         draw(1.0, 64, eo, ea);
         draw(-1.0, 64, oo, oa);
@@ -101,15 +101,15 @@ TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", 
     Rng rng(5);
     const Index K = 3;
     const auto data = synthetic_dataset(K, 6, 40, rng);
-    MultiTaskDiscriminatorOptions o;
+    reward::MultiTaskDiscriminatorOptions o;
     o.lstm_hidden = 16;
     o.head_hidden = {64, 64};
     o.demo_stride = 4;
     o.positives_per_task = 32;
-    MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
     const auto all = data.task(0).all_pairs();
     d.fit_input_scaler(all.obs, all.act);
-    MultiTaskDiscriminatorStats st;
+    reward::MultiTaskDiscriminatorStats st;
     for (int i = 0; i < 250; ++i) st = d.update_from(data, nullptr, nullptr, rng);
     CHECK(st.expert_accuracy > 0.9);
     CHECK(st.other_accuracy > 0.9);
@@ -136,7 +136,7 @@ TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", 
     REQUIRE(st.other_accuracy > 0.8);
 
     // the reward model conditions on the target demos
-    TargetDiscriminatorReward<float> reward(d, data, 1);
+    reward::TargetDiscriminatorReward<float> reward(d, data, 1);
     TransitionBatch<float> b;
     const auto target_pairs = data.task(1).sample_pairs(50, rng);
     b.obs = target_pairs.obs;
@@ -145,29 +145,29 @@ TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", 
     const VectorF r = reward.label(b, rng);
     REQUIRE(r.size() == 50);
     REQUIRE(r.mean() > 0.7f);
-    TargetDiscriminatorReward<float> mean_reward(d, data, 1, DemoConditioning::MeanOfAll);
+    reward::TargetDiscriminatorReward<float> mean_reward(d, data, 1, reward::DemoConditioning::MeanOfAll);
     REQUIRE(mean_reward.label(b, rng).mean() > 0.7f);
 }
 
 TEST_CASE("Multi-task discriminator: strided sequences, errors, checkpoints", "[reward][multitask]") {
     Rng rng(2);
-    MultiTaskDiscriminatorOptions o;
+    reward::MultiTaskDiscriminatorOptions o;
     o.lstm_hidden = 8;
     o.head_hidden = {16};
     o.demo_stride = 10;
     o.demo_max_length = 20;
-    MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
     REQUIRE(d.make_sequence(MatrixF::Zero(2, 101), MatrixF::Zero(2, 100)).cols() == 10);
     REQUIRE(d.make_sequence(MatrixF::Zero(2, 1001), MatrixF::Zero(2, 1000)).cols() == 20);  // stride grows to 50
     REQUIRE_THROWS_AS(d.make_sequence(MatrixF::Zero(2, 1), MatrixF::Zero(2, 0)), InvalidArgument);
-    MultiTaskDataset<float> one;
+    data::MultiTaskDataset<float> one;
     one.add(synthetic_demo(0, 10, rng, 2));
     REQUIRE_THROWS_WITH(d.update_from(one, nullptr, nullptr, rng), Catch::Contains("no negatives"));
-    MultiTaskDataset<float> empty;
+    data::MultiTaskDataset<float> empty;
     REQUIRE_THROWS_AS(d.update_from(empty, nullptr, nullptr, rng), StateError);
-    MultiTaskDiscriminatorOptions bad = o;
+    reward::MultiTaskDiscriminatorOptions bad = o;
     bad.policy_negative_fraction = 1.5;
-    REQUIRE_THROWS_AS(MultiTaskDiscriminator<float>(2, 2, bad, rng), InvalidArgument);
+    REQUIRE_THROWS_AS(reward::MultiTaskDiscriminator<float>(2, 2, bad, rng), InvalidArgument);
 
     const auto data = synthetic_dataset(2, 2, 20, rng);
     d.update_from(data, nullptr, nullptr, rng);
@@ -176,7 +176,7 @@ TEST_CASE("Multi-task discriminator: strided sequences, errors, checkpoints", "[
     d.save(w, "d");
     w.save(path, "MPIRLTST", 1);
     Rng other(99);
-    MultiTaskDiscriminator<float> e(2, 2, o, other);
+    reward::MultiTaskDiscriminator<float> e(2, 2, o, other);
     ArchiveReader r(path, "MPIRLTST", 1, 1);
     e.load(r, "d");
     const auto tau = data.task(0).demo(0);
@@ -198,11 +198,11 @@ TEST_CASE("Proximity pretraining with relabelling orders corridor states by dist
     // demos walk from random starts to the end in 50 steps or fewer.
     Rng rng(8);
     const Index T = 50;
-    ProximityOptions po;
+    reward::ProximityOptions po;
     po.gamma = 1.0 / T;
     po.relabel_batch = 64;
     po.target_fraction = 0.2;
-    ProximityDataset<float> data(1, 1, po);
+    reward::ProximityDataset<float> data(1, 1, po);
     for (int i = 0; i < 2; ++i) {
         MatrixF s(1, 10);
         for (Index t = 0; t < 10; ++t) s(0, t) = static_cast<float>(0.9 + 0.01 * t + 0.002 * rng.uniform());
@@ -214,10 +214,10 @@ TEST_CASE("Proximity pretraining with relabelling orders corridor states by dist
         for (Index t = 0; t < T; ++t) s(0, t) = static_cast<float>(start + (1.0 - start) * double(t) / double(T - 1));
         data.add_multitask(s, MatrixF::Zero(1, T));
     }
-    ProximityModelOptions mo;
+    reward::ProximityModelOptions mo;
     mo.hidden = {32, 32};
     mo.batch_size = 128;
-    ProximityModel<float> p(1, mo, rng);
+    reward::ProximityModel<float> p(1, mo, rng);
     MatrixF all(1, 101);
     for (Index i = 0; i <= 100; ++i) all(0, i) = static_cast<float>(i) / 100.0f;
     p.fit_input_scaler(all);
@@ -241,47 +241,47 @@ TEST_CASE("Proximity pretraining with relabelling orders corridor states by dist
 TEST_CASE("MPIRL reward combines D and P, with shaping and ablations", "[reward][mpirl]") {
     Rng rng(4);
     const auto data = synthetic_dataset(2, 2, 20, rng);
-    MultiTaskDiscriminatorOptions o;
+    reward::MultiTaskDiscriminatorOptions o;
     o.lstm_hidden = 8;
     o.head_hidden = {16};
-    MultiTaskDiscriminator<float> d(2, 2, o, rng);
-    ProximityModelOptions mo;
+    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    reward::ProximityModelOptions mo;
     mo.hidden = {16};
-    ProximityModel<float> p(2, mo, rng);
-    TargetDiscriminatorReward<float> dr(d, data, 0);
+    reward::ProximityModel<float> p(2, mo, rng);
+    reward::TargetDiscriminatorReward<float> dr(d, data, 0);
     TransitionBatch<float> b;
     b.obs = MatrixF::Random(2, 8);
     b.act = MatrixF::Random(2, 8);
     b.next_obs = MatrixF::Random(2, 8);
-    MpirlRewardOptions ro;
+    reward::MpirlRewardOptions ro;
     ro.lambda_prox = 0.5;
-    MpirlReward<float> r(dr, p, ro);
+    reward::MpirlReward<float> r(dr, p, ro);
     Rng a(1), c(1);
     const VectorF full = r.label(b, a);
     const auto t = r.terms(b, c);
     REQUIRE(full.isApprox(t.discriminator + 0.5f * t.proximity));
     REQUIRE(t.proximity.isApprox(p.predict(b.obs)));
-    ro.shaping = ProximityShaping::PotentialDifference;
-    MpirlReward<float> shaped(dr, p, ro);
+    ro.shaping = reward::ProximityShaping::PotentialDifference;
+    reward::MpirlReward<float> shaped(dr, p, ro);
     Rng e(1);
     REQUIRE(shaped.terms(b, e).proximity.isApprox(p.predict(b.next_obs) - p.predict(b.obs)));
     ro.use_discriminator = false;
-    ro.shaping = ProximityShaping::Additive;
-    MpirlReward<float> prox_only(dr, p, ro);
+    ro.shaping = reward::ProximityShaping::Additive;
+    reward::MpirlReward<float> prox_only(dr, p, ro);
     REQUIRE(prox_only.label(b, e).isApprox(0.5f * p.predict(b.obs)));
     ro.use_proximity = false;
-    REQUIRE_THROWS_AS(MpirlReward<float>(dr, p, ro), InvalidArgument);
+    REQUIRE_THROWS_AS(reward::MpirlReward<float>(dr, p, ro), InvalidArgument);
     ro.use_discriminator = true;
     ro.lambda_prox = -1;
-    REQUIRE_THROWS_AS(MpirlReward<float>(dr, p, ro), InvalidArgument);
+    REQUIRE_THROWS_AS(reward::MpirlReward<float>(dr, p, ro), InvalidArgument);
 }
 
 // ---- AIRL's discriminator ----
 
 namespace {
 
-AirlBatch<double> random_airl_batch(Index n, Rng& rng, double shift, bool with_done) {
-    AirlBatch<double> b;
+reward::AirlBatch<double> random_airl_batch(Index n, Rng& rng, double shift, bool with_done) {
+    reward::AirlBatch<double> b;
     b.obs.resize(3, n);
     b.act.resize(2, n);
     b.next_obs.resize(3, n);
@@ -302,14 +302,14 @@ AirlBatch<double> random_airl_batch(Index n, Rng& rng, double shift, bool with_d
 TEST_CASE("AIRL discriminator: gradients of g and h match finite differences (double)", "[reward][airl][gradcheck]") {
     for (const bool state_only : {false, true}) {
         INFO("state_only " << state_only);
-        AirlDiscriminatorOptions o;
+        reward::AirlDiscriminatorOptions o;
         o.g_hidden = {6};
         o.h_hidden = {5};
         o.gamma = 0.9;
         o.state_only = state_only;
         Rng rng(41);
-        AirlDiscriminator<double> d(3, 2, o, rng);
-        const AirlBatch<double> e = random_airl_batch(7, rng, 0.3, true), p = random_airl_batch(5, rng, -0.3, false);
+        reward::AirlDiscriminator<double> d(3, 2, o, rng);
+        const reward::AirlBatch<double> e = random_airl_batch(7, rng, 0.3, true), p = random_airl_batch(5, rng, -0.3, false);
         d.fit_input_scaler(e.obs, e.act);
         d.loss_and_gradients(e, p);
         for (nn::Mlp<double>* net : {&d.g_network(), &d.h_network()}) {
@@ -331,31 +331,31 @@ TEST_CASE("AIRL discriminator: gradients of g and h match finite differences (do
 }
 
 TEST_CASE("AIRL discriminator: f separates expert from policy transitions, and the logits subtract log pi", "[reward][airl]") {
-    AirlDiscriminatorOptions o;
+    reward::AirlDiscriminatorOptions o;
     o.g_hidden = {32};
     o.h_hidden = {32};
     Rng rng(5);
-    AirlDiscriminator<float> d(3, 2, o, rng);
+    reward::AirlDiscriminator<float> d(3, 2, o, rng);
     Rng data(6);
     auto batch = [&](double shift) {
-        const AirlBatch<double> b = random_airl_batch(64, data, shift, false);
-        AirlBatch<float> f{b.obs.cast<float>(), b.act.cast<float>(), b.next_obs.cast<float>(), {},
+        const reward::AirlBatch<double> b = random_airl_batch(64, data, shift, false);
+        reward::AirlBatch<float> f{b.obs.cast<float>(), b.act.cast<float>(), b.next_obs.cast<float>(), {},
                            RowVector<float>::Zero(64)};
         return f;
     };
-    const AirlBatch<float> e0 = batch(0.5);
+    const reward::AirlBatch<float> e0 = batch(0.5);
     d.fit_input_scaler(e0.obs, e0.act);
     for (int k = 0; k < 300; ++k) d.update(batch(0.5), batch(-0.5));
-    const AirlBatch<float> e = batch(0.5), p = batch(-0.5);
+    const reward::AirlBatch<float> e = batch(0.5), p = batch(-0.5);
     const VectorF fe = d.f(e.obs, e.act, e.next_obs), fp = d.f(p.obs, p.act, p.next_obs);
     CHECK(fe.mean() > fp.mean() + 1.0f);
-    AirlBatch<float> shifted = e;
+    reward::AirlBatch<float> shifted = e;
     shifted.log_pi.setConstant(2.0f);
     const VectorF z = d.logits(shifted);
     CHECK((z - (fe.array() - 2.0f).matrix()).cwiseAbs().maxCoeff() < 1e-5f);
 
     // bad input names what is wrong
-    AirlBatch<float> bad = e;
+    reward::AirlBatch<float> bad = e;
     bad.log_pi.resize(3);
     CHECK_THROWS_AS(d.update(bad, p), ShapeError);
     bad = e;
@@ -364,7 +364,7 @@ TEST_CASE("AIRL discriminator: f separates expert from policy transitions, and t
     bad = e;
     bad.obs(0, 0) = std::numeric_limits<float>::quiet_NaN();
     CHECK_THROWS_AS(d.f(bad.obs, bad.act, bad.next_obs), NumericError);
-    AirlDiscriminatorOptions g = o;
+    reward::AirlDiscriminatorOptions g = o;
     g.gamma = 1.5;
-    CHECK_THROWS_AS(AirlDiscriminator<float>(3, 2, g, rng), InvalidArgument);
+    CHECK_THROWS_AS(reward::AirlDiscriminator<float>(3, 2, g, rng), InvalidArgument);
 }

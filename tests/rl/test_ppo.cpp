@@ -41,9 +41,9 @@ template <class Env>
 double success_rate(Ppo<float>& ppo, Env env, Index episodes, std::uint64_t seed) {
     ppo.normalizer().freeze();
     Rng rng(seed);
-    EvalOptions opt;
+    eval::EvalOptions opt;
     opt.episodes = episodes;
-    const double sr = evaluate_policy(env, ppo, rng, opt).success_rate;
+    const double sr = eval::evaluate_policy(env, ppo, rng, opt).success_rate;
     ppo.normalizer().unfreeze();
     return sr;
 }

@@ -664,21 +664,21 @@ TEST_CASE("evaluate_final: deterministic and stochastic policy on the same start
     PpoConfig c = point_config();
     c.init_log_std = -20.0;  // the stochastic policy equals the deterministic one to float precision
     Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
-    const FinalEvaluation f = evaluate_final(env, ppo, 20, 123);
+    const eval::FinalEvaluation f = eval::evaluate_final(env, ppo, 20, 123);
     REQUIRE(f.episodes == 20);
     REQUIRE(f.deterministic.successes.size() == 20);
     REQUIRE(f.deterministic.successes == f.stochastic.successes);  // same starts, same actions
     for (std::size_t k = 0; k < 20; ++k)  // up to float rounding of mean + 1e-9 * eps
         REQUIRE(f.stochastic.returns[k] == Approx(f.deterministic.returns[k]).epsilon(1e-5));
-    const FinalEvaluation again = evaluate_final(env, ppo, 20, 123);
+    const eval::FinalEvaluation again = eval::evaluate_final(env, ppo, 20, 123);
     REQUIRE(again.deterministic.returns == f.deterministic.returns);
     c.init_log_std = 0.0;
     Ppo<float> noisy(env.obs_dim(), env.act_dim(), c, rng);
-    const FinalEvaluation g = evaluate_final(env, noisy, 20, 123);
+    const eval::FinalEvaluation g = eval::evaluate_final(env, noisy, 20, 123);
     double differ = 0;
     for (std::size_t k = 0; k < 20; ++k) differ = std::max(differ, std::abs(g.stochastic.returns[k] - g.deterministic.returns[k]));
     REQUIRE(differ > 1.0);
-    REQUIRE_THROWS_AS(evaluate_final(env, ppo, 0, 1), InvalidArgument);
+    REQUIRE_THROWS_AS(eval::evaluate_final(env, ppo, 0, 1), InvalidArgument);
 }
 
 TEST_CASE("PPO: behaviour cloning holds a state-dependent sigma at its initial value", "[rl][ppo][policy]") {

@@ -32,9 +32,9 @@ SacConfig small_config() {
 template <class Env>
 double success_rate(Sac<float>& sac, Env env, Index episodes, std::uint64_t seed) {
     Rng rng(seed);
-    EvalOptions opt;
+    eval::EvalOptions opt;
     opt.episodes = episodes;
-    return evaluate_policy(env, sac, rng, opt).success_rate;
+    return eval::evaluate_policy(env, sac, rng, opt).success_rate;
 }
 
 bool same(std::span<const float> a, std::span<const float> b) {

@@ -123,7 +123,7 @@ TEST_CASE("VecEnv: records whole episodes with their final observation", "[rl][v
         REQUIRE(ep.task == 0);
         REQUIRE_FALSE(ep.terminated);
     }
-    const Trajectory<float> traj = rl::to_trajectory(eps[1]);
+    const data::Trajectory<float> traj = rl::to_trajectory(eps[1]);
     REQUIRE(traj.length() == 3);
     REQUIRE(traj.observations() == eps[1].obs);
     REQUIRE(traj.actions() == eps[1].act);

@@ -5,7 +5,9 @@
 #pragma once
 
 #include <concepts>
+#include <string>
 
+#include "mpirl/core/error.hpp"
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/types.hpp"
 
@@ -80,6 +82,18 @@ void check_action(const Eigen::MatrixBase<Derived>& action, Index act_dim, const
         throw ShapeError(std::string(env_name) + "::step: action must have " + std::to_string(act_dim) +
                          " entries, got " + detail::shape_string(action.rows(), action.cols()));
     if (!action.allFinite()) throw NumericError(std::string(env_name) + "::step: action contains NaN or inf");
+}
+
+/// Sets the target task on a multi-task environment (a no-op otherwise).
+template <class Env>
+Env with_task(Env env, Index task) {
+    if constexpr (MultiTaskEnvironment<Env>) {
+        if (task < 0 || task >= env.num_tasks())
+            throw InvalidArgument("target task " + std::to_string(task) + " outside [0, " +
+                                  std::to_string(env.num_tasks()) + ")");
+        env.set_task(task);
+    }
+    return env;
 }
 
 }  // namespace mpirl

@@ -17,7 +17,7 @@
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/trajectory.hpp"
 
-namespace mpirl {
+namespace mpirl::data {
 
 /// An expert for Env: `expert(env, obs, rng)` returns the action for the
 /// current observation (the env is passed so scripted experts may read
@@ -129,4 +129,4 @@ CollectResult<typename Env::Scalar> collect(Env& env, Expert& expert, Index n, R
     return out;
 }
 
-}  // namespace mpirl
+}  // namespace mpirl::data

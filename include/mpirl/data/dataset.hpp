@@ -19,7 +19,7 @@
 #include "mpirl/core/types.hpp"
 #include "mpirl/data/trajectory.hpp"
 
-namespace mpirl {
+namespace mpirl::data {
 
 /// A batch of state-action pairs, one sample per column.
 template <class S>
@@ -365,4 +365,21 @@ std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_tas
     return out;
 }
 
-}  // namespace mpirl
+/// Checks the demonstrations an IRL method is given: the target task present
+/// and non-empty, every task non-empty, dimensions obs_dim and act_dim;
+/// the errors name `who`.
+template <class S>
+void check_demos(const data::MultiTaskDataset<S>& demos, Index target_task, Index obs_dim, Index act_dim,
+                 std::string_view who) {
+    const std::string w(who);
+    if (!demos.contains(target_task) || demos.task(target_task).empty())
+        throw InvalidArgument(w + ": no demonstrations of the target task " + std::to_string(target_task));
+    if (demos.obs_dim() != obs_dim || demos.act_dim() != act_dim)
+        throw ShapeError(w + ": demonstrations have obs_dim " + std::to_string(demos.obs_dim()) + ", act_dim " +
+                         std::to_string(demos.act_dim()) + "; the environment has " + std::to_string(obs_dim) + ", " +
+                         std::to_string(act_dim));
+    for (Index t : demos.task_ids())
+        if (demos.task(t).empty()) throw InvalidArgument(w + ": task " + std::to_string(t) + " has an empty dataset");
+}
+
+}  // namespace mpirl::data

@@ -37,7 +37,7 @@
 #include "mpirl/data/detail/hdf5_memory_image.hpp"
 #include "mpirl/data/trajectory.hpp"
 
-namespace mpirl {
+namespace mpirl::data {
 
 /// The dataset-level metadata of a demo file (root attributes).
 struct DemoFileMetadata {
@@ -285,7 +285,7 @@ DemoFile<S> load_demos(const std::filesystem::path& path, const DemoLoadOptions&
     meta.total_steps = static_cast<Index>(total_steps);
     return out;
 } catch (...) {
-    detail::rethrow_as_file_error(path.string());
+    mpirl::detail::rethrow_as_file_error(path.string());
 }
 
 /// The root metadata of a demo file (the whole file is validated).
@@ -348,4 +348,4 @@ MultiTaskDataset<S> load_multi_task_dataset(const std::filesystem::path& path, c
     return load_multi_task_dataset<S>(std::vector<std::filesystem::path>{path}, options);
 }
 
-}  // namespace mpirl
+}  // namespace mpirl::data

@@ -12,7 +12,7 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 
-namespace mpirl {
+namespace mpirl::data {
 
 /// A bounded FIFO of the most recent policy (s, a) pairs: the negatives of
 /// the discriminators.
@@ -75,4 +75,4 @@ private:
     Index size_ = 0, next_ = 0;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::data

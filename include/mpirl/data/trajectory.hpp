@@ -15,7 +15,7 @@
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/types.hpp"
 
-namespace mpirl {
+namespace mpirl::data {
 
 /// One episode: observations s_0..s_T (obs_dim x (T+1), the initial and the
 /// final observation included, as in Minari), actions a_0..a_{T-1}
@@ -55,7 +55,7 @@ public:
           seed_(seed) {
         if (obs_.cols() < 1 || obs_.rows() < 1)
             throw ShapeError("Trajectory: observations must have at least one row and one column (s_0), got " +
-                             detail::shape_string(obs_.rows(), obs_.cols()));
+                             mpirl::detail::shape_string(obs_.rows(), obs_.cols()));
         steps_ = obs_.cols() - 1;
         act_dim_ = act_.rows();
         check_shape(act_, -1, steps_, "Trajectory: actions (one column per step, observations have T+1 columns)");
@@ -78,7 +78,7 @@ public:
     void begin(const Eigen::MatrixBase<Derived>& obs0, Index act_dim = -1) {
         if (obs0.cols() != 1 || obs0.rows() < 1)
             throw ShapeError("Trajectory::begin: initial observation must be a non-empty column vector, got " +
-                             detail::shape_string(obs0.rows(), obs0.cols()));
+                             mpirl::detail::shape_string(obs0.rows(), obs0.cols()));
         if (!obs0.allFinite()) throw NumericError("Trajectory::begin: initial observation contains NaN or inf");
         obs_.resize(obs0.rows(), kInitialCapacity + 1);
         obs_.col(0) = obs0;
@@ -108,8 +108,8 @@ public:
         }
         const std::string where = "Trajectory::push (step " + std::to_string(steps_) + ")";
         if (action.rows() != act_dim_ || action.cols() != 1)
-            throw ShapeError(where + ": action must be " + detail::shape_string(act_dim_, 1) + ", got " +
-                             detail::shape_string(action.rows(), action.cols()));
+            throw ShapeError(where + ": action must be " + mpirl::detail::shape_string(act_dim_, 1) + ", got " +
+                             mpirl::detail::shape_string(action.rows(), action.cols()));
         if (result.obs.size() != obs_.rows())
             throw ShapeError(where + ": observation has " + std::to_string(result.obs.size()) + " entries, expected " +
                              std::to_string(obs_.rows()));
@@ -254,4 +254,4 @@ private:
     std::uint64_t seed_ = 0;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::data

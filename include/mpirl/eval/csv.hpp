@@ -16,7 +16,7 @@
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/file.hpp"
 
-namespace mpirl {
+namespace mpirl::eval {
 
 class CsvWriter {
 public:
@@ -37,7 +37,7 @@ public:
             out_.open(path, std::ios::trunc);
             if (out_) out_ << header << '\n' << std::flush;
         }
-        if (!out_) throw IoError("cannot open '" + path.string() + "' for writing" + detail::os_reason(errno));
+        if (!out_) throw IoError("cannot open '" + path.string() + "' for writing" + mpirl::detail::os_reason(errno));
     }
 
     /// Writes one row; the number of values must match the header.
@@ -51,7 +51,7 @@ public:
         errno = 0;
         out_ << line.str() << '\n' << std::flush;
         // The stream keeps no reason; the failed write(2) left it in errno.
-        if (!out_) throw IoError("failed writing '" + path_.string() + "'" + detail::os_reason(errno));
+        if (!out_) throw IoError("failed writing '" + path_.string() + "'" + mpirl::detail::os_reason(errno));
     }
     void row(std::initializer_list<double> values) { row(std::vector<double>(values)); }
 
@@ -124,4 +124,4 @@ inline CsvTable read_csv(const std::filesystem::path& path) {
     return t;
 }
 
-}  // namespace mpirl
+}  // namespace mpirl::eval

@@ -15,7 +15,7 @@
 #include "mpirl/core/rl_algorithm.hpp"
 #include "mpirl/core/rng.hpp"
 
-namespace mpirl {
+namespace mpirl::eval {
 
 /// The library's one cap on an evaluation episode's length (a safety net:
 /// every environment here truncates far earlier).
@@ -132,4 +132,4 @@ FinalEvaluation evaluate_final(Env& env, P& policy, Index episodes, std::uint64_
     return f;
 }
 
-}  // namespace mpirl
+}  // namespace mpirl::eval

@@ -15,7 +15,7 @@
 #include "mpirl/core/error.hpp"
 #include "mpirl/core/file.hpp"
 
-namespace mpirl {
+namespace mpirl::eval {
 
 struct PlotSeries {
     std::string name;
@@ -255,4 +255,4 @@ void write_svg(const std::filesystem::path& path, const Figure& figure) {
     detail::write_text_file(path, to_svg(figure));
 }
 
-}  // namespace mpirl
+}  // namespace mpirl::eval

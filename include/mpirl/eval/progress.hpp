@@ -12,7 +12,7 @@
 
 #include "mpirl/core/types.hpp"
 
-namespace mpirl {
+namespace mpirl::eval {
 
 /// Human-readable duration: "42s", "3m07s", "1h02m".
 inline std::string format_duration(double seconds) {
@@ -100,4 +100,4 @@ private:
     double success_ = -1.0;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::eval

@@ -158,7 +158,7 @@ int run_analysis(const Settings& given, const std::string& vary, const std::vect
     md << "|\n";
     double gap_sum = 0;
     int gap_rows = 0;
-    BarChart bars;
+    eval::BarChart bars;
     bars.title = base.env + ": final success rate by " + key;
     bars.y_label = "final success rate";
     bars.y_max = 1.0;
@@ -166,7 +166,7 @@ int run_analysis(const Settings& given, const std::string& vary, const std::vect
     std::ostringstream dat;
     for (std::size_t i = 0; i < variants.size(); ++i) {
         md << "| " << variants[i].label;
-        BarGroup g;
+        eval::BarGroup g;
         g.label = variants[i].label;
         dat << variants[i].label;
         for (const auto& m : base.methods) {
@@ -212,10 +212,10 @@ int run_analysis(const Settings& given, const std::string& vary, const std::vect
                       gap_rows, 100 * gap_sum / gap_rows);
         md << buf;
     }
-    md << "\nSeeds per cell: " << base.seeds << ". Wall time: " << format_duration(wall)
+    md << "\nSeeds per cell: " << base.seeds << ". Wall time: " << eval::format_duration(wall)
        << " (this invocation).\n";
     write_file_atomic(out / "analysis.md", md.str());
-    write_svg(out / "analysis.svg", bars);
+    eval::write_svg(out / "analysis.svg", bars);
     std::vector<std::string> pngs;
     if (have_gnuplot()) {
         write_file_atomic(out / "analysis.dat", dat.str());

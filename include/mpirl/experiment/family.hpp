@@ -50,7 +50,7 @@ concept EnvFamily = Environment<typename F::Env> &&
                         { F::default_pool(env, t) } -> std::convertible_to<std::vector<Index>>;
                         { F::default_target_demos(env, t) } -> std::convertible_to<Index>;
                         { F::horizon(env) } -> std::convertible_to<Index>;
-                        { F::demos(env, t, t, rng) } -> std::same_as<TaskDataset<float>>;
+                        { F::demos(env, t, t, rng) } -> std::same_as<data::TaskDataset<float>>;
                     };
 
 /// The settings a family starts from: Settings{} with `env` set to the
@@ -129,9 +129,9 @@ Tasks resolve_tasks(const Settings& s, const typename F::Env& env) {
 /// depend on the seed only (each task its own stream), so every method of a
 /// seed sees the same ones, whichever methods the sweep holds.
 template <EnvFamily F>
-MultiTaskDataset<float> seed_demos(const Settings& s, const typename F::Env& env, const Tasks& tasks,
+data::MultiTaskDataset<float> seed_demos(const Settings& s, const typename F::Env& env, const Tasks& tasks,
                                    std::uint64_t seed) {
-    MultiTaskDataset<float> demos;
+    data::MultiTaskDataset<float> demos;
     Rng rng(1'000'003ULL * seed + 17);
     demos.add(F::demos(env, tasks.target, tasks.target_demos, rng));
     for (Index t : tasks.pool) {
@@ -145,10 +145,10 @@ MultiTaskDataset<float> seed_demos(const Settings& s, const typename F::Env& env
 /// family's ScalarCast inner environment), cast to float. `act` is a
 /// collect() actor (data/collect.hpp).
 template <class Inner, class Act>
-TaskDataset<float> float_demos(Inner env, Index task, Act&& act, Index n, Rng& rng) {
+data::TaskDataset<float> float_demos(Inner env, Index task, Act&& act, Index n, Rng& rng) {
     env.set_task(task);
-    TaskDataset<float> out;
-    for (const auto& d : collect(env, act, n, rng).demos) out.add(d.template cast<float>());
+    data::TaskDataset<float> out;
+    for (const auto& d : data::collect(env, act, n, rng).demos) out.add(d.template cast<float>());
     return out;
 }
 

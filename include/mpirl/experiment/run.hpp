@@ -42,7 +42,7 @@ struct RunState {
     std::atomic<int> status{0};  // 0 queued, 1 running, 2 done, 3 failed
     double final_success = 0.0;
     double wall = 0.0;
-    std::optional<FinalEvaluation> start_eval, final_eval;  // the 100-episode evaluations
+    std::optional<eval::FinalEvaluation> start_eval, final_eval;  // the 100-episode evaluations
     std::vector<irl::EvalPoint> history;
     std::string error;
 };
@@ -89,7 +89,7 @@ typename M::config_type method_config(const Settings& s, const std::string& name
         c.reward.use_discriminator = name != "mpirl-prox-only";
         c.proximity_data.gamma = 1.0 / horizon;
         c.disc_updates = s.disc_updates;
-        c.reward.shaping = s.shaping == "potential" ? ProximityShaping::PotentialDifference : ProximityShaping::Additive;
+        c.reward.shaping = s.shaping == "potential" ? reward::ProximityShaping::PotentialDifference : reward::ProximityShaping::Additive;
     } else if constexpr (M::name == "gail" || M::name == "airl") {
         c.disc_updates = s.disc_updates;
     } else if constexpr (M::name == "goalpro") {
@@ -138,7 +138,7 @@ void check_configs(const Settings& s) {
             const irl::TrainOptions t = train_options(s, name, 0, "");
             Rng rng(0);
             irl::visit_method<typename F::Env>(registry_name(name), [&]<class M>() {
-                method_config<M>(s, name, t, horizon).validate();
+                M::check_config(method_config<M>(s, name, t, horizon));
                 // The agents' constructors validate their configs; the runner sets
                 // neither the widths nor SAC's capacity, so a tiny probe checks the same.
                 auto agent = agent_config<M>(s, ppo_config(s, steps_of(s, name)));
@@ -162,7 +162,7 @@ void run_one(const Settings& s, RunState& run) {
     Env env = F::make(s);
     const Tasks tasks = resolve_tasks<F>(s, env);
     const auto seed = static_cast<std::uint64_t>(run.seed);
-    MultiTaskDataset<float> demos = seed_demos<F>(s, env, tasks, seed);
+    data::MultiTaskDataset<float> demos = seed_demos<F>(s, env, tasks, seed);
     const irl::TrainOptions t = train_options(s, run.method, seed, run.dir);
     const std::filesystem::path curve = run.dir / "curve.csv";
     const std::filesystem::path diag_path = run.dir / "diagnostics.csv";
@@ -216,8 +216,8 @@ inline void write_run_summary(const RunState& r) {
     j["env_steps"] = r.history.empty() ? 0 : r.history.back().env_steps;
     j["wall_seconds"] = r.wall;
     j["env_steps_per_second"] = r.wall > 0 && !r.history.empty() ? double(r.history.back().env_steps) / r.wall : 0.0;
-    j["peak_rss_mib_process"] = peak_rss_mib();
-    auto eval_json = [](const FinalEvaluation& f) {
+    j["peak_rss_mib_process"] = eval::peak_rss_mib();
+    auto eval_json = [](const eval::FinalEvaluation& f) {
         Json e;
         e["episodes"] = f.episodes;
         e["deterministic_success"] = f.deterministic.success_rate;
@@ -239,9 +239,9 @@ inline bool read_run_summary(RunState& r) {
         const Json j = Json::parse(in);
         r.final_success = j.at("final_success").get<double>();
         r.wall = j.at("wall_seconds").get<double>();
-        auto read_eval = [&](const char* key) -> std::optional<FinalEvaluation> {
+        auto read_eval = [&](const char* key) -> std::optional<eval::FinalEvaluation> {
             if (!j.contains(key)) return std::nullopt;
-            FinalEvaluation f;
+            eval::FinalEvaluation f;
             const double episodes = j.at(key).at("episodes").get<double>();  // as a double: no overflowing cast
             if (!(episodes >= 0 && episodes <= 1e9)) throw FormatError("episodes out of range");
             f.episodes = static_cast<Index>(episodes);
@@ -251,7 +251,7 @@ inline bool read_run_summary(RunState& r) {
         };
         r.start_eval = read_eval("stage1_eval");
         r.final_eval = read_eval("final_eval");
-        const auto table = read_csv(r.dir / "curve.csv");
+        const auto table = eval::read_csv(r.dir / "curve.csv");
         const auto cs = table.column("env_steps"), cr = table.column("success_rate"), ct = table.column("return"),
                    cw = table.column("wall_s");
         r.history.clear();

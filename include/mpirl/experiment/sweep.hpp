@@ -220,16 +220,16 @@ inline std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s,
             md << buf;
         }
     }
-    md << "\nSweep wall time: " << format_duration(sweep_wall) << " (this invocation).\n";
+    md << "\nSweep wall time: " << eval::format_duration(sweep_wall) << " (this invocation).\n";
     write_file_atomic(out / "summary.md", md.str());
 
-    LinePlot plot;
+    eval::LinePlot plot;
     plot.title = title;
     plot.x_label = "environment steps";
     plot.y_label = "success rate";
     plot.y_min = 0.0;
     plot.y_max = 1.0;
-    BarChart bars;
+    eval::BarChart bars;
     bars.title = s.env + ": final success rate";
     bars.y_label = "success rate";
     bars.y_max = 1.0;
@@ -237,7 +237,7 @@ inline std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s,
     for (const auto& m : s.methods) {
         auto it = stats.find(m);
         if (it == stats.end()) continue;
-        PlotSeries ser;
+        eval::PlotSeries ser;
         ser.name = m;
         ser.x = it->second.x;
         ser.y = it->second.mean;
@@ -246,8 +246,8 @@ inline std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s,
         plot.series.push_back(ser);
         bars.groups.push_back({m, {it->second.final_mean}, {it->second.final_std}});
     }
-    write_svg(out / "curves.svg", plot);
-    write_svg(out / "final.svg", bars);
+    eval::write_svg(out / "curves.svg", plot);
+    eval::write_svg(out / "final.svg", bars);
     pngs.clear();
     if (have_gnuplot() && !stats.empty())  // nothing to plot when every run failed
         pngs = gnuplot_pngs(out, s.methods, stats, title, s.sqil_steps > 0 && s.sqil_steps < s.steps);
@@ -445,7 +445,7 @@ int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_o
             if (r->status == 1) {
                 char buf[96];
                 std::snprintf(buf, sizeof buf, " | %s/s%d %s %.0f%%", r->method.c_str(), r->seed,
-                              format_count(double(r->steps)).c_str(), 100.0 * std::max(0.0, r->latest.load()));
+                              eval::format_count(double(r->steps)).c_str(), 100.0 * std::max(0.0, r->latest.load()));
                 active += buf;
             }
         }
@@ -455,8 +455,8 @@ int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_o
         std::fprintf(stderr, "%sruns %ld/%zu done%s | %s steps/s | elapsed %s | ETA %s%s", final_line ? "\r" : "\r",
                      static_cast<long>(done_runs), runs.size(),
                      failed ? (" (" + std::to_string(failed) + " failed)").c_str() : "",
-                     format_count(rate).c_str(), format_duration(el).c_str(),
-                     format_duration(eta).c_str(), active.c_str());
+                     eval::format_count(rate).c_str(), eval::format_duration(el).c_str(),
+                     eval::format_duration(eta).c_str(), active.c_str());
         std::fprintf(stderr, final_line ? "\n" : "\033[K");
         std::fflush(stderr);
     };
@@ -488,7 +488,7 @@ int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_o
     }().c_str());
     std::printf("wrote %s/{summary.md,curves.svg,final.svg%s} and per-run curve.csv, summary.json, config.json\n",
                 s.out.c_str(), png_list(pngs).c_str());
-    std::printf("wall time %s, peak memory %.0f MiB\n", format_duration(wall).c_str(), peak_rss_mib());
+    std::printf("wall time %s, peak memory %.0f MiB\n", eval::format_duration(wall).c_str(), eval::peak_rss_mib());
     return failed == 0 ? 0 : 2;
 }
 

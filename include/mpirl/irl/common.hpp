@@ -139,82 +139,8 @@ void run_disc_steps(Index steps, Step&& step, IterationInfo& info) {
     info.diagnostics["disc/other_acc"] = acc_o / m;
 }
 
-/// Checks the demonstrations every method is given: the target task present
-/// and non-empty, dimensions those of the environment.
-template <class S>
-void check_demos(const MultiTaskDataset<S>& demos, Index target_task, Index obs_dim, Index act_dim,
-                 std::string_view who) {
-    const std::string w(who);
-    if (!demos.contains(target_task) || demos.task(target_task).empty())
-        throw InvalidArgument(w + ": no demonstrations of the target task " + std::to_string(target_task));
-    if (demos.obs_dim() != obs_dim || demos.act_dim() != act_dim)
-        throw ShapeError(w + ": demonstrations have obs_dim " + std::to_string(demos.obs_dim()) + ", act_dim " +
-                         std::to_string(demos.act_dim()) + "; the environment has " + std::to_string(obs_dim) + ", " +
-                         std::to_string(act_dim));
-    for (Index t : demos.task_ids())
-        if (demos.task(t).empty()) throw InvalidArgument(w + ": task " + std::to_string(t) + " has an empty dataset");
-}
-
+/// The archive header of the methods' checkpoints (irl::Trainer::save).
 inline constexpr std::string_view kMethodStateMagic = "MPIRLIRL";
 inline constexpr std::uint32_t kMethodStateVersion = 1;
-
-/// Opens a method's checkpoint (a FormatError if it is not one, or another method's).
-inline ArchiveReader open_checkpoint(const std::filesystem::path& path, std::string_view method) {
-    ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
-    const std::string m = r.read_string("method");
-    if (m != method) r.fail("method", "is '" + m + "', this is " + std::string(method));
-    return r;
-}
-
-/// Loads `path` into `method` if it exists (resuming a run); returns whether it did.
-template <class Method>
-bool resume_if_present(Method& method, const std::filesystem::path& path) {
-    if (!std::filesystem::exists(path)) return false;
-    method.load(path);
-    return true;
-}
-
-/// Writes an evaluation history into a method's archive ("history.*").
-inline void write_history(ArchiveWriter& w, const std::vector<EvalPoint>& history) {
-    w.write_u64("history.size", history.size());
-    for (std::size_t k = 0; k < history.size(); ++k) {
-        const std::string p = "history." + std::to_string(k);
-        w.write_i64(p + ".steps", history[k].env_steps);
-        w.write_f64(p + ".success", history[k].success_rate);
-        w.write_f64(p + ".return", history[k].mean_return);
-        w.write_f64(p + ".wall", history[k].wall_seconds);
-    }
-}
-
-/// Reads what write_history wrote; FormatError past `max_points` points.
-inline std::vector<EvalPoint> read_history(ArchiveReader& r, std::size_t max_points) {
-    const std::size_t n = r.read_count("history.size", 4);  // 4 records per evaluation
-    if (n > max_points)
-        r.fail("history.size", max_points <= 1 ? "allows at most " + std::to_string(max_points) + " evaluation"
-                                               : "is implausibly large");
-    std::vector<EvalPoint> history;
-    for (std::size_t k = 0; k < n; ++k) {
-        const std::string p = "history." + std::to_string(k);
-        EvalPoint e;
-        e.env_steps = r.read_i64(p + ".steps");
-        e.success_rate = r.read_f64(p + ".success");
-        e.mean_return = r.read_f64(p + ".return");
-        e.wall_seconds = r.read_f64(p + ".wall");
-        history.push_back(e);
-    }
-    return history;
-}
-
-/// Sets the target task on a multi-task environment (a no-op otherwise).
-template <class Env>
-Env with_task(Env env, Index task) {
-    if constexpr (MultiTaskEnvironment<Env>) {
-        if (task < 0 || task >= env.num_tasks())
-            throw InvalidArgument("target task " + std::to_string(task) + " outside [0, " +
-                                  std::to_string(env.num_tasks()) + ")");
-        env.set_task(task);
-    }
-    return env;
-}
 
 }  // namespace mpirl::irl

@@ -14,15 +14,9 @@
 #include <string_view>
 #include <vector>
 
-#include "mpirl/core/environment.hpp"
-#include "mpirl/core/error.hpp"
-#include "mpirl/core/rng.hpp"
-#include "mpirl/core/serialize.hpp"
-#include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/trainer.hpp"
 #include "mpirl/reward/multitask_discriminator.hpp"
 #include "mpirl/rl/ppo.hpp"
-#include "mpirl/rl/rollout.hpp"
 
 namespace mpirl::irl {
 
@@ -30,8 +24,8 @@ struct DvdConfig {
     TrainOptions train;
     /// LSTM 2 x 128, head 2 x 256 tanh, lr 1e-3; positives_per_task is
     /// overridden by disc_batch unless that is 0.
-    MultiTaskDiscriminatorOptions discriminator;
-    DemoConditioning conditioning = DemoConditioning::SampleOne;
+    reward::MultiTaskDiscriminatorOptions discriminator;
+    reward::DemoConditioning conditioning = reward::DemoConditioning::SampleOne;
 
     // stage 1
     Stage1Options stage1;            ///< the PPO-based methods' stage 1 (BC, normaliser, critic warm-up)
@@ -42,8 +36,6 @@ struct DvdConfig {
     Index disc_batch = 128;
 
     void validate() const {
-        train.validate("DvdConfig");
-        stage1.validate("DvdConfig");
         if (disc_steps < 0 || disc_batch < 0) throw InvalidArgument("DvdConfig: disc_steps and disc_batch must be >= 0");
     }
 };
@@ -82,18 +74,18 @@ class Dvd : public Trainer<Dvd<Env, Agent>, Env, Agent, DvdConfig> {
 
 public:
     using S = typename Env::Scalar;
-    using Reward = TargetDiscriminatorReward<S>;
+    using Reward = reward::TargetDiscriminatorReward<S>;
     static constexpr std::string_view name = "dvd";
 
     using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
-    MultiTaskDiscriminator<S>& discriminator() { return disc_; }
+    reward::MultiTaskDiscriminator<S>& discriminator() { return disc_; }
     Reward& reward() { return reward_; }
     const DvdOfflineStats& offline_stats() const { return offline_; }
 
 private:
-    static MultiTaskDiscriminatorOptions disc_options(const DvdConfig& c, const MultiTaskDataset<S>& demos) {
-        MultiTaskDiscriminatorOptions o = c.discriminator;
+    static reward::MultiTaskDiscriminatorOptions disc_options(const DvdConfig& c, const data::MultiTaskDataset<S>& demos) {
+        reward::MultiTaskDiscriminatorOptions o = c.discriminator;
         const Index k = std::max<Index>(1, demos.num_tasks());
         if (c.disc_batch > 0) o.positives_per_task = std::max<Index>(1, c.disc_batch / (2 * k));
         return o;
@@ -131,7 +123,7 @@ private:
     /// Checkpointed with the trainer's state.
     static auto parts(auto& m) { return std::tuple{Part{"disc", m.disc_}, Part{"offline", m.offline_}}; }
 
-    MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), disc_options(this->cfg_, this->demos_), this->rng_};
+    reward::MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), disc_options(this->cfg_, this->demos_), this->rng_};
     Reward reward_{disc_, this->demos_, this->target_, this->cfg_.conditioning};
     DvdOfflineStats offline_;
 };

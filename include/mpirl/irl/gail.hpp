@@ -14,28 +14,21 @@
 #include <string_view>
 #include <vector>
 
-#include "mpirl/core/environment.hpp"
-#include "mpirl/core/error.hpp"
-#include "mpirl/core/reward_model.hpp"
-#include "mpirl/core/rng.hpp"
-#include "mpirl/core/serialize.hpp"
-#include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/trainer.hpp"
 #include "mpirl/reward/discriminator.hpp"
 #include "mpirl/rl/ppo.hpp"
-#include "mpirl/rl/rollout.hpp"
 
 namespace mpirl::irl {
 
 struct GailConfig {
     TrainOptions train;
-    DiscriminatorOptions discriminator;  ///< 2 x 256 tanh, lr 1e-3 (as MPIRL's reward networks)
+    reward::DiscriminatorOptions discriminator;  ///< 2 x 256 tanh, lr 1e-3 (as MPIRL's reward networks)
     /// The reward from D's logit z. Default -log(1 - D) = softplus(z) > 0:
     /// the usual GAIL choice, a positive reward that grows as D calls a pair
     /// expert. Positive rewards bias the policy towards long episodes, which
     /// is harmless here: episodes run to a fixed horizon (docs/algorithms.md), so
     /// there is no survival bonus to exploit.
-    GailRewardForm reward_form = GailRewardForm::NegLogOneMinusD;
+    reward::GailRewardForm reward_form = reward::GailRewardForm::NegLogOneMinusD;
 
     // stage 1
     Stage1Options stage1;            ///< the PPO-based methods' stage 1 (BC, normaliser, critic warm-up)
@@ -50,24 +43,12 @@ struct GailConfig {
     double multitask_negative_fraction = 0.5;
 
     void validate() const {
-        train.validate("GailConfig");
-        stage1.validate("GailConfig");
         if (!(multitask_negative_fraction >= 0.0 && multitask_negative_fraction <= 1.0))
             throw InvalidArgument("GailConfig: multitask_negative_fraction must lie in [0, 1]");
         if (disc_pretrain_steps < 0 || disc_updates < 0 || disc_batch < 1 ||
             policy_buffer < 1)
             throw InvalidArgument("GailConfig: step counts must be >= 0 (disc_batch and policy_buffer >= 1)");
     }
-};
-
-/// D's reward as a RewardModel: the form of D's logit at each (s, a).
-/// Holds a pointer: the discriminator must outlive it.
-template <class S>
-struct GailReward {
-    Discriminator<S>* disc = nullptr;
-    GailRewardForm form = GailRewardForm::NegLogOneMinusD;
-
-    Vector<S> label(const TransitionBatch<S>& batch, Rng&) const { return disc->reward(batch.obs, batch.act, form); }
 };
 
 /// GAIL over an environment type and an RL algorithm type.
@@ -81,7 +62,7 @@ class Gail : public Trainer<Gail<Env, Agent>, Env, Agent, GailConfig> {
 
 public:
     using S = typename Env::Scalar;
-    using Reward = GailReward<S>;
+    using Reward = reward::GailReward<S>;
     static constexpr std::string_view name = "gail";
 
     using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
@@ -92,9 +73,9 @@ public:
             throw InvalidArgument("Gail: disc_pretrain_steps > 0 needs multi-task demos (D_multi) besides the target task");
     }
 
-    Discriminator<S>& discriminator() { return disc_; }
+    reward::Discriminator<S>& discriminator() { return disc_; }
     Reward& reward() { return reward_; }
-    const PairBuffer<S>& policy_pairs() const { return policy_; }
+    const data::PairBuffer<S>& policy_pairs() const { return policy_; }
 
 private:
     /// `n` pairs of the pool, each from a task drawn uniformly.
@@ -112,14 +93,10 @@ private:
 
     /// One D step: disc_batch target pairs against disc_batch negatives
     /// (policy pairs and, with a pool, its multitask_negative_fraction share of D_multi pairs).
-    DiscriminatorStats disc_step(bool offline) {
+    reward::DiscriminatorStats disc_step(bool offline) {
         const Index n = this->cfg_.disc_batch;
         const auto pos = this->demos_.task(this->target_).sample_pairs(n, this->rng_);
-        Index n_pool = 0;
-        if (offline)
-            n_pool = n;
-        else if (!this->pool_.empty())
-            n_pool = static_cast<Index>(std::lround(this->cfg_.multitask_negative_fraction * static_cast<double>(n)));
+        const Index n_pool = offline ? n : this->pool_share(this->cfg_.multitask_negative_fraction, n);
         const Index n_policy = n - n_pool;
         Matrix<S> neg_obs(this->demos_.obs_dim(), n), neg_act(this->demos_.act_dim(), n);
         if (n_policy > 0) {
@@ -156,8 +133,8 @@ private:
     /// Checkpointed with the trainer's state.
     static auto parts(auto& m) { return std::tuple{Part{"disc", m.disc_}, Part{"policy_pairs", m.policy_}}; }
 
-    Discriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
-    PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
+    reward::Discriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
+    data::PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
     Reward reward_{&disc_, this->cfg_.reward_form};
     Matrix<S> tmp_obs_, tmp_act_;
 };

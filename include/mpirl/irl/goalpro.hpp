@@ -19,16 +19,9 @@
 #include <string_view>
 #include <vector>
 
-#include "mpirl/core/environment.hpp"
-#include "mpirl/core/error.hpp"
-#include "mpirl/core/reward_model.hpp"
-#include "mpirl/core/rng.hpp"
-#include "mpirl/core/serialize.hpp"
-#include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/trainer.hpp"
 #include "mpirl/reward/proximity_model.hpp"
 #include "mpirl/rl/ppo.hpp"
-#include "mpirl/rl/rollout.hpp"
 
 namespace mpirl::irl {
 
@@ -36,7 +29,7 @@ struct GoalProConfig {
     TrainOptions train;
     /// 2 x 256 tanh, lr 1e-3; batch_size states per step (half demo, half
     /// policy states online).
-    ProximityModelOptions proximity;
+    reward::ProximityModelOptions proximity;
     /// Per-step decay of the proximity label delta^(T - t). Default
     /// exp(-1/1500) ~ 0.99933, for Maze2D's 1500-step horizon (demos run to
     /// the horizon, so T = 1500): of all delta it makes the label's slope at
@@ -56,25 +49,11 @@ struct GoalProConfig {
     Index policy_buffer = 20000;   ///< recent policy states kept as P's negatives
 
     void validate() const {
-        train.validate("GoalProConfig");
-        stage1.validate("GoalProConfig");
         if (!(delta > 0.0 && delta <= 1.0)) throw InvalidArgument("GoalProConfig: delta must lie in (0, 1]");
         if (proximity.batch_size < 2)
             throw InvalidArgument("GoalProConfig: proximity.batch_size must be >= 2 (half demo, half policy states)");
         if (prox_pretrain_iterations < 0 || prox_iterations < 0 || policy_buffer < 1)
             throw InvalidArgument("GoalProConfig: step counts must be >= 0 (policy_buffer >= 1)");
-    }
-};
-
-/// The goal-proximity reward P(s') - P(s) as a RewardModel.
-/// Holds a pointer: the proximity model must outlive it.
-template <class S>
-struct GoalProximityReward {
-    ProximityModel<S>* prox = nullptr;
-
-    Vector<S> label(const TransitionBatch<S>& batch, Rng&) const {
-        const Vector<S> before = prox->predict(batch.obs);
-        return prox->predict(batch.next_obs) - before;
     }
 };
 
@@ -89,47 +68,50 @@ class GoalPro : public Trainer<GoalPro<Env, Agent>, Env, Agent, GoalProConfig> {
 
 public:
     using S = typename Env::Scalar;
-    using Reward = GoalProximityReward<S>;
+    using Reward = reward::GoalProximityReward<S>;
     static constexpr std::string_view name = "goalpro";
     static constexpr std::string_view display_name = "GoalPro";  // in messages
 
     using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
-    ProximityModel<S>& proximity() { return prox_; }
+    reward::ProximityModel<S>& proximity() { return prox_; }
     Reward& reward() { return reward_; }
     /// Every target-demo state s_0..s_T (obs_dim x n) and its shifted label delta^(T - t) - 1.
-    const Matrix<S>& demo_states() const { return demo_states_; }
-    const Vector<S>& demo_labels() const { return demo_labels_; }
+    const Matrix<S>& demo_states() const { return demo_.states; }
+    const Vector<S>& demo_labels() const { return demo_.labels; }
 
 private:
+    struct DemoLabels {
+        Matrix<S> states;  // obs_dim x n
+        Vector<S> labels;
+    };
     /// Labels s_t of every target demo (t = 0..T, the final observation
     /// included) with delta^(T - t) - 1. Demos run to the horizon and the
     /// expert holds the goal once there, so a demo's late states all lie at
     /// the goal with labels rising to 0 at T: P fits their mean there, which
     /// is still above every state on the way, so P peaks at the goal and
     /// rises along the path, which is what the reward needs.
-    void label_demo_states() {
-        const auto& td = this->demos_.task(this->target_);
+    static DemoLabels label_demo_states(const data::TaskDataset<S>& td, double delta) {
         Index n = 0;
         for (const auto& d : td.demos()) n += d.length() + 1;
-        demo_states_.resize(this->demos_.obs_dim(), n);
-        demo_labels_.resize(n);
+        DemoLabels out{Matrix<S>(td.obs_dim(), n), Vector<S>(n)};
         Index c = 0;
         for (const auto& d : td.demos()) {
             const Index T = d.length();
-            demo_states_.middleCols(c, T + 1) = d.observations().leftCols(T + 1);
+            out.states.middleCols(c, T + 1) = d.observations().leftCols(T + 1);
             for (Index t = 0; t <= T; ++t)
-                demo_labels_(c + t) = static_cast<S>(std::pow(this->cfg_.delta, static_cast<double>(T - t)) - 1.0);
+                out.labels(c + t) = static_cast<S>(std::pow(delta, static_cast<double>(T - t)) - 1.0);
             c += T + 1;
         }
+        return out;
     }
 
     /// Fills `n` columns of the batch, from `offset` on, with demo states and their labels.
     void sample_demo_states(Index n, Index offset) {
         for (Index k = 0; k < n; ++k) {
-            const Index j = this->rng_.index(demo_states_.cols());
-            batch_states_.col(offset + k) = demo_states_.col(j);
-            batch_labels_(offset + k) = demo_labels_(j);
+            const Index j = this->rng_.index(demo_.states.cols());
+            batch_states_.col(offset + k) = demo_.states.col(j);
+            batch_labels_(offset + k) = demo_.labels(j);
         }
     }
 
@@ -176,12 +158,10 @@ private:
     /// Checkpointed with the trainer's state.
     static auto parts(auto& m) { return std::tuple{Part{"prox", m.prox_}, Part{"policy_states", m.policy_}}; }
 
-    ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};
-    PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};  // recent policy states (their actions are kept but unused)
+    reward::ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};
+    data::PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};  // recent policy states (their actions are kept but unused)
     Reward reward_{&prox_};
-    Matrix<S> demo_states_;
-    Vector<S> demo_labels_;
-    bool labelled_ = (label_demo_states(), true);  // fills the two above at construction
+    const DemoLabels demo_ = label_demo_states(this->demos_.task(this->target_), this->cfg_.delta);
     Matrix<S> batch_states_, tmp_obs_, tmp_act_;
     Vector<S> batch_labels_;
 };

@@ -15,28 +15,22 @@
 #include <string_view>
 #include <vector>
 
-#include "mpirl/core/environment.hpp"
-#include "mpirl/core/error.hpp"
-#include "mpirl/core/rng.hpp"
-#include "mpirl/core/serialize.hpp"
-#include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/trainer.hpp"
 #include "mpirl/reward/mpirl_reward.hpp"
 #include "mpirl/reward/multitask_discriminator.hpp"
 #include "mpirl/reward/proximity_dataset.hpp"
 #include "mpirl/reward/proximity_model.hpp"
 #include "mpirl/rl/ppo.hpp"
-#include "mpirl/rl/rollout.hpp"
 
 namespace mpirl::irl {
 
 struct MpirlConfig {
     TrainOptions train;
-    MpirlRewardOptions reward;                     ///< lambda_prox (default 1), shaping, ablations
-    MultiTaskDiscriminatorOptions discriminator;   ///< LSTM 2 x 128, head 2 x 256 tanh, lr 1e-3
-    DemoConditioning conditioning = DemoConditioning::SampleOne;
-    ProximityModelOptions proximity;               ///< 2 x 256 tanh, lr 1e-3
-    ProximityOptions proximity_data;               ///< gamma (default 1/1500, Maze2D's horizon), relabel batch, mode
+    reward::MpirlRewardOptions reward;                     ///< lambda_prox (default 1), shaping, ablations
+    reward::MultiTaskDiscriminatorOptions discriminator;   ///< LSTM 2 x 128, head 2 x 256 tanh, lr 1e-3
+    reward::DemoConditioning conditioning = reward::DemoConditioning::SampleOne;
+    reward::ProximityModelOptions proximity;               ///< 2 x 256 tanh, lr 1e-3
+    reward::ProximityOptions proximity_data;               ///< gamma (default 1/1500, Maze2D's horizon), relabel batch, mode
     double c_thresh = 0.5;                         ///< D above this marks an expert state in relabelling
 
     // stage 1
@@ -52,8 +46,6 @@ struct MpirlConfig {
     Index policy_buffer = 20000;    ///< recent policy pairs kept as D's negatives
 
     void validate() const {
-        train.validate("MpirlConfig");
-        stage1.validate("MpirlConfig");
         if (!(c_thresh > 0.0 && c_thresh < 1.0)) throw InvalidArgument("MpirlConfig: c_thresh must lie in (0, 1)");
         if (prox_pretrain_epochs < 0 || prox_epoch_iterations < 1 || disc_pretrain_steps < 0 || disc_updates < 0 || prox_iterations < 0 || relabel_passes < 0 ||
             policy_buffer < 1)
@@ -73,32 +65,27 @@ class Mpirl : public Trainer<Mpirl<Env, Agent>, Env, Agent, MpirlConfig> {
 
 public:
     using S = typename Env::Scalar;
-    using Reward = MpirlReward<S>;
+    using Reward = reward::MpirlReward<S>;
     static constexpr std::string_view name = "mpirl";
 
     using Base::Base;  // (env, demos, target_task, cfg, agent or agent config, seed)
 
-    MultiTaskDiscriminator<S>& discriminator() { return disc_; }
-    TargetDiscriminatorReward<S>& discriminator_reward() { return disc_reward_; }
-    ProximityModel<S>& proximity() { return prox_; }
-    ProximityDataset<S>& proximity_data() { return dprox_; }
+    reward::MultiTaskDiscriminator<S>& discriminator() { return disc_; }
+    reward::TargetDiscriminatorReward<S>& discriminator_reward() { return disc_reward_; }
+    reward::ProximityModel<S>& proximity() { return prox_; }
+    reward::ProximityDataset<S>& proximity_data() { return dprox_; }
     Reward& reward() { return reward_; }
 
 private:
-    Vector<S> is_expert_flags(const Matrix<S>& s, const Matrix<S>& a) {
-        const Vector<S> d = disc_reward_.probability(s, a, this->rng_);
-        Vector<S> f(d.size());
-        for (Index i = 0; i < d.size(); ++i) f(i) = d(i) > static_cast<S>(this->cfg_.c_thresh) ? S(1) : S(0);
-        return f;
-    }
-
+    /// One relabelling pass of P's data, with D's expert flags (D > c_thresh).
     Index relabel_once() {
         return dprox_.relabel([this](const Matrix<S>& s) { return prox_.predict(s); },
                               [this](const Matrix<S>& s, const Matrix<S>& a) {
-                                  const Vector<S> f = is_expert_flags(s, a);
-                                  std::vector<std::uint8_t> out(static_cast<std::size_t>(f.size()));
-                                  for (Index i = 0; i < f.size(); ++i) out[static_cast<std::size_t>(i)] = f(i) > S(0);
-                                  return out;
+                                  const Vector<S> d = disc_reward_.probability(s, a, this->rng_);
+                                  std::vector<std::uint8_t> flags(static_cast<std::size_t>(d.size()));
+                                  for (Index i = 0; i < d.size(); ++i)
+                                      flags[static_cast<std::size_t>(i)] = d(i) > static_cast<S>(this->cfg_.c_thresh);
+                                  return flags;
                               },
                               this->rng_);
     }
@@ -169,11 +156,11 @@ private:
     static auto parts(auto& m) { return std::tuple{Part{"disc", m.disc_}, Part{"prox", m.prox_}, Part{"dprox", m.dprox_},
                                                  Part{"policy_pairs", m.policy_}}; }
 
-    MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
-    ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};
-    ProximityDataset<S> dprox_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.proximity_data};
-    PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
-    TargetDiscriminatorReward<S> disc_reward_{disc_, this->demos_, this->target_, this->cfg_.conditioning};
+    reward::MultiTaskDiscriminator<S> disc_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.discriminator, this->rng_};
+    reward::ProximityModel<S> prox_{this->eval_env_.obs_dim(), this->cfg_.proximity, this->rng_};
+    reward::ProximityDataset<S> dprox_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.proximity_data};
+    data::PairBuffer<S> policy_{this->eval_env_.obs_dim(), this->eval_env_.act_dim(), this->cfg_.policy_buffer};
+    reward::TargetDiscriminatorReward<S> disc_reward_{disc_, this->demos_, this->target_, this->cfg_.conditioning};
     Reward reward_{disc_reward_, prox_, this->cfg_.reward};
 };
 

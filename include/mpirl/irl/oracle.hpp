@@ -11,9 +11,6 @@
 #include <cstdint>
 #include <string_view>
 
-#include "mpirl/core/environment.hpp"
-#include "mpirl/core/reward_model.hpp"
-#include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/trainer.hpp"
 #include "mpirl/rl/ppo.hpp"
 
@@ -22,11 +19,6 @@ namespace mpirl::irl {
 struct OracleConfig {
     TrainOptions train;
     Stage1Options stage1;  ///< the IRL methods' stage 1
-
-    void validate() const {
-        train.validate("OracleConfig");
-        stage1.validate("OracleConfig");
-    }
 };
 
 /// RL on the environment's true reward from the IRL methods' stage 1.

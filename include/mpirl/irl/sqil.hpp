@@ -19,18 +19,9 @@
 #include <utility>
 #include <vector>
 
-#include "mpirl/core/environment.hpp"
-#include "mpirl/core/error.hpp"
-#include "mpirl/core/reward_model.hpp"
-#include "mpirl/core/rng.hpp"
-#include "mpirl/core/serialize.hpp"
-#include "mpirl/core/types.hpp"
-#include "mpirl/data/dataset.hpp"
 #include "mpirl/irl/trainer.hpp"
 #include "mpirl/rl/replay_buffer.hpp"
-#include "mpirl/rl/rollout.hpp"
 #include "mpirl/rl/sac.hpp"
-#include "mpirl/rl/vec_env.hpp"
 
 namespace mpirl::irl {
 
@@ -46,7 +37,6 @@ struct SqilConfig {
     double multitask_fraction = 0.1;  ///< the other tasks' demos D_multi, reward 0
 
     void validate() const {
-        train.validate("SqilConfig");
         if (!(std::isfinite(demo_fraction) && demo_fraction > 0.0) ||
             !(std::isfinite(policy_fraction) && policy_fraction > 0.0))
             throw InvalidArgument("SqilConfig: demo_fraction and policy_fraction must be finite and > 0");
@@ -114,17 +104,6 @@ public:
     }
 
 private:
-    // Gradient steps earned by the env steps (before, after]: utd_ratio per
-    // step beyond learning_starts, fractions carried over (as Sac::train).
-    Index take_credit(Index before, Index after) {
-        const Index counted = after - std::max(before, this->agent_.config().learning_starts);
-        if (counted <= 0) return 0;
-        credit_ += static_cast<double>(counted) * this->agent_.config().utd_ratio;
-        const auto k = static_cast<Index>(std::floor(credit_));
-        credit_ -= static_cast<double>(k);
-        return k;
-    }
-
     // ---- stage 1: none (the paper's SQIL does no BC pretraining) ----
     void pretrain() {}
 
@@ -135,12 +114,12 @@ private:
         const Index before = agent.total_steps();
         const rl::Rollout<S> rollout = agent.collect(this->vec_, this->cfg_.train.rollout_steps, this->rng_);
         timer.lap("collect");
-        add_rollout_stats(info, rollout);
-        const Index k = take_credit(before, agent.total_steps());
+        rl::add_rollout_stats(info.diagnostics, rollout);
+        const Index k = agent.earn_updates(before, agent.total_steps());
         if (k > 0) {
             const auto m = mix();
             detail::NoRewardModel<S> none;
-            add_agent_stats(info, agent.update(std::span<const rl::MixSource<S>>(m), none, this->rng_, k));
+            rl::add_update_stats(info.diagnostics, agent.update(std::span<const rl::MixSource<S>>(m), none, this->rng_, k));
         }
         info.diagnostics["sqil/gradient_steps"] = static_cast<double>(k);
         info.diagnostics["sqil/replay_size"] = static_cast<double>(agent.replay_buffer().size());
@@ -152,23 +131,18 @@ private:
     void save_state(ArchiveWriter& w) const {
         w.write_i64("sqil.target_transitions", target_buffer_.size());
         w.write_i64("sqil.pool_transitions", uses_pool() ? pool_buffer_.size() : 0);
-        w.write_f64("sqil.update_credit", credit_);
-        this->agent_.save(w, "agent");  // SAC's save includes its replay buffer
+        this->agent_.save(w, "agent");  // SAC's save includes its replay buffer and update credit
     }
     void load_state(ArchiveReader& r) {
         if (r.read_i64("sqil.target_transitions") != target_buffer_.size())
             r.fail("sqil.target_transitions", "differs from this object's target demos");
         if (r.read_i64("sqil.pool_transitions") != (uses_pool() ? pool_buffer_.size() : 0))
             r.fail("sqil.pool_transitions", "differs from this object's multi-task demos (or their use)");
-        const double credit = r.read_f64("sqil.update_credit");
-        if (!(credit >= 0.0 && credit < 1.0)) r.fail("sqil.update_credit", "must lie in [0, 1)");
         this->agent_.load(r, "agent");
-        credit_ = credit;
     }
 
     rl::ReplayBuffer<S> target_buffer_ = rl::demo_replay_buffer(this->demos_, {this->target_});
     rl::ReplayBuffer<S> pool_buffer_ = rl::demo_replay_buffer(this->demos_, this->pool_);
-    double credit_ = 0.0;
 };
 
 }  // namespace mpirl::irl

@@ -18,17 +18,21 @@
 //                                                           //   trainer, as a tuple of Part{key, member}
 //
 // Each hook has a no-op default here. A method that learns differently
-// (SQIL) replaces pretrain() or iterate() as a whole. A method inherits the
+// (SQIL) replaces pretrain() or iterate() as a whole; one without a stage 2
+// (BC) says `static constexpr bool offline = true`, and train() then runs
+// stage 1 and the step-0 evaluation only. A method inherits the
 // trainer's constructors (`using Base::Base;`), builds its reward model in
 // its members' initialisers (the trainer's members are ready by then), and
 // may check its demos with a static check_pool(cfg, pool, target).
 #pragma once
 
 #include <cctype>
+#include <cmath>
 #include <chrono>
 #include <concepts>
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <string_view>
 #include <tuple>
@@ -101,46 +105,6 @@ typename Agent::config_type default_agent_config() {
         return C{};
 }
 
-/// Adds the method-independent diagnostics of a PPO or SAC update.
-template <class Stats>
-void add_agent_stats(IterationInfo& info, const Stats& st) {
-    if constexpr (requires { st.approx_kl; st.explained_variance; }) {
-        info.diagnostics["ppo/policy_loss"] = st.policy_loss;
-        info.diagnostics["ppo/value_loss"] = st.value_loss;
-        info.diagnostics["ppo/approx_kl"] = st.approx_kl;
-        info.diagnostics["ppo/clip_fraction"] = st.clip_fraction;
-        info.diagnostics["ppo/explained_variance"] = st.explained_variance;
-        info.diagnostics["ppo/entropy"] = st.entropy;
-        info.diagnostics["ppo/log_std"] = st.log_std_mean;
-        if constexpr (requires { st.actor_learning_rate; st.bc_loss; st.ref_kl; }) {
-            info.diagnostics["ppo/actor_lr"] = st.actor_learning_rate;
-            info.diagnostics["ppo/actor_lr_peak"] = st.actor_lr_peak;
-            info.diagnostics["ppo/bc_loss"] = st.bc_loss;
-            info.diagnostics["ppo/ref_kl"] = st.ref_kl;
-        }
-    } else if constexpr (requires { st.critic_loss; st.alpha; }) {
-        info.diagnostics["sac/critic_loss"] = st.critic_loss;
-        info.diagnostics["sac/actor_loss"] = st.actor_loss;
-        info.diagnostics["sac/alpha"] = st.alpha;
-        info.diagnostics["sac/q_mean"] = st.q_mean;
-    }
-}
-
-/// Success rate and true return of the episodes a rollout finished
-/// (logging only; no method learns from them).
-template <class S>
-void add_rollout_stats(IterationInfo& info, const rl::Rollout<S>& r) {
-    if (r.episode_stats.empty()) return;
-    double succ = 0, ret = 0;
-    for (const auto& e : r.episode_stats) {
-        succ += e.success ? 1.0 : 0.0;
-        ret += e.env_return;
-    }
-    const double n = static_cast<double>(r.episode_stats.size());
-    info.diagnostics["rollout/success"] = succ / n;
-    info.diagnostics["rollout/return"] = ret / n;
-}
-
 /// A piece of a method's state that its checkpoints hold: anything with
 /// save(ArchiveWriter&, key) and load(ArchiveReader&, key) (a reward model,
 /// a buffer), saved and restored under `key`.
@@ -159,7 +123,7 @@ Part(std::string_view, T&) -> Part<T>;
 ///                 labelled rollout) or rl::OffPolicyAgent (SAC: no stage 1, trains on replay
 ///                 batches the reward labels)
 /// @tparam Config  the method's configuration: `train` (TrainOptions), `stage1` (Stage1Options,
-///                 where the default pretrain()/iterate() are used) and validate()
+///                 where the default pretrain()/iterate() are used) and validate() of its own fields
 template <class Derived, Environment Env, class Agent, class Config>
 class Trainer {
 public:
@@ -168,45 +132,55 @@ public:
     using agent_type = Agent;
     using config_type = Config;
     static_assert(std::same_as<typename Agent::Scalar, S>, "an IRL method's agent must use the environment's Scalar");
-    static_assert(rl::OnPolicyAgent<Agent, Env> || rl::OffPolicyAgent<Agent, Env>,
-                  "an IRL method's agent must model rl::OnPolicyAgent (PPO-like: collect, update, bc_pretrain, "
-                  "warmup_value, normalizer, set_demonstrations) or rl::OffPolicyAgent (SAC-like: collect into "
-                  "its replay buffer, train on batches labelled by a reward model); see rl/algorithm.hpp");
 
     // ---- construction (a method inherits these: `using Base::Base;`) ----
 
     /// @param env   a prototype of the target environment (its task is set to `target_task`)
     /// @param demos the target-task demos (task `target_task`) and the multi-task pool (every other task)
-    /// @param cfg   validated here (cfg.validate()), with the method's own
+    /// @param cfg   validated here (check_config), with the method's own
     ///              static check_pool(cfg, pool, target) where it has one
     /// @param agent the RL algorithm, built for env's dimensions
-    Trainer(const Env& env, MultiTaskDataset<S> demos, Index target_task, Config cfg, Agent agent, std::uint64_t seed)
-        : cfg_((cfg.validate(), std::move(cfg))),
+    Trainer(const Env& env, data::MultiTaskDataset<S> demos, Index target_task, Config cfg, Agent agent, std::uint64_t seed)
+        : cfg_((check_config(cfg), std::move(cfg))),
           eval_env_(with_task(env, target_task)),
           vec_(eval_env_, cfg_.train.num_envs, rl::VecEnvOptions{.stagger_period = cfg_.train.stagger_period}),
           rng_(seed),
           seed_(seed),
           demos_(std::move(demos)),
           target_(target_task),
-          pool_((check_demos(demos_, target_task, eval_env_.obs_dim(), eval_env_.act_dim(), who()),
-                 pool_tasks(demos_, target_task))),
+          pool_((data::check_demos(demos_, target_task, eval_env_.obs_dim(), eval_env_.act_dim(), who()),
+                 data::pool_tasks(demos_, target_task))),
           agent_(std::move(agent)) {
+        static_assert(!online() || rl::OnPolicyAgent<Agent, Env> || rl::OffPolicyAgent<Agent, Env>,
+                      "an IRL method's agent must model rl::OnPolicyAgent (PPO-like: collect, update, bc_pretrain, "
+                      "warmup_value, normalizer, set_demonstrations) or rl::OffPolicyAgent (SAC-like: collect into "
+                      "its replay buffer, train on batches labelled by a reward model); see rl/algorithm.hpp");
         next_eval_ = cfg_.train.eval_interval;
         next_checkpoint_ = cfg_.train.checkpoint_interval;
-        if (!rl::SaveableEnvironment<Env> && !cfg_.train.checkpoint_path.empty())
+        if (online() && !rl::SaveableEnvironment<Env> && !cfg_.train.checkpoint_path.empty())
             throw InvalidArgument(who() + ": checkpoint_path is set but the environment has no save/load "
                                           "(rl::SaveableEnvironment)");
         if constexpr (requires { Derived::check_pool(cfg_, pool_, target_); }) Derived::check_pool(cfg_, pool_, target_);
     }
 
     /// The same with the default agent built from `agent_config` (make_agent).
-    Trainer(const Env& env, MultiTaskDataset<S> demos, Index target_task, Config cfg = {},
+    Trainer(const Env& env, data::MultiTaskDataset<S> demos, Index target_task, Config cfg = {},
             typename Agent::config_type agent_config = default_agent_config<Agent>(), std::uint64_t seed = 0)
         requires std::constructible_from<Agent, Index, Index, typename Agent::config_type, Rng&>
         : Trainer(env, std::move(demos), target_task, std::move(cfg), make_agent<Agent>(env, agent_config, seed), seed) {}
 
     Trainer(const Trainer&) = delete;  // the methods' reward models point into them
     Trainer& operator=(const Trainer&) = delete;
+
+    /// Checks a configuration as the constructor does: cfg.train, cfg.stage1
+    /// (where the method has one), then the method's own cfg.validate() (if any);
+    /// InvalidArgument naming "<Method>Config" and the field.
+    static void check_config(const Config& c) {
+        const std::string w = who() + "Config";
+        c.train.validate(w);
+        if constexpr (requires { c.stage1; }) c.stage1.validate(w);
+        if constexpr (requires { c.validate(); }) c.validate();
+    }
 
     /// The method's name in messages: its display_name where it has one
     /// ("GoalPro"), else its registry name capitalised ("Gail").
@@ -229,7 +203,7 @@ public:
     Index env_steps() const { return agent_.total_steps(); }
     Index target_task() const { return target_; }
     /// The target demos (task target_task()) and the pool D_multi (every other task).
-    const MultiTaskDataset<S>& demos() const { return demos_; }
+    const data::MultiTaskDataset<S>& demos() const { return demos_; }
     /// D_multi's task ids.
     const std::vector<Index>& pool() const { return pool_; }
     const std::vector<EvalPoint>& history() const { return history_; }
@@ -243,21 +217,23 @@ public:
 
     /// Evaluates the deterministic policy on `episodes` fresh variations
     /// drawn from `rng` (the training state is untouched).
-    EvalResult evaluate(Rng& rng, Index episodes) {
-        return evaluate_policy(eval_env_, agent_, rng, EvalOptions{.episodes = episodes});
+    eval::EvalResult evaluate(Rng& rng, Index episodes) {
+        return eval::evaluate_policy(eval_env_, agent_, rng, eval::EvalOptions{.episodes = episodes});
     }
 
     /// The final evaluation of the current policy: final_eval_episodes fresh
     /// variations from Rng(final_eval_seed), the deterministic and the
     /// stochastic policy on the same starts (the training state is untouched).
-    FinalEvaluation evaluate_final() {
-        return mpirl::evaluate_final(eval_env_, agent_, cfg_.train.final_eval_episodes, cfg_.train.final_eval_seed);
+    eval::FinalEvaluation evaluate_final() {
+        return mpirl::eval::evaluate_final(eval_env_, agent_, cfg_.train.final_eval_episodes, cfg_.train.final_eval_seed);
     }
 
     /// Runs stage 1 (once) and then iterations until total_steps env steps
     /// are spent or a callback stops it. Evaluates at step 0, every
     /// eval_interval steps and at the end; checkpoints every
     /// checkpoint_interval steps and at the end. Returns the last evaluation.
+    /// An offline method (BC) stops after the step-0 evaluation, with a
+    /// checkpoint there; its callbacks see total_steps 0.
     EvalPoint train() {
         const TrainOptions& opt = cfg_.train;
         const auto t0 = std::chrono::steady_clock::now();
@@ -270,14 +246,85 @@ public:
             wall_ = now();
         }
         bool stop = false;
+        const bool checkpoints = !opt.checkpoint_path.empty() && opt.checkpoint_interval > 0;
         if (history_.empty()) {
             IterationInfo info;
             info.method = Derived::name;
+            info.diagnostics = std::move(stage1_diagnostics_);
             info.evaluation = info.latest = evaluate_now(now());
-            info.total_steps = opt.total_steps;
+            info.total_steps = online() ? opt.total_steps : 0;
             info.wall_seconds = wall_;
             for (auto& cb : callbacks_) stop = cb(info) || stop;
+            if (!online() && checkpoints) save(opt.checkpoint_path);
         }
+        if constexpr (online()) train_online(stop, wall_before, steps_before, now);
+        if (history_.empty() || history_.back().env_steps != env_steps()) evaluate_now(now());
+        return history_.back();
+    }
+
+    /// The whole method (agent, environments, reward models, datasets,
+    /// buffers, Rngs, history) into one file, written atomically.
+    void save(const std::filesystem::path& path) const {
+        ArchiveWriter w;
+        w.write_string("method", std::string(Derived::name));
+        w.write_i64("iteration", iteration_);
+        w.write_bool("pretrained", pretrained_);
+        w.write_f64("wall", wall_);
+        w.write_i64("next_eval", next_eval_);
+        w.write_i64("next_checkpoint", next_checkpoint_);
+        w.write_i64("evaluations", evaluations_);
+        w.write_u64("history.size", history_.size());
+        for (std::size_t k = 0; k < history_.size(); ++k) {
+            const std::string p = "history." + std::to_string(k);
+            w.write_i64(p + ".steps", history_[k].env_steps);
+            w.write_f64(p + ".success", history_[k].success_rate);
+            w.write_f64(p + ".return", history_[k].mean_return);
+            w.write_f64(p + ".wall", history_[k].wall_seconds);
+        }
+        w.write_rng("rng", rng_);
+        if constexpr (online()) vec_state(w);  // an offline method has no environment state
+        self().save_state(w);
+        w.save(path, kMethodStateMagic, kMethodStateVersion);
+    }
+
+    /// Restores what save() wrote into a method built with the same
+    /// configuration and demonstrations; FormatError names what differs
+    /// (another method's checkpoint included).
+    void load(const std::filesystem::path& path) try {
+        ArchiveReader r(path, kMethodStateMagic, 1, kMethodStateVersion);
+        if (const std::string m = r.read_string("method"); m != Derived::name)
+            r.fail("method", "is '" + m + "', this is " + std::string(Derived::name));
+        iteration_ = r.read_i64("iteration");
+        pretrained_ = r.read_bool("pretrained");
+        wall_ = r.read_f64("wall");
+        next_eval_ = r.read_i64("next_eval");
+        next_checkpoint_ = r.read_i64("next_checkpoint");
+        evaluations_ = r.read_i64("evaluations");
+        history_.resize(r.read_count("history.size", 4));  // 4 records per evaluation
+        for (std::size_t k = 0; k < history_.size(); ++k) {
+            const std::string p = "history." + std::to_string(k);
+            history_[k] = EvalPoint{r.read_i64(p + ".steps"), r.read_f64(p + ".success"), r.read_f64(p + ".return"),
+                                    r.read_f64(p + ".wall")};
+        }
+        r.read_rng("rng", rng_);
+        if constexpr (online()) vec_state(r);
+        self().load_state(r);
+        r.expect_end();
+    } catch (...) {
+        mpirl::detail::rethrow_as_file_error(path.string());
+    }
+
+    /// Loads `path` if it exists (resuming a run); returns whether it did.
+    bool resume_if_present(const std::filesystem::path& path) {
+        if (!std::filesystem::exists(path)) return false;
+        load(path);
+        return true;
+    }
+
+protected:
+    /// Stage 2's loop of train().
+    void train_online(bool stop, double wall_before, Index steps_before, auto& now) {
+        const TrainOptions& opt = cfg_.train;
         while (!stop && env_steps() < opt.total_steps) {
             IterationInfo info;
             info.method = Derived::name;
@@ -301,59 +348,8 @@ public:
                 save(opt.checkpoint_path);
             }
         }
-        if (history_.empty() || history_.back().env_steps != env_steps()) evaluate_now(now());
-        return history_.back();
     }
 
-    /// The whole method (agent, environments, reward models, datasets,
-    /// buffers, Rngs, history) into one file, written atomically.
-    void save(const std::filesystem::path& path) const {
-        ArchiveWriter w;
-        w.write_string("method", std::string(Derived::name));
-        w.write_i64("iteration", iteration_);
-        w.write_bool("pretrained", pretrained_);
-        w.write_f64("wall", wall_);
-        w.write_i64("next_eval", next_eval_);
-        w.write_i64("next_checkpoint", next_checkpoint_);
-        w.write_i64("evaluations", evaluations_);
-        write_history(w, history_);
-        w.write_rng("rng", rng_);
-        if constexpr (rl::SaveableEnvironment<Env>)
-            vec_.save(w, "vec_env");
-        else
-            throw StateError(std::string(Derived::name) +
-                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
-        self().save_state(w);
-        w.save(path, kMethodStateMagic, kMethodStateVersion);
-    }
-
-    /// Restores what save() wrote into a method built with the same
-    /// configuration and demonstrations; FormatError names what differs.
-    void load(const std::filesystem::path& path) try {
-        ArchiveReader r = open_checkpoint(path, Derived::name);
-        iteration_ = r.read_i64("iteration");
-        pretrained_ = r.read_bool("pretrained");
-        wall_ = r.read_f64("wall");
-        next_eval_ = r.read_i64("next_eval");
-        next_checkpoint_ = r.read_i64("next_checkpoint");
-        evaluations_ = r.read_i64("evaluations");
-        history_ = read_history(r, std::size_t{1} << 24);
-        r.read_rng("rng", rng_);
-        if constexpr (rl::SaveableEnvironment<Env>)
-            vec_.load(r, "vec_env");
-        else
-            throw StateError(std::string(Derived::name) +
-                             ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
-        self().load_state(r);
-        r.expect_end();
-    } catch (...) {
-        mpirl::detail::rethrow_as_file_error(path.string());
-    }
-
-    /// Loads `path` if it exists (resuming a run); returns whether it did.
-    bool resume_if_present(const std::filesystem::path& path) { return irl::resume_if_present(self(), path); }
-
-protected:
     // ---- stage 1 ----
 
     /// The agent's initialisation from the demos, then pretrain_reward().
@@ -364,8 +360,8 @@ protected:
     /// for its demonstration-regularised fine-tuning (PpoConfig::bc_coef;
     /// unused when 0). Off-policy agents start from their own initialisation.
     void pretrain() {
-        auto [t_obs, t_act] = stack_pairs_of(demos_, {target_});
-        auto [all_obs, all_act] = stack_pairs_of(demos_, demos_.task_ids());
+        auto [t_obs, t_act] = data::stack_pairs_of(demos_, {target_});
+        auto [all_obs, all_act] = data::stack_pairs_of(demos_, demos_.task_ids());
         if constexpr (rl::OnPolicyAgent<Agent, Env>) {
             const Stage1Options& s1 = cfg_.stage1;
             if (s1.freeze_normalizer_on_demos) {
@@ -387,7 +383,7 @@ protected:
         PhaseTimer timer(info);
         rl::Rollout<S> rollout = agent_.collect(vec_, cfg_.train.rollout_steps, rng_);
         timer.lap("collect");
-        add_rollout_stats(info, rollout);
+        rl::add_rollout_stats(info.diagnostics, rollout);
         if constexpr (overrides_store()) {
             self().store(rollout);
             timer.lap("store");
@@ -409,9 +405,9 @@ protected:
         if constexpr (rl::OnPolicyAgent<Agent, Env>) {
             const Index warmup = cfg_.stage1.value_warmup_epochs;
             if (iteration_ == 0 && warmup > 0) agent_.warmup_value(rollout, warmup, rng_);
-            add_agent_stats(info, agent_.update(rollout, rng_));
+            rl::add_update_stats(info.diagnostics, agent_.update(rollout, rng_));
         } else {
-            add_agent_stats(info, agent_.train(rollout, self().reward(), rng_));
+            rl::add_update_stats(info.diagnostics, agent_.train(rollout, self().reward(), rng_));
         }
     }
 
@@ -432,10 +428,23 @@ protected:
     void update_reward(IterationInfo&, PhaseTimer&) {}
     static std::tuple<> parts(const Trainer&) { return {}; }
 
+    /// Of n negatives, how many come from the pool D_multi: round(fraction n), 0 without a pool.
+    Index pool_share(double fraction, Index n) const {
+        return pool_.empty() ? 0 : static_cast<Index>(std::lround(fraction * static_cast<double>(n)));
+    }
+
     /// The Rng of stage 1's behaviour cloning: its own stream of the seed, so
     /// that every PPO-based method (and the Oracle) of a seed starts from the
     /// same cloned actor, whatever else its constructor drew.
     Rng stage1_rng() const { return Rng(seed_ ^ 0xbc'0c1011'5eedULL); }
+
+    /// Whether the method has a stage 2 (every method but one that says `offline = true`).
+    static constexpr bool online() {
+        if constexpr (requires { Derived::offline; })
+            return !Derived::offline;
+        else
+            return true;
+    }
 
     Derived& self() { return static_cast<Derived&>(*this); }
     const Derived& self() const { return static_cast<const Derived&>(*this); }
@@ -445,12 +454,24 @@ protected:
     rl::VecEnv<Env> vec_;
     Rng rng_;
     std::uint64_t seed_;
-    MultiTaskDataset<S> demos_;
+    data::MultiTaskDataset<S> demos_;
     Index target_;
     std::vector<Index> pool_;
     Agent agent_;
+    /// What stage 1 reports to the step-0 callbacks (BC's losses).
+    std::map<std::string, double> stage1_diagnostics_;
 
 private:
+    // The training environments' state in a checkpoint.
+    void vec_state(ArchiveWriter& w) const {
+        if constexpr (rl::SaveableEnvironment<Env>) vec_.save(w, "vec_env");
+        else throw StateError(who() + ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
+    }
+    void vec_state(ArchiveReader& r) {
+        if constexpr (rl::SaveableEnvironment<Env>) vec_.load(r, "vec_env");
+        else throw StateError(who() + ": checkpoints need an environment with save/load (rl::SaveableEnvironment)");
+    }
+
     // Whether the method has its own store() (the "store" phase is timed only then).
     static constexpr bool overrides_store() {
         return !std::is_same_v<decltype(&Derived::store), decltype(&Trainer::store)>;
@@ -459,7 +480,7 @@ private:
     EvalPoint evaluate_now(double wall) {
         Rng er(cfg_.train.eval_seed + static_cast<std::uint64_t>(evaluations_));
         ++evaluations_;
-        const EvalResult r = evaluate(er, cfg_.train.eval_episodes);
+        const eval::EvalResult r = evaluate(er, cfg_.train.eval_episodes);
         EvalPoint e{env_steps(), r.success_rate, r.mean_return, wall};
         history_.push_back(e);
         if (cfg_.train.eval_interval > 0)

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/reward_model.hpp"
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
@@ -25,7 +26,7 @@
 #include "mpirl/nn/normalizer.hpp"
 #include "mpirl/reward/discriminator.hpp"
 
-namespace mpirl {
+namespace mpirl::reward {
 
 struct AirlDiscriminatorOptions {
     std::vector<Index> g_hidden = {256, 256};          ///< g(s, a): as GAIL's D (2 x 256)
@@ -260,4 +261,25 @@ private:
     Matrix<S> dz_;
 };
 
-}  // namespace mpirl
+/// The reward AIRL gives the policy.
+enum class AirlRewardForm {
+    LogitMinusLogPi,  ///< log D - log(1 - D) = f - log pi (Fu et al.; default)
+    F,                ///< f(s, a, s') alone (the learned reward without the policy's entropy term)
+};
+
+/// AIRL's reward as a RewardModel, with log pi the agent's current policy
+/// (Agent models rl::LogProbAgent). Holds pointers: both must outlive it.
+template <class S, class Agent>
+struct AirlReward {
+    AirlDiscriminator<S>* disc = nullptr;
+    Agent* agent = nullptr;
+    AirlRewardForm form = AirlRewardForm::LogitMinusLogPi;
+
+    Vector<S> label(const TransitionBatch<S>& b, Rng&) const {
+        Vector<S> f = disc->f(b.obs, b.act, b.next_obs);
+        if (form == AirlRewardForm::LogitMinusLogPi) f -= agent->log_prob(b.obs, b.act).transpose();
+        return f;
+    }
+};
+
+}  // namespace mpirl::reward

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/reward_model.hpp"
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/nn/adam.hpp"
@@ -19,7 +20,7 @@
 #include "mpirl/nn/mlp.hpp"
 #include "mpirl/nn/normalizer.hpp"
 
-namespace mpirl {
+namespace mpirl::reward {
 
 /// How a discriminator's output becomes a reward (z the logit, D = sigmoid z).
 enum class GailRewardForm {
@@ -172,4 +173,14 @@ private:
     Matrix<Scalar> grad_;
 };
 
-}  // namespace mpirl
+/// D's reward (GAIL's) as a RewardModel: the form of D's logit at each
+/// (s, a). Holds a pointer: the discriminator must outlive it.
+template <class S>
+struct GailReward {
+    Discriminator<S>* disc = nullptr;
+    GailRewardForm form = GailRewardForm::NegLogOneMinusD;
+
+    Vector<S> label(const TransitionBatch<S>& batch, Rng&) const { return disc->reward(batch.obs, batch.act, form); }
+};
+
+}  // namespace mpirl::reward

@@ -12,7 +12,7 @@
 #include "mpirl/reward/multitask_discriminator.hpp"
 #include "mpirl/reward/proximity_model.hpp"
 
-namespace mpirl {
+namespace mpirl::reward {
 
 enum class ProximityShaping {
     Additive,             ///< lambda * P(s) (the paper, Eq. 4)
@@ -73,4 +73,4 @@ private:
     MpirlRewardOptions opt_;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::reward

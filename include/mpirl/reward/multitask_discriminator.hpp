@@ -28,7 +28,7 @@
 #include "mpirl/nn/normalizer.hpp"
 #include "mpirl/reward/discriminator.hpp"
 
-namespace mpirl {
+namespace mpirl::reward {
 
 struct MultiTaskDiscriminatorOptions {
     Index lstm_hidden = 128;                           ///< paper C.4
@@ -122,7 +122,7 @@ public:
 
     /// The cached encoder input of demo `index` of task `task` in `data`
     /// (datasets are immutable while training, so the cache is keyed by position).
-    const Matrix<Scalar>& sequence(const MultiTaskDataset<Scalar>& data, Index task, Index index) {
+    const Matrix<Scalar>& sequence(const data::MultiTaskDataset<Scalar>& data, Index task, Index index) {
         const auto key = std::make_pair(task, index);
         auto it = cache_.find(key);
         if (it == cache_.end()) {
@@ -223,7 +223,7 @@ public:
     /// negatives: from the policy pairs (a `policy_negative_fraction` share,
     /// when given; policy samples are negatives for every task) and from the
     /// other tasks' demos. Without policy pairs this is DVD's offline update.
-    MultiTaskDiscriminatorStats update_from(const MultiTaskDataset<Scalar>& demos, const Matrix<Scalar>* policy_obs,
+    MultiTaskDiscriminatorStats update_from(const data::MultiTaskDataset<Scalar>& demos, const Matrix<Scalar>* policy_obs,
                                             const Matrix<Scalar>* policy_act, Rng& rng) {
         const std::vector<Index> tasks = demos.task_ids();
         if (tasks.empty()) throw StateError("MultiTaskDiscriminator::update_from: no demonstrations");
@@ -336,7 +336,7 @@ enum class DemoConditioning {
 template <class Scalar = float>
 class TargetDiscriminatorReward {
 public:
-    TargetDiscriminatorReward(MultiTaskDiscriminator<Scalar>& disc, const MultiTaskDataset<Scalar>& demos,
+    TargetDiscriminatorReward(MultiTaskDiscriminator<Scalar>& disc, const data::MultiTaskDataset<Scalar>& demos,
                               Index target_task, DemoConditioning conditioning = DemoConditioning::SampleOne)
         : disc_(&disc), demos_(&demos), target_(target_task), conditioning_(conditioning) {
         if (demos.task(target_task).size() == 0)
@@ -358,9 +358,9 @@ public:
 
 private:
     MultiTaskDiscriminator<Scalar>* disc_;
-    const MultiTaskDataset<Scalar>* demos_;
+    const data::MultiTaskDataset<Scalar>* demos_;
     Index target_;
     DemoConditioning conditioning_;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::reward

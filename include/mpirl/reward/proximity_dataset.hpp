@@ -16,7 +16,7 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/core/types.hpp"
 
-namespace mpirl {
+namespace mpirl::reward {
 
 /// Where a trajectory of the proximity dataset came from.
 enum class ProximitySource : std::uint8_t {
@@ -359,4 +359,4 @@ private:
     mutable bool index_dirty_ = true;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::reward

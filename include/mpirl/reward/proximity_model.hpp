@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "mpirl/core/error.hpp"
+#include "mpirl/core/reward_model.hpp"
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/nn/adam.hpp"
@@ -19,7 +20,7 @@
 #include "mpirl/nn/normalizer.hpp"
 #include "mpirl/reward/proximity_dataset.hpp"
 
-namespace mpirl {
+namespace mpirl::reward {
 
 struct ProximityModelOptions {
     std::vector<Index> hidden = {256, 256};            ///< paper C.4: 2 x 256
@@ -121,4 +122,16 @@ private:
     Vector<Scalar> batch_labels_;
 };
 
-}  // namespace mpirl
+/// The goal-proximity reward P(s') - P(s) (GoalPro's, the gain in proximity
+/// of each step) as a RewardModel. Holds a pointer: the model must outlive it.
+template <class S>
+struct GoalProximityReward {
+    ProximityModel<S>* prox = nullptr;
+
+    Vector<S> label(const TransitionBatch<S>& batch, Rng&) const {
+        const Vector<S> before = prox->predict(batch.obs);
+        return prox->predict(batch.next_obs) - before;
+    }
+};
+
+}  // namespace mpirl::reward

@@ -8,6 +8,8 @@
 #pragma once
 
 #include <concepts>
+#include <map>
+#include <string>
 #include <span>
 #include <string_view>
 
@@ -78,6 +80,7 @@ concept OnPolicyAgent =
 /// takes k steps on batches mixed from several buffers (SQIL).
 ///   const ReplayBuffer<S>& replay_buffer() const;
 ///   config().utd_ratio, config().learning_starts;
+///   Index earn_updates(Index before, Index after);  // gradient steps the env steps (before, after] earn
 ///   Stats update(std::span<const MixSource<S>>, Model&, Rng&, Index steps);
 /// plus OnlineAlgorithm and CheckpointableAgent.
 template <class A, class Env>
@@ -88,7 +91,56 @@ concept OffPolicyAgent =
         { ca.replay_buffer() } -> std::convertible_to<const ReplayBuffer<typename A::Scalar>&>;
         { ca.config().utd_ratio } -> std::convertible_to<double>;
         { ca.config().learning_starts } -> std::convertible_to<Index>;
+        { a.earn_updates(n, n) } -> std::convertible_to<Index>;
         a.update(mix, model, rng, n);
     };
+
+/// What behaviour cloning (irl::Bc) needs of its agent: an observation
+/// normaliser to fit and freeze, cloning of the deterministic action, and
+/// checkpoints. rl::Ppo models it.
+///   double bc_pretrain(const Matrix<S>& obs, const Matrix<S>& act, const BcOptions&, Rng&);
+///   Matrix<S> act_deterministic(const Matrix<S>& obs);
+template <class A>
+concept ClonableAgent = CheckpointableAgent<A> &&
+    requires(A& a, const Matrix<typename A::Scalar>& m, const BcOptions& bc, Rng& rng) {
+        { a.bc_pretrain(m, m, bc, rng) } -> std::convertible_to<double>;
+        a.normalizer().update(m);
+        a.normalizer().freeze();
+        { a.act_deterministic(m) } -> std::convertible_to<Matrix<typename A::Scalar>>;
+    };
+
+/// An agent whose current log pi(a | s) of given actions can be read (AIRL's
+/// discriminator needs it); rl::Ppo and rl::Sac model it.
+///   RowVector<S> log_prob(const Matrix<S>& obs, const Matrix<S>& act);
+template <class A>
+concept LogProbAgent = requires(A& a, const Matrix<typename A::Scalar>& m) {
+    { a.log_prob(m, m) } -> std::convertible_to<RowVector<typename A::Scalar>>;
+};
+
+/// Adds the diagnostics of a PPO or SAC update to `out` ("ppo/approx_kl",
+/// "sac/alpha", ...; nothing for other agents' stats).
+template <class Stats>
+void add_update_stats(std::map<std::string, double>& out, const Stats& st) {
+    if constexpr (requires { st.approx_kl; st.explained_variance; }) {
+        out["ppo/policy_loss"] = st.policy_loss;
+        out["ppo/value_loss"] = st.value_loss;
+        out["ppo/approx_kl"] = st.approx_kl;
+        out["ppo/clip_fraction"] = st.clip_fraction;
+        out["ppo/explained_variance"] = st.explained_variance;
+        out["ppo/entropy"] = st.entropy;
+        out["ppo/log_std"] = st.log_std_mean;
+        if constexpr (requires { st.actor_learning_rate; st.bc_loss; st.ref_kl; }) {
+            out["ppo/actor_lr"] = st.actor_learning_rate;
+            out["ppo/actor_lr_peak"] = st.actor_lr_peak;
+            out["ppo/bc_loss"] = st.bc_loss;
+            out["ppo/ref_kl"] = st.ref_kl;
+        }
+    } else if constexpr (requires { st.critic_loss; st.alpha; }) {
+        out["sac/critic_loss"] = st.critic_loss;
+        out["sac/actor_loss"] = st.actor_loss;
+        out["sac/alpha"] = st.alpha;
+        out["sac/q_mean"] = st.q_mean;
+    }
+}
 
 }  // namespace mpirl::rl

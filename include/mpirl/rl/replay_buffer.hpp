@@ -294,7 +294,7 @@ ReplaySample<S> sample_mixed(std::span<const MixSource<S>> mix, Index n, Model& 
 /// cut the value of expert behaviour short, the trap a fixed horizon avoids).
 /// The demos' rewards are not stored (SQIL replaces them by constants).
 template <class S>
-ReplayBuffer<S> demo_replay_buffer(const MultiTaskDataset<S>& data, const std::vector<Index>& tasks) {
+ReplayBuffer<S> demo_replay_buffer(const data::MultiTaskDataset<S>& data, const std::vector<Index>& tasks) {
     Index n = 0;
     for (Index t : tasks) n += data.task(t).num_transitions();
     ReplayBuffer<S> buf(data.obs_dim(), data.act_dim(), std::max<Index>(n, 1));

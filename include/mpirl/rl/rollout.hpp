@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -103,6 +104,21 @@ GaeResult<S> compute_gae(const Rollout<S>& r, double gamma, double lambda) {
     if (!r.labelled) throw StateError("compute_gae: the rollout has not been labelled with a reward model");
     return compute_gae<S>(r.rewards, r.values, r.bootstrap_values, r.last_values, r.terminated, r.truncated,
                           r.num_envs, gamma, lambda);
+}
+
+/// Success rate and true return of the episodes a rollout finished
+/// into `out` as "rollout/success" and "rollout/return" (logging only).
+template <class S>
+void add_rollout_stats(std::map<std::string, double>& out, const Rollout<S>& r) {
+    if (r.episode_stats.empty()) return;
+    double succ = 0, ret = 0;
+    for (const auto& e : r.episode_stats) {
+        succ += e.success ? 1.0 : 0.0;
+        ret += e.env_return;
+    }
+    const double n = static_cast<double>(r.episode_stats.size());
+    out["rollout/success"] = succ / n;
+    out["rollout/return"] = ret / n;
 }
 
 }  // namespace mpirl::rl

@@ -255,7 +255,7 @@ public:
     template <class Model>
         requires RewardModel<Model, S>
     SacStats train(const Rollout<S>& rollout, Model& model, Rng& rng) {
-        const Index k = take_credit(total_steps_ - rollout.size(), total_steps_);
+        const Index k = earn_updates(total_steps_ - rollout.size(), total_steps_);
         return k > 0 ? update(model, rng, k) : SacStats{};
     }
 
@@ -312,7 +312,7 @@ public:
             const Rollout<S> r = collect(vec, n, rng);
             done += r.size();
             SacStats st;
-            const Index k = take_credit(before, total_steps_);
+            const Index k = earn_updates(before, total_steps_);
             if (k > 0) st = update(mix, model, rng, k);
             if (detail::invoke_callback(callback, *this, r, st)) break;
         }
@@ -392,6 +392,19 @@ public:
         mpirl::detail::rethrow_as_file_error(path.string());
     }
 
+    /// The gradient steps earned by the env steps (before, after]: utd_ratio
+    /// per step beyond learning_starts, the fractions carried over in the
+    /// agent's checkpointed credit (train() and learn() draw on it; so may a
+    /// method that runs update() itself, as SQIL does).
+    Index earn_updates(Index before, Index after) {
+        const Index counted = after - std::max(before, cfg_.learning_starts);
+        if (counted <= 0) return 0;
+        update_credit_ += static_cast<double>(counted) * cfg_.utd_ratio;
+        const auto k = static_cast<Index>(std::floor(update_credit_));
+        update_credit_ -= static_cast<double>(k);
+        return k;
+    }
+
 private:
     struct DefaultNets {
         ActorNet actor;
@@ -415,17 +428,6 @@ private:
         nn::AdamOptions o;
         o.lr = lr;
         return nn::Adam<S>(o);
-    }
-
-    // Gradient steps earned by the env steps (before, after]: utd_ratio per
-    // step beyond the warm-up, fractions carried over.
-    Index take_credit(Index before, Index after) {
-        const Index counted = after - std::max(before, cfg_.learning_starts);
-        if (counted <= 0) return 0;
-        update_credit_ += static_cast<double>(counted) * cfg_.utd_ratio;
-        const auto k = static_cast<Index>(std::floor(update_credit_));
-        update_credit_ -= static_cast<double>(k);
-        return k;
     }
 
     void validate() const {

@@ -20,7 +20,7 @@
 #include "mpirl/data/detail/hdf5_types.hpp"
 #include "mpirl/data/trajectory.hpp"
 
-namespace mpirl::detail::h5 {
+namespace mpirl::data::detail::h5 {
 
 template <class S>
 void write_episode(const Writer& w, hid_t file, std::size_t index, const Trajectory<S>& tr) {
@@ -120,4 +120,4 @@ Trajectory<S> read_episode(const Reader& r, hid_t file, Index index, Index& obs_
 
 inline bool starts_with(const char* s, const char* prefix) { return std::strncmp(s, prefix, std::strlen(prefix)) == 0; }
 
-}  // namespace mpirl::detail::h5
+}  // namespace mpirl::data::detail::h5

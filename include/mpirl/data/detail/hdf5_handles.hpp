@@ -8,7 +8,7 @@
 #include <string>
 #include <utility>
 
-namespace mpirl::detail::h5 {
+namespace mpirl::data::detail::h5 {
 
 /// Owns one hid_t and closes it with the matching H5*close.
 class Id {
@@ -81,4 +81,4 @@ inline std::string last_error() {
     return msg.empty() ? std::string() : " (HDF5: " + msg + ")";
 }
 
-}  // namespace mpirl::detail::h5
+}  // namespace mpirl::data::detail::h5

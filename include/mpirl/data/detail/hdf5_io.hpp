@@ -20,7 +20,7 @@
 #include "mpirl/data/detail/hdf5_limits.hpp"
 #include "mpirl/data/detail/hdf5_types.hpp"
 
-namespace mpirl::detail::h5 {
+namespace mpirl::data::detail::h5 {
 
 // ---------------------------------------------------------------- writing
 
@@ -345,4 +345,4 @@ private:
     std::uintmax_t file_bytes_ = 0;
 };
 
-}  // namespace mpirl::detail::h5
+}  // namespace mpirl::data::detail::h5

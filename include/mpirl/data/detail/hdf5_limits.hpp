@@ -5,7 +5,7 @@
 
 #include <cstdint>
 
-namespace mpirl {
+namespace mpirl::data {
 
 /// What load_demos accepts from a file before it allocates anything.
 struct DemoFileLimits {
@@ -18,4 +18,4 @@ struct DemoFileLimits {
     static constexpr std::uintmax_t max_expansion = 1032;
 };
 
-}  // namespace mpirl
+}  // namespace mpirl::data

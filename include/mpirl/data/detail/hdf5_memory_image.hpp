@@ -16,7 +16,7 @@
 
 #include "mpirl/core/error.hpp"
 
-namespace mpirl::detail::h5 {
+namespace mpirl::data::detail::h5 {
 
 /// The bytes of one HDF5 file built in memory by the core driver (no
 /// backing store), handed over at H5Fclose through the file-image callbacks.
@@ -115,4 +115,4 @@ private:
     bool closed_ = false;
 };
 
-}  // namespace mpirl::detail::h5
+}  // namespace mpirl::data::detail::h5

@@ -11,7 +11,7 @@
 #include "mpirl/core/error.hpp"
 #include "mpirl/data/detail/hdf5_handles.hpp"
 
-namespace mpirl::detail::h5 {
+namespace mpirl::data::detail::h5 {
 
 template <class S>
 hid_t native_float() {
@@ -41,4 +41,4 @@ inline Id vlen_string_type() {
     return t;
 }
 
-}  // namespace mpirl::detail::h5
+}  // namespace mpirl::data::detail::h5

@@ -37,7 +37,7 @@ struct BlockStackingFamily {
     }
     static Index default_target_demos(const Env&, Index) { return 25; }
     static Index horizon(const Env& env) { return env.inner().options().horizon; }
-    static TaskDataset<float> demos(const Env& env, Index task, Index n, Rng& rng) {
+    static data::TaskDataset<float> demos(const Env& env, Index task, Index n, Rng& rng) {
         // The expert keeps per-episode state; collect() calls reset() after each env.reset.
         struct Act {
             envs::BlockStackingExpert expert;

@@ -39,11 +39,11 @@ struct Maze2DFamily {
     }
     static Index default_target_demos(const Env&, Index) { return 2; }
     static Index horizon(const Env& env) { return env.options().horizon; }
-    static TaskDataset<float> demos(Env env, Index task, Index n, Rng& rng) {
+    static data::TaskDataset<float> demos(Env env, Index task, Index n, Rng& rng) {
         env.set_task(task);
         envs::Maze2DExpert expert;
         auto act = [&expert](const Env& e, const VectorF&, Rng& r) { return expert.act(e, r); };
-        return TaskDataset<float>(collect(env, act, n, rng).demos);
+        return data::TaskDataset<float>(data::collect(env, act, n, rng).demos);
     }
     static std::string title(const Settings& s) { return "maze2d " + s.layout; }
     static void defaults(Settings& s) { set_ppo(s, rl::exploring_fine_tuning_ppo_config()); }

@@ -60,7 +60,7 @@ struct TabletopFamily {
         return 10;
     }
     static Index horizon(const Env& env) { return env.inner().options().horizon; }
-    static TaskDataset<float> demos(const Env& env, Index task, Index n, Rng& rng) {
+    static data::TaskDataset<float> demos(const Env& env, Index task, Index n, Rng& rng) {
         struct Act {
             envs::TabletopExpert expert;
             VectorD operator()(const Inner& e, const VectorD&, Rng&) { return expert.act(e); }
