@@ -15,6 +15,7 @@ option(MPIRL_WITH_HDF5 "Provide mpirl::hdf5 for demo files in Minari's HDF5 layo
 option(MPIRL_USE_BLAS "Route Eigen's large products to OpenBLAS (EIGEN_USE_BLAS)" OFF)
 option(MPIRL_FAST_TESTS_ONLY "Register only tests not tagged [slow]" OFF)
 option(MPIRL_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang; see the fuzz preset)" OFF)
+option(MPIRL_WITH_MPI "Build run_experiment with MPI: mpirun spreads a sweep's runs over the ranks (needs an MPI, e.g. libopenmpi-dev)" OFF)
 
 if(PROJECT_IS_TOP_LEVEL AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   find_program(MPIRL_CCACHE ccache)
@@ -97,6 +98,12 @@ if(MPIRL_WITH_HDF5)
     message(WARNING "HDF5 (C API) not found: mpirl::hdf5 is not provided")
     set(MPIRL_WITH_HDF5 OFF)
   endif()
+endif()
+
+# MPI is for the runner alone (examples/run_experiment.cpp, experiment/mpi.hpp);
+# the library's targets never link it.
+if(MPIRL_WITH_MPI)
+  find_package(MPI REQUIRED COMPONENTS CXX)
 endif()
 
 # ---- install + export: find_package(mpirl CONFIG) ----

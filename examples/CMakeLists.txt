@@ -28,3 +28,9 @@ foreach(src IN LISTS example_sources)
   endif()
   target_link_libraries(${name} PRIVATE ${libs} mpirl_dev_flags)
 endforeach()
+
+# Built with MPI: `mpirun -np N run_experiment ...` spreads a sweep over the ranks.
+if(MPIRL_WITH_MPI AND TARGET run_experiment)
+  target_link_libraries(run_experiment PRIVATE MPI::MPI_CXX)
+  target_compile_definitions(run_experiment PRIVATE MPIRL_WITH_MPI=1)
+endif()

@@ -23,7 +23,13 @@
 // Environments: maze2d (LARGE by default; tasks 0-3 are the goal balls),
 // block-stacking (tasks by index or name, e.g. purple_on_blue) and, in builds
 // with Box2D, tabletop (tasks by index or name, e.g. button-press-wall).
+//
+// Built with MPIRL_WITH_MPI, `mpirun -np N run_experiment <the same flags>`
+// spreads the runs over N ranks that share the --out folder (docs/cluster.md).
 #include <mpirl/experiment/experiment.hpp>
+#if MPIRL_WITH_MPI
+#include <mpirl/experiment/mpi.hpp>
+#endif
 #if MPIRL_EXAMPLE_HAS_BOX2D
 #include <mpirl/experiment/families/tabletop.hpp>
 #endif
@@ -38,6 +44,7 @@
 #include <iostream>
 #include <map>
 #include <optional>
+#include <sstream>
 #include <set>
 #include <stdexcept>
 #include <string>
@@ -203,6 +210,34 @@ void check_before_running(const CommandLine& cl) {
 }
 
 #ifndef MPIRL_RUN_EXPERIMENT_NO_MAIN  // defined by tests/fuzz, which calls parse_command_line
+#if MPIRL_WITH_MPI
+// Built with MPI: under mpirun the sweep's runs are spread over the ranks
+// (mpirl/experiment/mpi.hpp); rank 0 alone prints and writes the outputs.
+int main(int argc, char** argv) {
+    ex::MpiSession mpi(argc, argv);
+    ex::MpiExecutor spread;
+    ex::Executor* exec = mpi.size() > 1 ? &spread : nullptr;  // one rank: the local runner
+    const bool root = mpi.rank() == 0;
+    try {
+        CommandLine cl;
+        std::ostringstream quiet;  // the other ranks parse the same flags silently
+        if (const auto status = parse_command_line(argc, argv, cl, root ? std::cout : quiet, root ? std::cerr : quiet))
+            return *status;
+        return ex::visit_family(cl.s.env, [&]<class F>() {
+            if (cl.variants.empty()) return ex::run_sweep<F>(cl.s, nullptr, "", cl.fresh, exec);
+            return ex::run_analysis<F>(cl.s, cl.vary_text, cl.variants, cl.fresh, exec);
+        }, Families{});
+    } catch (const std::exception& e) {
+        if (root || mpi.size() == 1)
+            std::fprintf(stderr, "run_experiment: %s\n", e.what());
+        else
+            std::fprintf(stderr, "run_experiment (rank %d on %s): %s\n", mpi.rank(), ex::host_name().c_str(), e.what());
+        std::fflush(stderr);
+        if (mpi.size() > 1) ex::MpiSession::abort(1);  // the other ranks may be waiting on this one
+        return 1;
+    }
+}
+#else
 int main(int argc, char** argv) try {
     CommandLine cl;
     if (const auto status = parse_command_line(argc, argv, cl, std::cout, std::cerr)) return *status;
@@ -214,4 +249,5 @@ int main(int argc, char** argv) try {
     std::fprintf(stderr, "run_experiment: %s\n", e.what());
     return 1;
 }
+#endif
 #endif

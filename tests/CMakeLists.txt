@@ -94,6 +94,9 @@ foreach(h IN LISTS mpirl_headers)
   if(h MATCHES "data/(detail/)?hdf5" AND NOT MPIRL_WITH_HDF5)
     continue()
   endif()
+  if(h MATCHES "experiment/mpi" AND NOT MPIRL_WITH_MPI)
+    continue()
+  endif()
   string(MAKE_C_IDENTIFIER "${h}" id)
   set(src ${CMAKE_CURRENT_BINARY_DIR}/header_check/${id}.cpp)
   file(CONFIGURE OUTPUT ${src} CONTENT "#include \"${h}\"\n#include \"${h}\"\n")
@@ -102,7 +105,8 @@ endforeach()
 # ...and all of them together in one TU (catches clashing definitions).
 set(all_includes "")
 foreach(h IN LISTS mpirl_headers)
-  if((h MATCHES "(envs/box2d/|experiment/families/tabletop)" AND NOT MPIRL_WITH_BOX2D) OR (h MATCHES "data/(detail/)?hdf5" AND NOT MPIRL_WITH_HDF5))
+  if((h MATCHES "(envs/box2d/|experiment/families/tabletop)" AND NOT MPIRL_WITH_BOX2D) OR (h MATCHES "data/(detail/)?hdf5" AND NOT MPIRL_WITH_HDF5)
+     OR (h MATCHES "experiment/mpi" AND NOT MPIRL_WITH_MPI))
     continue()
   endif()
   string(APPEND all_includes "#include \"${h}\"\n")
@@ -117,6 +121,9 @@ if(MPIRL_HEADER_CHECK)
   endif()
   if(MPIRL_WITH_HDF5)
     target_link_libraries(mpirl_header_check PRIVATE mpirl::hdf5)
+  endif()
+  if(MPIRL_WITH_MPI)
+    target_link_libraries(mpirl_header_check PRIVATE MPI::MPI_CXX)
   endif()
 endif()
 
@@ -416,4 +423,30 @@ if(Python3_Interpreter_FOUND)
   set_tests_properties("lint: headers include only the layers below theirs" PROPERTIES TIMEOUT 60 LABELS lint)
 else()
   message(STATUS "no Python 3 interpreter: the test-timeout and layering lints are skipped")
+endif()
+
+# The runner on MPI (MPIRL_WITH_MPI): 3 ranks on loopback against the local
+# runner, the sweep of the MPI acceptance (docs/cluster.md).
+if(MPIRL_WITH_MPI AND MPIRL_BUILD_EXAMPLES AND Python3_Interpreter_FOUND)
+  set(mpi_check ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/runner/mpi_sweep.py)
+  set(mpi_sweep $<TARGET_FILE:run_experiment> ${MPIEXEC_EXECUTABLE})
+  set(mpi_flags --env maze2d --methods bc,gail --seeds 3 --steps 20000)
+  set(mpi_work ${CMAKE_CURRENT_BINARY_DIR}/mpi_sweeps)
+  add_test(NAME "mpi: the reference sweep with --jobs 1"
+    COMMAND ${mpi_check} local ${mpi_sweep} ${mpi_work} ${mpi_flags})
+  add_test(NAME "mpi: a sweep on 3 ranks writes the files of the same sweep with --jobs 1"
+    COMMAND ${mpi_check} same ${mpi_sweep} ${mpi_work} ${mpi_flags})
+  add_test(NAME "mpi: a rank killed mid-sweep, the same command again finishes with the same files"
+    COMMAND ${mpi_check} kill ${mpi_sweep} ${mpi_work} ${mpi_flags})
+  add_test(NAME "mpi: an --out no rank can write to stops the job naming it"
+    COMMAND ${mpi_check} unwritable ${mpi_sweep} ${mpi_work} ${mpi_flags})
+  set_tests_properties("mpi: the reference sweep with --jobs 1" PROPERTIES FIXTURES_SETUP mpi_reference)
+  set_tests_properties("mpi: a sweep on 3 ranks writes the files of the same sweep with --jobs 1"
+    "mpi: a rank killed mid-sweep, the same command again finishes with the same files"
+    PROPERTIES FIXTURES_REQUIRED mpi_reference)
+  set_tests_properties("mpi: the reference sweep with --jobs 1"
+    "mpi: a sweep on 3 ranks writes the files of the same sweep with --jobs 1"
+    "mpi: a rank killed mid-sweep, the same command again finishes with the same files"
+    "mpi: an --out no rank can write to stops the job naming it"
+    PROPERTIES LABELS mpi TIMEOUT 900 RUN_SERIAL ON)
 endif()

@@ -11,7 +11,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <exception>
 #include <map>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -20,6 +22,7 @@
 #include "mpirl/core/file.hpp"
 #include "mpirl/eval/plot.hpp"
 #include "mpirl/eval/progress.hpp"
+#include "mpirl/experiment/executor.hpp"
 #include "mpirl/experiment/family.hpp"
 #include "mpirl/experiment/folder_lock.hpp"
 #include "mpirl/experiment/gnuplot.hpp"
@@ -101,9 +104,13 @@ inline std::vector<Variant> variants_of(const Settings& base, const std::string&
 
 /// The sweeps of an analysis (--vary), one after the other, then a table and a
 /// grouped bar chart of the final success per value and method (Figure 5).
+/// `exec` runs each sweep (default: this process's threads); only its root
+/// writes the analysis's outputs.
 template <EnvFamily F>
 int run_analysis(const Settings& given, const std::string& vary, const std::vector<Variant>& variants,
-                 const FreshRuns& fresh = {}) {
+                 const FreshRuns& fresh = {}, Executor* exec = nullptr) {
+    LocalExecutor local;
+    Executor& ex = exec ? *exec : local;
     Settings base = given;
     base.env = std::string(F::name);
     for (const auto& v : variants) {  // every value is checked before the first sweep
@@ -111,37 +118,51 @@ int run_analysis(const Settings& given, const std::string& vary, const std::vect
         check_configs<F>(v.s);
     }
     const std::filesystem::path out(base.out);
-    std::filesystem::create_directories(out);
-    const FolderLock lock(out);  // each sweep also locks its own folder
-    Json cfg = settings_json(base);
-    cfg["vary"] = vary;
-    {
-        Json labels = Json::array();
-        for (const auto& v : variants) labels.push_back(v.label);
-        cfg["vary_labels"] = labels;
-    }
-    const std::filesystem::path cfg_path = out / "config.json";
-    if (std::filesystem::exists(cfg_path)) {
-        Json old;
+    std::optional<FolderLock> lock;  // each sweep also locks its own folder
+    std::exception_ptr failed_to_prepare;
+    if (ex.root()) {
         try {
-            std::ifstream in(cfg_path);
-            old = Json::parse(in);
-        } catch (const std::exception&) {
+            std::filesystem::create_directories(out);
+            lock.emplace(out);
+            Json cfg = settings_json(base);
+            cfg["vary"] = vary;
+            {
+                Json labels = Json::array();
+                for (const auto& v : variants) labels.push_back(v.label);
+                cfg["vary_labels"] = labels;
+            }
+            const std::filesystem::path cfg_path = out / "config.json";
+            if (std::filesystem::exists(cfg_path)) {
+                Json old;
+                try {
+                    std::ifstream in(cfg_path);
+                    old = Json::parse(in);
+                } catch (const std::exception&) {
+                }
+                if (!old.is_null() && !same_sweep(old, cfg))
+                    throw InvalidArgument("'" + base.out + "' holds an analysis with other settings (" +
+                                                 cfg_path.string() + "); use another --out");
+            }
+            write_file_atomic(cfg_path, cfg.dump(2) + "\n");
+        } catch (...) {
+            failed_to_prepare = std::current_exception();
         }
-        if (!old.is_null() && !same_sweep(old, cfg))
-            throw InvalidArgument("'" + base.out + "' holds an analysis with other settings (" +
-                                         cfg_path.string() + "); use another --out");
     }
-    write_file_atomic(cfg_path, cfg.dump(2) + "\n");
+    if (!ex.prepared(!failed_to_prepare, out)) {
+        if (failed_to_prepare) std::rethrow_exception(failed_to_prepare);
+        return 1;  // the root reports why
+    }
     const auto t0 = std::chrono::steady_clock::now();
     int status = 0;
     std::vector<std::map<std::string, MethodStats>> results;
     for (const auto& v : variants) {
-        std::printf("\n== %s: %s ==\n", vary.substr(0, vary.find('=')).c_str(), v.label.c_str());
+        if (ex.root()) std::printf("\n== %s: %s ==\n", vary.substr(0, vary.find('=')).c_str(), v.label.c_str());
         std::map<std::string, MethodStats> st;
-        status = std::max(status, run_sweep<F>(v.s, &st, std::filesystem::path(v.s.out).filename().string() + "/", fresh));
+        status = std::max(status,
+                          run_sweep<F>(v.s, &st, std::filesystem::path(v.s.out).filename().string() + "/", fresh, &ex));
         results.push_back(std::move(st));
     }
+    if (!ex.root()) return status;
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const std::string key = vary.substr(0, vary.find('='));
 

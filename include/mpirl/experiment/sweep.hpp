@@ -24,6 +24,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -41,6 +42,7 @@
 #include "mpirl/core/file.hpp"
 #include "mpirl/eval/plot.hpp"
 #include "mpirl/eval/progress.hpp"
+#include "mpirl/experiment/executor.hpp"
 #include "mpirl/experiment/family.hpp"
 #include "mpirl/experiment/folder_lock.hpp"
 #include "mpirl/experiment/gnuplot.hpp"
@@ -306,25 +308,28 @@ std::string describe_tasks(const Settings& s) {
     return resolve_tasks<F>(s, F::make(s)).describe;
 }
 
-/// One sweep (methods x seeds) into s.out; fills *stats_out with the
-/// per-method results when given. Returns the exit status.
-/// Runs are named "<prefix><method>/seed<k>" (the prefix: an analysis's
-/// "<key>-<label>/"); `fresh` names the ones to start over.
-template <EnvFamily F>
-int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_out = nullptr,
-              const std::string& prefix = "", const FreshRuns& fresh = {}) {
-    Settings s = given;
-    s.env = std::string(F::name);
-    if (s.jobs <= 0) s.jobs = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, unsigned(kMaxJobs)));
-    // Bad tasks and settings are reported before anything is written or run.
-    const std::string task_line = describe_tasks<F>(s);
-    check_configs<F>(s);
+/// The runs of a sweep in their fixed order (methods x seeds), named
+/// "<prefix><method>/seed<k>", none read or written yet.
+inline RunList run_list(const Settings& s, const std::string& prefix) {
+    RunList runs;
+    for (const auto& m : s.methods)
+        for (int k = 0; k < s.seeds; ++k) {
+            auto r = std::make_unique<RunState>();
+            r->method = m;
+            r->seed = s.first_seed + k;
+            r->dir = std::filesystem::path(s.out) / m / ("seed" + std::to_string(r->seed));
+            r->name = prefix + m + "/seed" + std::to_string(r->seed);
+            runs.push_back(std::move(r));
+        }
+    return runs;
+}
 
+/// The root's preparation of a sweep's folder: the settings check against
+/// a folder's earlier sweep, config.json, --fresh-run, and per run its
+/// folder, config.json and (finished before) its summary.
+inline void prepare_sweep_folder(const Settings& s, const Json& cfg, const std::string& prefix,
+                                 const FreshRuns& fresh, RunList& runs) {
     const std::filesystem::path out(s.out);
-    std::filesystem::create_directories(out);
-    const FolderLock lock(out);  // before the settings check: one runner per folder
-    // The config echo; a resumed sweep must be the same sweep.
-    const Json cfg = settings_json(s);
     const std::filesystem::path cfg_path = out / "config.json";
     if (std::filesystem::exists(cfg_path)) {
         std::ifstream in(cfg_path);
@@ -335,140 +340,102 @@ int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_o
         }
         if (!old.is_null() && !same_sweep(old, cfg))
             throw InvalidArgument("'" + s.out + "' holds a sweep with other settings (" + cfg_path.string() +
-                                         "); use another --out");
+                                  "); use another --out");
     }
     write_file_atomic(cfg_path, cfg.dump(2) + "\n");
     start_runs_over(s, prefix, fresh);
-
-    std::vector<std::unique_ptr<RunState>> runs;
-    for (const auto& m : s.methods)
-        for (int k = 0; k < s.seeds; ++k) {
-            auto r = std::make_unique<RunState>();
-            r->method = m;
-            r->seed = s.first_seed + k;
-            r->dir = out / m / ("seed" + std::to_string(r->seed));
-            r->name = prefix + m + "/seed" + std::to_string(r->seed);
-            std::filesystem::create_directories(r->dir);
-            if (read_run_summary(*r)) {
-                r->status = 2;
-                r->steps = r->history.back().env_steps;
-                r->latest = r->final_success;
-            }
-            Json rc = cfg;
-            rc["method"] = m;
-            rc["seed"] = r->seed;
-            rc["steps"] = steps_of(s, m);
-            if (r->status == 2 && std::filesystem::exists(r->dir / "config.json")) {
-                Json old;
-                try {
-                    std::ifstream in(r->dir / "config.json");
-                    old = Json::parse(in);
-                } catch (const std::exception&) {
-                }
-                if (!old.is_null() && !same_sweep(old, rc))
-                    throw InvalidArgument("'" + r->dir.string() + "' holds a finished run with other settings; "
-                                                 "use another --out");
-            }
-            write_file_atomic(r->dir / "config.json", rc.dump(2) + "\n");
-            runs.push_back(std::move(r));
+    for (auto& r : runs) {
+        std::filesystem::create_directories(r->dir);
+        if (read_run_summary(*r)) {
+            r->status = 2;
+            r->steps = r->history.back().env_steps;
+            r->latest = r->final_success;
         }
-    Index already = 0;
-    for (const auto& r : runs) already += r->status == 2;
-    std::printf("%s: %zu runs (%ld finished before), %d in parallel, %ld env steps each -> %s\n", s.env.c_str(),
-                runs.size(), static_cast<long>(already), s.jobs, static_cast<long>(s.steps), s.out.c_str());
-    std::printf("target %s\n", task_line.c_str());
+        Json rc = cfg;
+        rc["method"] = r->method;
+        rc["seed"] = r->seed;
+        rc["steps"] = steps_of(s, r->method);
+        if (r->status == 2 && std::filesystem::exists(r->dir / "config.json")) {
+            Json old;
+            try {
+                std::ifstream in(r->dir / "config.json");
+                old = Json::parse(in);
+            } catch (const std::exception&) {
+            }
+            if (!old.is_null() && !same_sweep(old, rc))
+                throw InvalidArgument("'" + r->dir.string() + "' holds a finished run with other settings; "
+                                      "use another --out");
+        }
+        write_file_atomic(r->dir / "config.json", rc.dump(2) + "\n");
+    }
+}
+
+/// One run, its summary written; the outcome in r.status (2 done, 3 failed
+/// with r.error). Never throws.
+template <EnvFamily F>
+void run_job(const Settings& s, RunState& r) noexcept {
+    r.status = 1;
+    try {
+        run_one<F>(s, r);
+        write_run_summary(r);
+        r.status = 2;
+    } catch (const std::exception& e) {
+        r.error = e.what();
+        r.status = 3;
+    } catch (...) {
+        r.error = "unknown error";
+        r.status = 3;
+    }
+}
+
+/// One sweep (methods x seeds) into s.out; fills *stats_out with the
+/// per-method results when given. Returns the exit status.
+/// Runs are named "<prefix><method>/seed<k>" (the prefix: an analysis's
+/// "<key>-<label>/"); `fresh` names the ones to start over. `exec` runs them
+/// (default: LocalExecutor, s.jobs threads of this process); only its root
+/// prepares the folder and writes the outputs, and the others return 0.
+template <EnvFamily F>
+int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_out = nullptr,
+              const std::string& prefix = "", const FreshRuns& fresh = {}, Executor* exec = nullptr) {
+    LocalExecutor local;
+    Executor& ex = exec ? *exec : local;
+    Settings s = given;
+    s.env = std::string(F::name);
+    if (s.jobs <= 0) s.jobs = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, unsigned(kMaxJobs)));
+    // Bad tasks and settings are reported before anything is written or run.
+    const std::string task_line = describe_tasks<F>(s);
+    check_configs<F>(s);
+
+    const std::filesystem::path out(s.out);
+    const Json cfg = settings_json(s);
+    RunList runs = run_list(s, prefix);
+    std::optional<FolderLock> lock;  // one runner per folder
+    std::exception_ptr failed_to_prepare;
+    if (ex.root()) {
+        try {
+            std::filesystem::create_directories(out);
+            lock.emplace(out);  // before the settings check
+            prepare_sweep_folder(s, cfg, prefix, fresh, runs);
+        } catch (...) {
+            failed_to_prepare = std::current_exception();
+        }
+    }
+    if (!ex.prepared(!failed_to_prepare, out)) {
+        if (failed_to_prepare) std::rethrow_exception(failed_to_prepare);
+        return 1;  // the root reports why
+    }
+    if (ex.root()) {
+        const auto already = std::count_if(runs.begin(), runs.end(), [](const auto& r) { return r->status == 2; });
+        std::printf("%s: %zu runs (%ld finished before), %d in parallel%s, %ld env steps each -> %s\n", s.env.c_str(),
+                    runs.size(), static_cast<long>(already), s.jobs, ex.where().c_str(), static_cast<long>(s.steps),
+                    s.out.c_str());
+        std::printf("target %s\n", task_line.c_str());
+        std::fflush(stdout);
+    }
 
     const auto t0 = std::chrono::steady_clock::now();
-    std::atomic<std::size_t> next{0};
-    std::mutex err_mutex;
-    auto worker = [&] {
-        for (;;) {
-            const std::size_t i = next++;
-            if (i >= runs.size()) return;
-            RunState& r = *runs[i];
-            if (r.status == 2) continue;
-            r.status = 1;
-            try {
-                run_one<F>(s, r);
-                write_run_summary(r);
-                r.status = 2;
-            } catch (const std::exception& e) {
-                std::lock_guard<std::mutex> lock(err_mutex);
-                r.error = e.what();
-                r.status = 3;
-            } catch (...) {
-                std::lock_guard<std::mutex> lock(err_mutex);
-                r.error = "unknown error";
-                r.status = 3;
-            }
-        }
-    };
-    // No more threads than runs to do; a thread that cannot be created
-    // (std::system_error: the system's thread limit) is reported, and the
-    // sweep goes on with the ones that were, or stops cleanly without any.
-    const int to_do = static_cast<int>(runs.size() - static_cast<std::size_t>(already));
-    const int want = std::min(s.jobs, to_do);
-    std::vector<std::thread> pool;
-    std::string thread_error;
-    for (int k = 0; k < want; ++k) {
-        try {
-            pool.emplace_back(worker);
-        } catch (const std::system_error& e) {
-            thread_error = e.what();
-            break;
-        }
-    }
-    if (!thread_error.empty()) {
-        if (pool.empty())
-            throw StateError("cannot start a worker thread (" + thread_error + "); no run was started. "
-                                    "Lower --jobs or free system resources, then run the same command again");
-        std::fprintf(stderr, "started %zu of %d worker threads (%s); the sweep runs on %zu\n",
-                     pool.size(), want, thread_error.c_str(), pool.size());
-    }
-
-    // Progress for the whole sweep.
-    Index total = 0;
-    for (const auto& r : runs) total += steps_of(s, r->method);
-    const Index start_steps = [&] {
-        Index sum = 0;
-        for (const auto& r : runs) sum += r->status == 2 ? steps_of(s, r->method) : r->steps.load();
-        return sum;
-    }();
-    auto line = [&](bool final_line) {
-        Index done_steps = 0, done_runs = 0, failed = 0;
-        std::string active;
-        for (const auto& r : runs) {
-            // a finished run counts in full (BC's budget is never stepped)
-            done_steps += r->status == 2 ? steps_of(s, r->method) : std::min<Index>(r->steps, steps_of(s, r->method));
-            done_runs += r->status == 2;
-            failed += r->status == 3;
-            if (r->status == 1) {
-                char buf[96];
-                std::snprintf(buf, sizeof buf, " | %s/s%d %s %.0f%%", r->method.c_str(), r->seed,
-                              eval::format_count(double(r->steps)).c_str(), 100.0 * std::max(0.0, r->latest.load()));
-                active += buf;
-            }
-        }
-        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        const double rate = el > 0 ? double(done_steps - start_steps) / el : 0.0;
-        const double eta = rate > 0 ? double(total - done_steps) / rate : -1.0;
-        std::fprintf(stderr, "%sruns %ld/%zu done%s | %s steps/s | elapsed %s | ETA %s%s", final_line ? "\r" : "\r",
-                     static_cast<long>(done_runs), runs.size(),
-                     failed ? (" (" + std::to_string(failed) + " failed)").c_str() : "",
-                     eval::format_count(rate).c_str(), eval::format_duration(el).c_str(),
-                     eval::format_duration(eta).c_str(), active.c_str());
-        std::fprintf(stderr, final_line ? "\n" : "\033[K");
-        std::fflush(stderr);
-    };
-    for (;;) {
-        bool all = true;
-        for (const auto& r : runs) all = all && r->status >= 2;
-        if (all) break;
-        line(false);
-        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
-    }
-    for (auto& th : pool) th.join();
-    line(true);
+    ex.execute(runs, s.jobs, [&s](RunState& r) { run_job<F>(s, r); }, s);
+    if (!ex.root()) return 0;
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
     int failed = 0;
