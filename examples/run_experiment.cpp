@@ -48,7 +48,6 @@
 #include <set>
 #include <stdexcept>
 #include <string>
-#include <thread>
 #include <type_traits>
 #include <variant>
 #include <vector>
@@ -178,7 +177,7 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
     // Every flag is checked here, before anything is written or run (the
     // seeds first: run names, for --fresh-run below, count up from --first-seed).
     ex::validate(s);
-    if (s.jobs == 0) s.jobs = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, unsigned(ex::kMaxJobs)));
+    s.jobs = ex::resolved_jobs(s.jobs);
     cl.variants = ex::variants_of(s, cl.vary_text, vary_labels_text, app.count("--vary") > 0, app.count("--vary-labels") > 0);
     std::set<std::string> known;
     auto add_runs = [&known](const ex::Settings& v, const std::string& prefix) {

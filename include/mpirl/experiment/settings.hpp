@@ -14,6 +14,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <variant>
 #include <vector>
 
@@ -41,6 +42,11 @@ inline bool is_baseline(const std::string& m) { return m.rfind("mpirl", 0) != 0 
 
 /// The most runs in parallel `jobs` accepts (0: one per core, at most this).
 inline constexpr int kMaxJobs = 256;
+
+/// `jobs` as a sweep uses it: 0 (or less) is the number of cores, in [1, kMaxJobs].
+inline int resolved_jobs(int jobs) {
+    return jobs > 0 ? jobs : static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, unsigned(kMaxJobs)));
+}
 
 /// The settings' names of PPO's modes.
 inline std::string name_of(rl::LogStdMode m) { return m == rl::LogStdMode::StateDependent ? "state" : "shared"; }

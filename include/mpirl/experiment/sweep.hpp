@@ -1,10 +1,11 @@
 // mpirl/experiment/sweep.hpp
 // A sweep: every method of Settings::methods at every seed on one family's
 // environment, run in parallel (Settings::jobs threads, one run each, each
-// single-threaded, so the results equal running them one by one), with a
-// progress line for the whole sweep, resumable from per-run checkpoints (a
-// killed sweep restarted with the same settings continues and loses no
-// finished run).
+// single-threaded, so the results equal running them one by one; or spread
+// over the ranks of an MPI job, executor.hpp and mpi.hpp), with a progress
+// line for the whole sweep, resumable from per-run checkpoints (a killed
+// sweep restarted with the same settings continues and loses no finished
+// run).
 //
 //   experiment::Settings s = experiment::family_defaults<MyFamily>();
 //   s.methods = {"mpirl", "bc", "gail"};
@@ -401,7 +402,7 @@ int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_o
     Executor& ex = exec ? *exec : local;
     Settings s = given;
     s.env = std::string(F::name);
-    if (s.jobs <= 0) s.jobs = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, unsigned(kMaxJobs)));
+    s.jobs = resolved_jobs(s.jobs);
     // Bad tasks and settings are reported before anything is written or run.
     const std::string task_line = describe_tasks<F>(s);
     check_configs<F>(s);
