@@ -53,6 +53,7 @@ struct Args {
     bool resume = false;
     bool verbose = false;
     bool anneal = false;
+    double sigma_anneal = 0.0;
 };
 
 mpirl::data::MultiTaskDataset<S> make_demos(Env env, const Args& a) {
@@ -133,6 +134,10 @@ int main(int argc, char** argv) try {
     app.add_option("--out", a.out, "output folder")->capture_default_str();
     app.add_flag("--resume", a.resume, "continue from the checkpoint in --out if there is one");
     app.add_flag("--lr-anneal", a.anneal, "anneal PPO's learning rate linearly to 0 over --steps");
+    app.add_option("--sigma-anneal", a.sigma_anneal,
+                   "anneal the sampling sigma log-linearly to this factor of the policy's over --steps (0: off)")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
     app.add_flag("--verbose", a.verbose, "print the method's diagnostics after every iteration");
     CLI11_PARSE(app, argc, argv);
 
@@ -160,6 +165,10 @@ int main(int argc, char** argv) try {
     cfg.proximity_data.gamma = 1.0 / static_cast<double>(env.options().horizon);
     mpirl::rl::PpoConfig ppo = a.ppo;
     if (a.anneal) ppo.lr_anneal_steps = a.steps;
+    if (a.sigma_anneal > 0) {
+        ppo.sigma_anneal_steps = a.steps;
+        ppo.sigma_final_scale = a.sigma_anneal;
+    }
     Method m(env, std::move(demos), a.target, cfg, ppo, a.seed);
     if (a.resume && m.resume_if_present(cfg.train.checkpoint_path))
         std::printf("resumed from %s at %ld env steps\n", cfg.train.checkpoint_path.string().c_str(),

@@ -255,6 +255,7 @@ public:
             info.total_steps = online() ? opt.total_steps : 0;
             info.wall_seconds = wall_;
             for (auto& cb : callbacks_) stop = cb(info) || stop;
+            if (!online()) wall_ = now();  // an offline method's wall time includes its one evaluation
             if (!online() && checkpoints) save(opt.checkpoint_path);
         }
         if constexpr (online()) train_online(stop, wall_before, steps_before, now);
