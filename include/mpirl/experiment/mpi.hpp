@@ -29,6 +29,7 @@
 #include <deque>
 #include <filesystem>
 #include <future>
+#include <sstream>
 #include <string>
 #include <system_error>
 #include <thread>
@@ -222,11 +223,12 @@ private:
                     std::string msg(static_cast<std::size_t>(std::max(n, 0)), '\0');
                     MPI_Recv(msg.data(), n, MPI_CHAR, st.MPI_SOURCE, kDone, comm_, MPI_STATUS_IGNORE);
                     // "<index> <status> <host>\n<error>"
-                    const std::size_t i = std::stoull(msg);
-                    const int status = std::stoi(msg.substr(msg.find(' ') + 1));
-                    const std::size_t nl = msg.find('\n');
-                    const std::string where = msg.substr(msg.find(' ', msg.find(' ') + 1) + 1,
-                                                         nl - msg.find(' ', msg.find(' ') + 1) - 1);
+                    std::istringstream head(msg.substr(0, msg.find('\n')));
+                    std::size_t i = 0;
+                    int status = 0;
+                    std::string where;
+                    head >> i >> status >> where;
+                    const std::string error = msg.find('\n') == std::string::npos ? "" : msg.substr(msg.find('\n') + 1);
                     RunState& r = *runs.at(i);
                     if (status == 2 && read_run_summary(r)) {
                         r.steps = r.history.back().env_steps;
@@ -236,7 +238,7 @@ private:
                         r.error = status == 2 ? "rank " + std::to_string(st.MPI_SOURCE) + " (" + where +
                                                     ") finished it, but rank 0 cannot read its summary.json in '" +
                                                     r.dir.string() + "' (is --out on a filesystem every rank shares?)"
-                                              : msg.substr(nl + 1);
+                                              : error;
                         r.status = 3;
                     }
                     --remote;
