@@ -225,6 +225,11 @@ int main(int argc, char** argv) try {
     write_heatmaps(m, out, "");
 
     const auto final_eval = m.evaluate_final();
+    // Where the final policy fails: its success from each start cell.
+    mpirl::Rng cell_rng(a.seed ^ 0x5ce11ULL);
+    const auto by_cell = mpirl::envs::success_by_start_cell(
+        m.eval_env(), [&](const mpirl::MatrixF& obs) { return m.agent().act_deterministic(obs); }, 5, cell_rng);
+    mpirl::write_file_atomic(out / "start_success.txt", by_cell.text(m.eval_env().goal_cell(a.target)));
 
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const auto& h = m.history();
@@ -241,7 +246,10 @@ int main(int argc, char** argv) try {
     std::printf("final success rate %.1f%% (deterministic policy, %ld fresh episodes; stochastic policy %.1f%%)\n",
                 100.0 * final_eval.deterministic.success_rate, static_cast<long>(final_eval.episodes),
                 100.0 * final_eval.stochastic.success_rate);
-    std::printf("wrote %s/{learning_curve.csv,learning_curve.svg,heatmap_D.png,heatmap_P.png}\n", a.out.c_str());
+    std::printf("success by start cell, deterministic policy, %ld episodes each (GG: the goal):\n%s",
+                static_cast<long>(by_cell.episodes_per_cell), by_cell.text(m.eval_env().goal_cell(a.target)).c_str());
+    std::printf("wrote %s/{learning_curve.csv,learning_curve.svg,heatmap_D.png,heatmap_P.png,start_success.txt}\n",
+                a.out.c_str());
     std::printf("wall time %s, peak memory %.0f MiB\n", mpirl::eval::format_duration(wall).c_str(), mpirl::eval::peak_rss_mib());
     return 0;
 } catch (const std::exception& e) {

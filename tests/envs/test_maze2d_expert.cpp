@@ -181,3 +181,49 @@ TEST_CASE("maze2d_floor: a constant push solves a dead-end goal, the default flo
     REQUIRE(f2.best_constant_success == f.best_constant_success);
     REQUIRE(f2.random_success == f.random_success);
 }
+
+TEST_CASE("success_by_start_cell: a constant push succeeds from one side of the goal only", "[envs][maze2d]") {
+    Maze2DOptions corridor;
+    corridor.layout = "#######\n#OOOOO#\n#O#####\n#######";
+    corridor.goals = {{1, 3}};
+    corridor.horizon = 400;
+    mpirl::envs::Maze2D env(corridor);
+    env.set_task(0);
+    // Push right (+col): every start left of the goal (and the goal cell) passes
+    // through it; the two cells right of it push into the east wall; the cell
+    // below the corridor's west end pushes into its own east wall.
+    auto right = [](const mpirl::MatrixD& obs) {
+        mpirl::MatrixD a(2, obs.cols());
+        a.row(0).setZero();
+        a.row(1).setOnes();
+        return a;
+    };
+    Rng rng(3);
+    const auto m = mpirl::envs::success_by_start_cell(env, right, 6, rng);
+    REQUIRE(m.success.rows() == 4);
+    REQUIRE(m.success.cols() == 7);
+    REQUIRE(m.episodes_per_cell == 6);
+    REQUIRE(std::isnan(m.success(0, 0)));
+    REQUIRE(std::isnan(m.success(2, 2)));
+    for (int c : {1, 2, 3}) REQUIRE(m.success(1, c) == 1.0);
+    for (int c : {4, 5}) REQUIRE(m.success(1, c) == 0.0);
+    REQUIRE(m.success(2, 1) == 0.0);
+    REQUIRE(m.overall == Approx(3.0 / 6.0));
+    const std::string t = m.text(MazeCell{1, 3});
+    REQUIRE(t.find("  ## 100 100  GG   0   0  ##\n") != std::string::npos);
+    REQUIRE(t.find("  ##   0  ##  ##  ##  ##  ##\n") != std::string::npos);
+
+    // Same Rng seed, same map; bad input names what is wrong.
+    Rng again(3);
+    REQUIRE(mpirl::envs::success_by_start_cell(env, right, 6, again).text() == m.text());
+    REQUIRE_THROWS_AS(mpirl::envs::success_by_start_cell(env, right, 0, rng), mpirl::InvalidArgument);
+    auto wrong = [](const mpirl::MatrixD& obs) { return mpirl::MatrixD::Zero(3, obs.cols()).eval(); };
+    REQUIRE_THROWS_WITH(mpirl::envs::success_by_start_cell(env, wrong, 1, rng),
+                        Catch::Contains("3x") && Catch::Contains("expected 2x"));
+    auto nan = [](const mpirl::MatrixD& obs) {
+        mpirl::MatrixD a = mpirl::MatrixD::Zero(2, obs.cols());
+        a(0, 0) = std::nan("");
+        return a;
+    };
+    REQUIRE_THROWS_AS(mpirl::envs::success_by_start_cell(env, nan, 1, rng), mpirl::NumericError);
+}
