@@ -3,8 +3,9 @@
 // fly unless demo files are given; MPIRL pretrains (BC + P), then trains
 // PPO on R = D + lambda * P, evaluating the deterministic policy on fresh
 // starts. Writes into --out: learning_curve.csv / .svg, heat maps of D and P
-// over the maze at the end (and every --heatmap-interval steps), and
-// prints the final success rate, wall time and peak memory.
+// over the maze at the end (and every --heatmap-interval steps), and the
+// final policy's success from each start cell (start_success.txt, also
+// printed), and prints the final success rate, wall time and peak memory.
 //
 //   maze2d_mpirl [--steps 300000] [--seed 0] [--target-demos 2] [--pool-demos 200]
 //                [--out maze2d_mpirl_out] [--demos file.h5]
