@@ -184,6 +184,35 @@ TEST_CASE("MultiTaskDataset: routes demos by task and samples per task", "[data]
     REQUIRE(merged.task(2).size() == 4);
 }
 
+TEST_CASE("sample_pairs_over: tasks weigh the same whatever their size, other tasks never", "[data][dataset]") {
+    data::MultiTaskDataset<double> m;
+    m.add(tagged_demo(0, 3, 0));  // task 0: 3 pairs
+    for (Index d = 1; d <= 3; ++d) m.add(tagged_demo(d, 10, 2));  // task 2: 30 pairs
+    m.add(tagged_demo(4, 10, 5));  // task 5: not listed
+    Rng rng(11);
+    MatrixD obs, act;
+    const Index n = 4000;
+    data::sample_pairs_over(m, {0, 2}, n, rng, obs, act);
+    REQUIRE(obs.rows() == 2);
+    REQUIRE(obs.cols() == n);
+    REQUIRE(act.cols() == n);
+    Index from_task0 = 0;
+    for (Index k = 0; k < n; ++k) {
+        const double demo = obs(0, k);
+        REQUIRE(demo != 4.0);                                       // task 5 is never drawn
+        REQUIRE(act(0, k) == 100.0 * demo + obs(1, k));             // a pair of one step of one demo
+        from_task0 += demo == 0.0 ? 1 : 0;
+    }
+    // Uniform over tasks (1/2 each), not over pairs (3/33 for task 0).
+    CHECK(static_cast<double>(from_task0) / n == Approx(0.5).margin(0.05));
+
+    Rng again(11);
+    MatrixD obs2, act2;
+    data::sample_pairs_over(m, {0, 2}, n, again, obs2, act2);
+    REQUIRE(obs2 == obs);
+    REQUIRE_THROWS_AS(data::sample_pairs_over(m, {}, 3, again, obs2, act2), StateError);
+}
+
 TEST_CASE("MultiTaskDataset: errors name the task and the mismatch", "[data][dataset]") {
     data::MultiTaskDataset<float> m;
     Rng rng(1);

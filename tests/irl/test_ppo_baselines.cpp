@@ -369,6 +369,37 @@ TEST_CASE("GAIL: offline discriminator pretraining without multi-task demos thro
     CHECK_THROWS_AS(irl::Gail<Env>(small_env(), make_demos(2, 0), kTarget, cfg, small_ppo(), 1), InvalidArgument);
 }
 
+TEST_CASE("IRL configurations: a bad field is an InvalidArgument naming the config, the field and its value", "[irl]") {
+    auto gail = gail_config(1200);
+    gail.disc_batch = 0;
+    CHECK_THROWS_WITH(irl::Gail<Env>::check_config(gail), "GailConfig: disc_batch must be >= 1 (got 0)");
+    gail = gail_config(1200);
+    gail.multitask_negative_fraction = 1.5;
+    CHECK_THROWS_WITH(irl::Gail<Env>::check_config(gail),
+                      "GailConfig: multitask_negative_fraction must lie in [0, 1] (got 1.5)");
+    gail = gail_config(1200);
+    gail.train.num_envs = -2;  // the trainer's options, named under the method's config
+    CHECK_THROWS_WITH(irl::Gail<Env>::check_config(gail), "GailConfig: num_envs must be >= 1 (got -2)");
+    gail = gail_config(1200);
+    gail.train.checkpoint_interval = 100;
+    CHECK_THROWS_WITH(irl::Gail<Env>::check_config(gail), Catch::Contains("checkpoint_path is empty"));
+
+    irl::GoalProConfig goalpro;
+    goalpro.prox_iterations = -1;
+    CHECK_THROWS_WITH(irl::GoalPro<Env>::check_config(goalpro), "GoalProConfig: prox_iterations must be >= 0 (got -1)");
+    irl::MpirlConfig mpirl;
+    mpirl.c_thresh = 1.0;
+    CHECK_THROWS_WITH(irl::Mpirl<Env>::check_config(mpirl), "MpirlConfig: c_thresh must lie in (0, 1) (got 1)");
+    mpirl = irl::MpirlConfig{};
+    mpirl.prox_epoch_iterations = 0;
+    CHECK_THROWS_WITH(irl::Mpirl<Env>::check_config(mpirl), "MpirlConfig: prox_epoch_iterations must be >= 1 (got 0)");
+    irl::DvdConfig dvd;
+    dvd.disc_steps = -3;
+    CHECK_THROWS_AS(irl::Dvd<Env>::check_config(dvd), InvalidArgument);
+    CHECK_NOTHROW(irl::Dvd<Env>::check_config(irl::DvdConfig{}));
+    CHECK_NOTHROW(irl::Mpirl<Env>::check_config(irl::MpirlConfig{}));
+}
+
 TEST_CASE("PPO baselines: demos of other dimensions than the environment throw ShapeError", "[irl]") {
     const auto bad = wrong_dim_demos();
     CHECK_THROWS_AS(irl::Gail<Env>(small_env(), bad, kTarget, gail_config(1200), small_ppo(), 1), ShapeError);

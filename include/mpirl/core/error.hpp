@@ -3,10 +3,15 @@
 // non-finite value the library detects is reported as an mpirl::Error.
 #pragma once
 
+#include <cstdint>
 #include <exception>
+#include <initializer_list>
 #include <new>
+#include <sstream>
 #include <stdexcept>
 #include <string>
+#include <string_view>
+#include <utility>
 
 namespace mpirl {
 
@@ -53,6 +58,40 @@ public:
 class StateError : public Error {
 public:
     explicit StateError(const std::string& what) : Error(what) {}
+};
+
+/// The checks of an options struct's validate(). Each failed check throws
+/// InvalidArgument("<options>: <field> must ... (got <value>)"), so the
+/// message names the one field at fault and what it was:
+///
+///     const ConfigCheck c{"GailConfig"};
+///     c.require(f >= 0.0 && f <= 1.0, "multitask_negative_fraction must lie in [0, 1]", f);
+///     c.at_least(1, {{"disc_batch", disc_batch}, {"policy_buffer", policy_buffer}});
+class ConfigCheck {
+public:
+    explicit ConfigCheck(std::string_view options) : options_(options) {}
+
+    /// Throws "<options>: <rule> (got <value>)" unless `ok`.
+    template <class T>
+    const ConfigCheck& require(bool ok, std::string_view rule, const T& value) const {
+        if (!ok) {
+            std::ostringstream msg;
+            msg << options_ << ": " << rule << " (got " << value << ")";
+            throw InvalidArgument(msg.str());
+        }
+        return *this;
+    }
+
+    /// Throws for the first listed field below `min`.
+    const ConfigCheck& at_least(std::int64_t min,
+                                std::initializer_list<std::pair<std::string_view, std::int64_t>> fields) const {
+        for (const auto& [name, value] : fields)
+            require(value >= min, std::string(name) + " must be >= " + std::to_string(min), value);
+        return *this;
+    }
+
+private:
+    std::string_view options_;
 };
 
 namespace detail {

@@ -365,6 +365,23 @@ std::vector<Index> pool_tasks(const MultiTaskDataset<S>& demos, Index target_tas
     return out;
 }
 
+/// `n` pairs of the listed tasks into `obs` and `act` (resized to n
+/// columns), each pair from a task drawn uniformly among them (so every task
+/// weighs the same, however many demos it has). StateError for no tasks.
+template <class S>
+void sample_pairs_over(const MultiTaskDataset<S>& data, const std::vector<Index>& tasks, Index n, Rng& rng,
+                       Matrix<S>& obs, Matrix<S>& act) {
+    if (tasks.empty()) throw StateError("sample_pairs_over: no tasks to sample from");
+    obs.resize(data.obs_dim(), n);
+    act.resize(data.act_dim(), n);
+    for (Index k = 0; k < n; ++k) {
+        const Index t = tasks[static_cast<std::size_t>(rng.index(static_cast<Index>(tasks.size())))];
+        const auto p = data.task(t).sample_pairs(1, rng);
+        obs.col(k) = p.obs.col(0);
+        act.col(k) = p.act.col(0);
+    }
+}
+
 /// Checks the demonstrations an IRL method is given: the target task present
 /// and non-empty, every task non-empty, dimensions obs_dim and act_dim;
 /// the errors name `who`.

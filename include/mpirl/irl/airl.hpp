@@ -37,16 +37,15 @@ struct AirlConfig {
 
     void validate() const {
         discriminator.validate();
-        if (!(multitask_negative_fraction >= 0.0 && multitask_negative_fraction <= 1.0))
-            throw InvalidArgument("AirlConfig: multitask_negative_fraction must lie in [0, 1]");
-        if (disc_updates < 0 || disc_batch < 1 || policy_buffer < 1)
-            throw InvalidArgument("AirlConfig: disc_updates must be >= 0, disc_batch and policy_buffer >= 1");
+        const double f = multitask_negative_fraction;
+        ConfigCheck("AirlConfig")
+            .require(f >= 0.0 && f <= 1.0, "multitask_negative_fraction must lie in [0, 1]", f)
+            .at_least(0, {{"disc_updates", disc_updates}})
+            .at_least(1, {{"disc_batch", disc_batch}, {"policy_buffer", policy_buffer}});
     }
 };
 
-/// AIRL over an environment type and an RL algorithm type.
-/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent rl::OnPolicyAgent or rl::OffPolicyAgent, and rl::LogProbAgent (default PPO)
+/// AIRL on the Trainer (Env and Agent as there, the agent also an rl::LogProbAgent; default PPO).
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
 class Airl : public Trainer<Airl<Env, Agent>, Env, Agent, AirlConfig> {
     using Base = Trainer<Airl<Env, Agent>, Env, Agent, AirlConfig>;

@@ -39,15 +39,14 @@ struct BcConfig {
     rl::BcOptions bc = default_bc_options();
 
     void validate() const {
-        if (bc.epochs < 1 || bc.minibatch_size < 1)
-            throw InvalidArgument("BcConfig: bc.epochs and bc.minibatch_size must be >= 1");
-        if (!(bc.learning_rate > 0.0)) throw InvalidArgument("BcConfig: bc.learning_rate must be > 0");
+        ConfigCheck("BcConfig")
+            .at_least(1, {{"bc.epochs", bc.epochs}, {"bc.minibatch_size", bc.minibatch_size}})
+            .require(bc.learning_rate > 0.0, "bc.learning_rate must be > 0", bc.learning_rate);
     }
 };
 
-/// Behaviour cloning over an environment type and an agent type.
-/// @tparam Env   models Environment (MultiTaskEnvironment: evaluation runs on the target task)
-/// @tparam Agent the acting policy (default PPO with 2 x 256 MLPs, the paper's); models rl::ClonableAgent
+/// Behaviour cloning on the Trainer (Env as there; the agent an rl::ClonableAgent, default PPO
+/// with 2 x 256 MLPs, the paper's); evaluation runs on the target task.
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
 class Bc : public Trainer<Bc<Env, Agent>, Env, Agent, BcConfig> {
     using Base = Trainer<Bc<Env, Agent>, Env, Agent, BcConfig>;

@@ -53,17 +53,13 @@ struct TrainOptions {
     Index checkpoint_interval = 0;          ///< env steps between checkpoints (> 0 with a path)
 
     void validate(std::string_view who) const {
-        const std::string w(who);
-        if (total_steps < 0) throw InvalidArgument(w + ": total_steps must be >= 0");
-        if (rollout_steps < 1) throw InvalidArgument(w + ": rollout_steps must be >= 1");
-        if (num_envs < 1) throw InvalidArgument(w + ": num_envs must be >= 1");
-        if (stagger_period < 0) throw InvalidArgument(w + ": stagger_period must be >= 0");
-        if (eval_interval < 0) throw InvalidArgument(w + ": eval_interval must be >= 0");
-        if (eval_episodes < 1) throw InvalidArgument(w + ": eval_episodes must be >= 1");
-        if (final_eval_episodes < 1) throw InvalidArgument(w + ": final_eval_episodes must be >= 1");
-        if (checkpoint_interval < 0) throw InvalidArgument(w + ": checkpoint_interval must be >= 0");
-        if (checkpoint_interval > 0 && checkpoint_path.empty())
-            throw InvalidArgument(w + ": checkpoint_interval is set but checkpoint_path is empty");
+        ConfigCheck(who)
+            .at_least(0, {{"total_steps", total_steps}, {"stagger_period", stagger_period},
+                          {"eval_interval", eval_interval}, {"checkpoint_interval", checkpoint_interval}})
+            .at_least(1, {{"rollout_steps", rollout_steps}, {"num_envs", num_envs}, {"eval_episodes", eval_episodes},
+                          {"final_eval_episodes", final_eval_episodes}})
+            .require(checkpoint_interval == 0 || !checkpoint_path.empty(),
+                     "checkpoint_interval is set but checkpoint_path is empty", checkpoint_interval);
     }
 };
 

@@ -36,7 +36,7 @@ struct DvdConfig {
     Index disc_batch = 128;
 
     void validate() const {
-        if (disc_steps < 0 || disc_batch < 0) throw InvalidArgument("DvdConfig: disc_steps and disc_batch must be >= 0");
+        ConfigCheck("DvdConfig").at_least(0, {{"disc_steps", disc_steps}, {"disc_batch", disc_batch}});
     }
 };
 
@@ -63,10 +63,7 @@ struct DvdOfflineStats {
     }
 };
 
-/// DVD over an environment type and an RL algorithm type.
-/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent rl::OnPolicyAgent (default PPO with 2 x 256 MLPs: BC pretraining and critic
-///               warm-up) or rl::OffPolicyAgent
+/// DVD on the Trainer (Env and Agent as there; default agent PPO with 2 x 256 MLPs).
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
 class Dvd : public Trainer<Dvd<Env, Agent>, Env, Agent, DvdConfig> {
     using Base = Trainer<Dvd<Env, Agent>, Env, Agent, DvdConfig>;

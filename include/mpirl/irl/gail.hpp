@@ -43,18 +43,15 @@ struct GailConfig {
     double multitask_negative_fraction = 0.5;
 
     void validate() const {
-        if (!(multitask_negative_fraction >= 0.0 && multitask_negative_fraction <= 1.0))
-            throw InvalidArgument("GailConfig: multitask_negative_fraction must lie in [0, 1]");
-        if (disc_pretrain_steps < 0 || disc_updates < 0 || disc_batch < 1 ||
-            policy_buffer < 1)
-            throw InvalidArgument("GailConfig: step counts must be >= 0 (disc_batch and policy_buffer >= 1)");
+        const double f = multitask_negative_fraction;
+        ConfigCheck("GailConfig")
+            .require(f >= 0.0 && f <= 1.0, "multitask_negative_fraction must lie in [0, 1]", f)
+            .at_least(0, {{"disc_pretrain_steps", disc_pretrain_steps}, {"disc_updates", disc_updates}})
+            .at_least(1, {{"disc_batch", disc_batch}, {"policy_buffer", policy_buffer}});
     }
 };
 
-/// GAIL over an environment type and an RL algorithm type.
-/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent rl::OnPolicyAgent (default PPO with 2 x 256 MLPs: BC pretraining and critic
-///               warm-up) or rl::OffPolicyAgent
+/// GAIL on the Trainer (Env and Agent as there; default agent PPO with 2 x 256 MLPs).
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
 class Gail : public Trainer<Gail<Env, Agent>, Env, Agent, GailConfig> {
     using Base = Trainer<Gail<Env, Agent>, Env, Agent, GailConfig>;
@@ -78,19 +75,6 @@ public:
     const data::PairBuffer<S>& policy_pairs() const { return policy_; }
 
 private:
-    /// `n` pairs of the pool, each from a task drawn uniformly.
-    void sample_pool(Index n, Matrix<S>& obs, Matrix<S>& act) {
-        const auto& pool = this->pool_;
-        obs.resize(this->demos_.obs_dim(), n);
-        act.resize(this->demos_.act_dim(), n);
-        for (Index k = 0; k < n; ++k) {
-            const Index t = pool[static_cast<std::size_t>(this->rng_.index(static_cast<Index>(pool.size())))];
-            const auto p = this->demos_.task(t).sample_pairs(1, this->rng_);
-            obs.col(k) = p.obs.col(0);
-            act.col(k) = p.act.col(0);
-        }
-    }
-
     /// One D step: disc_batch target pairs against disc_batch negatives
     /// (policy pairs and, with a pool, its multitask_negative_fraction share of D_multi pairs).
     reward::DiscriminatorStats disc_step(bool offline) {
@@ -105,7 +89,7 @@ private:
             neg_act.leftCols(n_policy) = tmp_act_;
         }
         if (n_pool > 0) {
-            sample_pool(n_pool, tmp_obs_, tmp_act_);
+            data::sample_pairs_over(this->demos_, this->pool_, n_pool, this->rng_, tmp_obs_, tmp_act_);
             neg_obs.rightCols(n_pool) = tmp_obs_;
             neg_act.rightCols(n_pool) = tmp_act_;
         }

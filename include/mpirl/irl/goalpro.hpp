@@ -49,18 +49,15 @@ struct GoalProConfig {
     Index policy_buffer = 20000;   ///< recent policy states kept as P's negatives
 
     void validate() const {
-        if (!(delta > 0.0 && delta <= 1.0)) throw InvalidArgument("GoalProConfig: delta must lie in (0, 1]");
-        if (proximity.batch_size < 2)
-            throw InvalidArgument("GoalProConfig: proximity.batch_size must be >= 2 (half demo, half policy states)");
-        if (prox_pretrain_iterations < 0 || prox_iterations < 0 || policy_buffer < 1)
-            throw InvalidArgument("GoalProConfig: step counts must be >= 0 (policy_buffer >= 1)");
+        ConfigCheck("GoalProConfig")
+            .require(delta > 0.0 && delta <= 1.0, "delta must lie in (0, 1]", delta)
+            .at_least(2, {{"proximity.batch_size", proximity.batch_size}})  // half demo, half policy states
+            .at_least(0, {{"prox_pretrain_iterations", prox_pretrain_iterations}, {"prox_iterations", prox_iterations}})
+            .at_least(1, {{"policy_buffer", policy_buffer}});
     }
 };
 
-/// GoalPro over an environment type and an RL algorithm type.
-/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent rl::OnPolicyAgent (default PPO with 2 x 256 MLPs: BC pretraining and critic
-///               warm-up) or rl::OffPolicyAgent
+/// GoalPro on the Trainer (Env and Agent as there; default agent PPO with 2 x 256 MLPs).
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
 class GoalPro : public Trainer<GoalPro<Env, Agent>, Env, Agent, GoalProConfig> {
     using Base = Trainer<GoalPro<Env, Agent>, Env, Agent, GoalProConfig>;

@@ -46,18 +46,17 @@ struct MpirlConfig {
     Index policy_buffer = 20000;    ///< recent policy pairs kept as D's negatives
 
     void validate() const {
-        if (!(c_thresh > 0.0 && c_thresh < 1.0)) throw InvalidArgument("MpirlConfig: c_thresh must lie in (0, 1)");
-        if (prox_pretrain_epochs < 0 || prox_epoch_iterations < 1 || disc_pretrain_steps < 0 || disc_updates < 0 || prox_iterations < 0 || relabel_passes < 0 ||
-            policy_buffer < 1)
-            throw InvalidArgument("MpirlConfig: step counts must be >= 0 (policy_buffer and prox_epoch_iterations >= 1)");
+        ConfigCheck("MpirlConfig")
+            .require(c_thresh > 0.0 && c_thresh < 1.0, "c_thresh must lie in (0, 1)", c_thresh)
+            .at_least(0, {{"prox_pretrain_epochs", prox_pretrain_epochs}, {"disc_pretrain_steps", disc_pretrain_steps},
+                          {"disc_updates", disc_updates}, {"prox_iterations", prox_iterations},
+                          {"relabel_passes", relabel_passes}})
+            .at_least(1, {{"prox_epoch_iterations", prox_epoch_iterations}, {"policy_buffer", policy_buffer}});
     }
 };
 
-
-/// MPIRL over an environment type and an RL algorithm type.
-/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent rl::OnPolicyAgent (default PPO with 2 x 256 MLPs, the paper's: BC pretraining
-///               and critic warm-up) or rl::OffPolicyAgent (e.g. rl::Sac<float>)
+/// MPIRL on the Trainer (Env and Agent as there; default agent PPO with 2 x 256 MLPs, the
+/// paper's; an off-policy agent such as rl::Sac<float> works too).
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
 class Mpirl : public Trainer<Mpirl<Env, Agent>, Env, Agent, MpirlConfig> {
     using Base = Trainer<Mpirl<Env, Agent>, Env, Agent, MpirlConfig>;

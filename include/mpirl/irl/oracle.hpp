@@ -21,9 +21,8 @@ struct OracleConfig {
     Stage1Options stage1;  ///< the IRL methods' stage 1
 };
 
-/// RL on the environment's true reward from the IRL methods' stage 1.
-/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent rl::OnPolicyAgent or rl::OffPolicyAgent (default PPO with 2 x 256 MLPs)
+/// RL on the environment's true reward from the IRL methods' stage 1, on the
+/// Trainer (Env and Agent as there; default agent PPO with 2 x 256 MLPs).
 template <Environment Env, class Agent = rl::Ppo<typename Env::Scalar>>
 class Oracle : public Trainer<Oracle<Env, Agent>, Env, Agent, OracleConfig> {
     using Base = Trainer<Oracle<Env, Agent>, Env, Agent, OracleConfig>;

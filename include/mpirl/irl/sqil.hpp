@@ -37,11 +37,12 @@ struct SqilConfig {
     double multitask_fraction = 0.1;  ///< the other tasks' demos D_multi, reward 0
 
     void validate() const {
-        if (!(std::isfinite(demo_fraction) && demo_fraction > 0.0) ||
-            !(std::isfinite(policy_fraction) && policy_fraction > 0.0))
-            throw InvalidArgument("SqilConfig: demo_fraction and policy_fraction must be finite and > 0");
-        if (!(std::isfinite(multitask_fraction) && multitask_fraction >= 0.0))
-            throw InvalidArgument("SqilConfig: multitask_fraction must be finite and >= 0");
+        ConfigCheck("SqilConfig")
+            .require(std::isfinite(demo_fraction) && demo_fraction > 0.0, "demo_fraction must be finite and > 0", demo_fraction)
+            .require(std::isfinite(policy_fraction) && policy_fraction > 0.0, "policy_fraction must be finite and > 0",
+                     policy_fraction)
+            .require(std::isfinite(multitask_fraction) && multitask_fraction >= 0.0,
+                     "multitask_fraction must be finite and >= 0", multitask_fraction);
     }
 };
 
@@ -58,10 +59,7 @@ struct NoRewardModel {
 
 }  // namespace detail
 
-/// SQIL over an environment type and an off-policy algorithm type.
-/// @tparam Env   models Environment (MultiTaskEnvironment: the target task is set on every copy)
-/// @tparam Agent rl::OffPolicyAgent (default SAC, 2 x 256 MLPs)
-///
+/// SQIL on the Trainer (Env as there; the agent an rl::OffPolicyAgent, default SAC with 2 x 256 MLPs).
 /// The target demos and the D_multi demos are put into their own replay
 /// buffers at construction; checkpoints hold the agent (with its replay
 /// buffer) but not these two, which are rebuilt from the demonstrations the
