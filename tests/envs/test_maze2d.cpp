@@ -418,6 +418,48 @@ TEST_CASE("Maze2D: episodes run to the horizon, success is per step", "[envs][ma
     REQUIRE_THROWS_AS(term.step(act(0, 0)), mpirl::StateError);
 }
 
+TEST_CASE("Maze2D: the geodesic reward pays corridor progress, and its shaping telescopes over an episode",
+          "[envs][maze2d]") {
+    Maze2DOptions o;  // LARGE, task 0's ball at (7, 1); the dead end (5,4), (6,4), (7,4), (7,5) opens at (7, 6)
+    o.reward = mpirl::envs::Maze2DReward::Geodesic;
+    Maze2D env(o);
+    const std::vector<int> moves = env.layout().distances_from({7, 1});
+    // At every free cell's centre the corridor distance is the cell moves to the goal cell.
+    for (const MazeCell c : env.layout().free_cells())
+        REQUIRE(env.corridor_distance({MazeLayout::center(c), Vec2::Zero()}, 0) ==
+                Approx(moves[env.layout().index(c)]).margin(1e-12));
+    REQUIRE(env.corridor_distance({Vec2(7.0, 1.3), Vec2::Zero()}, 0) == Approx(0.3));
+    const Maze2DState dead_end{Vec2(7.0, 4.0), Vec2::Zero()};
+    REQUIRE(env.goal_distance(dead_end, 0) == Approx(3.0));
+    REQUIRE(env.corridor_distance(dead_end, 0) > 15.0);  // out through (7, 6), round by row 3
+    // A step from (7, 4) towards the exit is paid, one towards the goal through the wall costs;
+    // D4RL's dense reward says the opposite.
+    const Maze2DState east{Vec2(7.0, 4.2), Vec2::Zero()}, west{Vec2(7.0, 3.8), Vec2::Zero()};
+    REQUIRE(env.true_reward(dead_end, east) == Approx(0.2));
+    REQUIRE(env.true_reward(dead_end, west) == Approx(-0.2));
+    Maze2DOptions d = o;
+    d.reward = mpirl::envs::Maze2DReward::Dense;
+    REQUIRE(Maze2D(d).true_reward(west) > Maze2D(d).true_reward(east));
+    o.shaping_per_cell = 2.5;
+    REQUIRE(Maze2D(o).true_reward(dead_end, east) == Approx(0.5));
+    // Over an episode the rewards sum to the success steps plus the corridor
+    // distance at the start minus at the end.
+    Rng rng(11);
+    env.reset(rng);
+    const double start = env.corridor_distance(env.state(), 0);
+    double sum = 0.0, successes = 0.0;
+    while (!env.episode_over()) {
+        const auto r = env.step(act(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)));
+        sum += r.reward;
+        successes += r.success ? 1.0 : 0.0;
+    }
+    REQUIRE(sum == Approx(successes + start - env.corridor_distance(env.state(), 0)).margin(1e-6));
+    REQUIRE(start - env.corridor_distance(env.state(), 0) != 0.0);
+    o.shaping_per_cell = -1.0;
+    REQUIRE_THROWS_WITH(Maze2D(o), Catch::Contains("shaping_per_cell must be finite and >= 0"));
+    REQUIRE_THROWS_AS(env.corridor_distance(dead_end, 4), mpirl::InvalidArgument);
+}
+
 TEST_CASE("Maze2D: starts cover the free cells with D4RL's noise", "[envs][maze2d]") {
     Maze2D env;
     Rng rng(8);

@@ -34,6 +34,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <numbers>
 #include <string>
 #include <string_view>
@@ -56,6 +57,13 @@ namespace mpirl::envs {
 enum class Maze2DReward {
     Sparse,  ///< 1 when within success_radius, else 0 (D4RL 'sparse')
     Dense,   ///< exp(-distance) (D4RL 'dense')
+    /// Sparse, plus shaping_per_cell x the step's decrease of the corridor
+    /// distance to the ball (BasicMaze2D::corridor_distance; ours). Over an
+    /// episode the shaping sums to shaping_per_cell x (distance at the start -
+    /// distance at the end), so beyond the sparse reward it pays only for
+    /// ending nearer the goal along the corridors; unlike Dense it never pays
+    /// for a dead end that is near the goal through a wall.
+    Geodesic,
 };
 
 /// The point mass; defaults are D4RL's MuJoCo model (SI units, lengths in
@@ -90,6 +98,7 @@ struct Maze2DOptions {
     bool terminate_on_success = false;  ///< end the episode (terminated = true) on success
     double success_radius = 0.5;        ///< success: distance to the task's ball <= this (cells)
     Maze2DReward reward = Maze2DReward::Sparse;
+    double shaping_per_cell = 1.0;      ///< Geodesic: reward per cell of corridor distance gained (>= 0)
     double start_position_noise = 0.1;  ///< start = free-cell centre + U(-a, a) per axis (cells)
     double start_velocity_noise = 0.1;  ///< start velocity ~ N(0, s^2) per axis (cells / s)
     /// Never start in the task's goal cell (D4RL starts anywhere, including
@@ -177,6 +186,9 @@ public:
         if (!(std::isfinite(opt_.start_velocity_noise) && opt_.start_velocity_noise >= 0.0))
             throw InvalidArgument("Maze2D: start_velocity_noise must be finite and >= 0, got " +
                                   std::to_string(opt_.start_velocity_noise));
+        if (!(std::isfinite(opt_.shaping_per_cell) && opt_.shaping_per_cell >= 0.0))
+            throw InvalidArgument("Maze2D: shaping_per_cell must be finite and >= 0, got " +
+                                  std::to_string(opt_.shaping_per_cell));
         if (opt_.goals.empty()) throw InvalidArgument("Maze2D: goals is empty; give one goal cell per task");
         for (std::size_t k = 0; k < opt_.goals.size(); ++k) {
             layout_.check_free(opt_.goals[k], "Maze2D: goals[" + std::to_string(k) + "]");
@@ -185,6 +197,7 @@ public:
                     throw InvalidArgument("Maze2D: goals[" + std::to_string(k) + "] and goals[" + std::to_string(m) +
                                           "] are the same cell " + to_string(opt_.goals[k]));
             balls_.push_back(MazeLayout::center(opt_.goals[k]));
+            corridor_cells_.push_back(layout_.distances_from(opt_.goals[k]));
         }
         if (opt_.start_outside_goal_cell && layout_.free_cells().size() < 2)
             throw InvalidArgument("Maze2D: start_outside_goal_cell needs at least two free cells");
@@ -355,15 +368,45 @@ public:
         check_task(task, "goal_distance");
         return (s.position - balls_[static_cast<std::size_t>(task)]).norm();
     }
+    /// Distance from the ball at s to the goal ball of `task` along the
+    /// corridors, in cells: in the goal cell the straight distance to the
+    /// ball; elsewhere, over the neighbours one cell move nearer the goal
+    /// (breadth-first), the least of that neighbour's cell moves to the goal
+    /// plus the straight distance to its centre. Exact along straight
+    /// corridors; it jumps by at most 0.4 at a corner.
+    double corridor_distance(const Maze2DState& s, Index task) const {
+        check_task(task, "corridor_distance");
+        const std::vector<int>& d = corridor_cells_[static_cast<std::size_t>(task)];
+        const MazeCell c = layout_.cell_at(s.position);
+        if (layout_.is_wall(c))
+            throw InvalidArgument("Maze2D::corridor_distance: the ball at " + to_string(c) + " is not in a free cell");
+        const int dc = d[layout_.index(c)];
+        if (dc == 0) return goal_distance(s, task);
+        double best = std::numeric_limits<double>::infinity();
+        for (const MazeCell n : {MazeCell{c.row - 1, c.col}, MazeCell{c.row + 1, c.col}, MazeCell{c.row, c.col - 1},
+                                 MazeCell{c.row, c.col + 1}})
+            if (layout_.is_free(n) && d[layout_.index(n)] == dc - 1)
+                best = std::min(best, (dc - 1) + (s.position - MazeLayout::center(n)).norm());
+        return best;
+    }
     /// The success condition for the current task at s (per state, no latch).
     bool success(const Maze2DState& s) const { return success(s, task_); }
     bool success(const Maze2DState& s, Index task) const { return goal_distance(s, task) <= opt_.success_radius; }
     bool success() const { return success(state_); }
-    /// The true reward at s for the current task (evaluation only).
+    /// The true reward at s for the current task (evaluation only); for
+    /// Geodesic its per-state (sparse) part.
     double true_reward(const Maze2DState& s) const {
         const double dist = goal_distance(s, task_);
         if (opt_.reward == Maze2DReward::Dense) return std::exp(-dist);
         return dist <= opt_.success_radius ? 1.0 : 0.0;
+    }
+    /// The true reward of a step from `from` to `to` for the current task:
+    /// true_reward(to), plus for Geodesic the shaping of the step.
+    double true_reward(const Maze2DState& from, const Maze2DState& to) const {
+        double r = true_reward(to);
+        if (opt_.reward == Maze2DReward::Geodesic)
+            r += opt_.shaping_per_cell * (corridor_distance(from, task_) - corridor_distance(to, task_));
+        return r;
     }
 
     const MazeLayout& layout() const { return layout_; }
@@ -391,13 +434,14 @@ private:
         const double ux = std::clamp(static_cast<double>(action(0)), -1.0, 1.0);
         const double uy = std::clamp(static_cast<double>(action(1)), -1.0, 1.0);
         const double vmax = opt_.physics.max_speed;
+        const Maze2DState before = state_;
         Eigen::Vector2d& v = state_.velocity;
         v.x() = keep_ * std::clamp(v.x(), -vmax, vmax) + push_ * ux;
         v.y() = keep_ * std::clamp(v.y(), -vmax, vmax) + push_ * uy;
         contacts_ = collider_.move(state_.position, v, opt_.physics.timestep * v);
         ++t_;
         r.success = success(state_);
-        r.reward = static_cast<S>(true_reward(state_));
+        r.reward = static_cast<S>(true_reward(before, state_));
         r.terminated = opt_.terminate_on_success && r.success;
         r.truncated = !r.terminated && t_ >= opt_.horizon;
         done_ = r.terminated || r.truncated;
@@ -412,6 +456,7 @@ private:
     Maze2DOptions opt_;
     MazeLayout layout_;
     std::vector<Eigen::Vector2d> balls_;
+    std::vector<std::vector<int>> corridor_cells_;  // per task: cell moves from each cell to the goal cell (-1: wall)
     detail::maze2d::Collider collider_;
     double keep_ = 1.0;  // velocity factor of one step
     double push_ = 0.0;  // velocity per unit action of one step

@@ -70,13 +70,14 @@ inline std::string name_of(rl::AdvantageNorm m) {
 /// The settings of a sweep. Defaults are the library's (PPO: the
 /// fine-tuning preset); an environment family may change some for its
 /// environment (EnvFamily::defaults), where the user did not set them.
-/// `layout`, `horizon` and `block_reward` are read by the families that
-/// have them.
+/// `layout`, `horizon`, `block_reward` and `maze_reward` are read by the
+/// families that have them.
 struct Settings {
     std::string env = "maze2d";
     std::string layout = "large";
     Index horizon = 0;                    // 0: the environment's
     std::string block_reward = "sparse";  // Block Stacking's true reward (the Oracle's): sparse or staged
+    std::string maze_reward = "sparse";   // Maze2D's true reward (the Oracle's): sparse, dense or geodesic
     std::string target;                   // index or name; empty: the family's default target task
     Index target_demos = -1;              // <= 0: the family's default for the target
     std::vector<std::string> pool_tasks;  // indices or names; empty: the family's default pool
@@ -187,6 +188,10 @@ inline const std::vector<Option>& options() {
          "Block Stacking's true reward, the Oracle's (logged for the others): sparse (1 while stacked) or staged "
          "(SPiRL's stage values 0.125 / 0.25 / 0.75 / 2)",
          C::one_of({"sparse", "staged"})},
+        {"--maze-reward", "maze_reward", &S::maze_reward,
+         "Maze2D's true reward, the Oracle's (logged for the others): sparse (1 within the success radius), dense "
+         "(D4RL's exp(-distance)) or geodesic (sparse plus 1 per cell of corridor distance gained)",
+         C::one_of({"sparse", "dense", "geodesic"})},
         {"--target", "target", &S::target,
          "target task, index or name (default: Maze2D 0, Block Stacking purple_on_blue, tabletop button-press-wall)",
          C::none(), {}, false},

@@ -27,6 +27,8 @@ struct Maze2DFamily {
     static Env make(const Settings& s) {
         auto o = envs::Maze2DOptions::preset(s.layout);
         if (s.horizon > 0) o.horizon = s.horizon;
+        if (s.maze_reward == "dense") o.reward = envs::Maze2DReward::Dense;
+        if (s.maze_reward == "geodesic") o.reward = envs::Maze2DReward::Geodesic;
         return Env(o);
     }
     static Index default_target(const Env&) { return 0; }
