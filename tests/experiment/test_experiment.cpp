@@ -151,6 +151,23 @@ TEST_CASE("experiment: a family's defaults apply where the user set nothing") {
     CHECK(ex::family_defaults<PointFamily>().pool_demos == 4);
 }
 
+TEST_CASE("experiment: the reward settings pick the families' true rewards") {
+    ex::Settings s = ex::family_defaults<ex::Maze2DFamily>();
+    CHECK(ex::Maze2DFamily::make(s).options().reward == envs::Maze2DReward::Sparse);
+    s.maze_reward = "geodesic";
+    s.maze_shaping = 4.0;
+    const auto maze = ex::Maze2DFamily::make(s);
+    CHECK(maze.options().reward == envs::Maze2DReward::Geodesic);
+    CHECK(maze.options().shaping_per_cell == 4.0);
+    s.maze_reward = "dense";
+    CHECK(ex::Maze2DFamily::make(s).options().reward == envs::Maze2DReward::Dense);
+    s.maze_reward = "cliff";
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--maze-reward: 'cliff' is not one of sparse, dense, geodesic"));
+    s.maze_reward = "geodesic";
+    s.maze_shaping = -1.0;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--maze-shaping"));
+}
+
 TEST_CASE("experiment: tasks resolve by index or name, and bad ones are named") {
     const auto env = ex::BlockStackingFamily::make(ex::Settings{});
     ex::Settings s;

@@ -78,6 +78,7 @@ struct Settings {
     Index horizon = 0;                    // 0: the environment's
     std::string block_reward = "sparse";  // Block Stacking's true reward (the Oracle's): sparse or staged
     std::string maze_reward = "sparse";   // Maze2D's true reward (the Oracle's): sparse, dense or geodesic
+    double maze_shaping = 1.0;            // the geodesic reward's pay per cell of corridor distance gained
     std::string target;                   // index or name; empty: the family's default target task
     Index target_demos = -1;              // <= 0: the family's default for the target
     std::vector<std::string> pool_tasks;  // indices or names; empty: the family's default pool
@@ -192,6 +193,9 @@ inline const std::vector<Option>& options() {
          "Maze2D's true reward, the Oracle's (logged for the others): sparse (1 within the success radius), dense "
          "(D4RL's exp(-distance)) or geodesic (sparse plus 1 per cell of corridor distance gained)",
          C::one_of({"sparse", "dense", "geodesic"})},
+        {"--maze-shaping", "maze_shaping", &S::maze_shaping,
+         "the geodesic reward's pay per cell of corridor distance gained (Maze2DOptions::shaping_per_cell)",
+         C::non_negative()},
         {"--target", "target", &S::target,
          "target task, index or name (default: Maze2D 0, Block Stacking purple_on_blue, tabletop button-press-wall)",
          C::none(), {}, false},

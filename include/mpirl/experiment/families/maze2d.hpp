@@ -29,6 +29,7 @@ struct Maze2DFamily {
         if (s.horizon > 0) o.horizon = s.horizon;
         if (s.maze_reward == "dense") o.reward = envs::Maze2DReward::Dense;
         if (s.maze_reward == "geodesic") o.reward = envs::Maze2DReward::Geodesic;
+        o.shaping_per_cell = s.maze_shaping;
         return Env(o);
     }
     static Index default_target(const Env&) { return 0; }
