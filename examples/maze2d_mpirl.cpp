@@ -127,6 +127,9 @@ int main(int argc, char** argv) try {
     app.add_option("--bc-coef", a.ppo.bc_coef, "weight of PPO's BC term on the target demos (0: off)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
+    app.add_option("--ent", a.ppo.ent_coef, "PPO's entropy coefficient")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     app.add_option("--final-episodes", a.final_episodes,
                    "episodes of the final evaluation (deterministic and stochastic policy, fresh starts)")
         ->capture_default_str()

@@ -422,6 +422,8 @@ TEST_CASE("Maze2D: the geodesic reward pays corridor progress, and its shaping t
           "[envs][maze2d]") {
     Maze2DOptions o;  // LARGE, task 0's ball at (7, 1); the dead end (5,4), (6,4), (7,4), (7,5) opens at (7, 6)
     o.reward = mpirl::envs::Maze2DReward::Geodesic;
+    REQUIRE(o.shaping_per_cell == 10.0);
+    o.shaping_per_cell = 1.0;
     Maze2D env(o);
     const std::vector<int> moves = env.layout().distances_from({7, 1});
     // At every free cell's centre the corridor distance is the cell moves to the goal cell.

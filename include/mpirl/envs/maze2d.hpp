@@ -98,7 +98,9 @@ struct Maze2DOptions {
     bool terminate_on_success = false;  ///< end the episode (terminated = true) on success
     double success_radius = 0.5;        ///< success: distance to the task's ball <= this (cells)
     Maze2DReward reward = Maze2DReward::Sparse;
-    double shaping_per_cell = 1.0;      ///< Geodesic: reward per cell of corridor distance gained (>= 0)
+    /// Geodesic: reward per cell of corridor distance gained (>= 0); 10 is
+    /// what the Oracle learns best from (docs/results.md, eleventh block).
+    double shaping_per_cell = 10.0;
     double start_position_noise = 0.1;  ///< start = free-cell centre + U(-a, a) per axis (cells)
     double start_velocity_noise = 0.1;  ///< start velocity ~ N(0, s^2) per axis (cells / s)
     /// Never start in the task's goal cell (D4RL starts anywhere, including

@@ -78,7 +78,7 @@ struct Settings {
     Index horizon = 0;                    // 0: the environment's
     std::string block_reward = "sparse";  // Block Stacking's true reward (the Oracle's): sparse or staged
     std::string maze_reward = "sparse";   // Maze2D's true reward (the Oracle's): sparse, dense or geodesic
-    double maze_shaping = 1.0;            // the geodesic reward's pay per cell of corridor distance gained
+    double maze_shaping = 10.0;           // the geodesic reward's pay per cell of corridor distance gained
     std::string target;                   // index or name; empty: the family's default target task
     Index target_demos = -1;              // <= 0: the family's default for the target
     std::vector<std::string> pool_tasks;  // indices or names; empty: the family's default pool
@@ -191,7 +191,7 @@ inline const std::vector<Option>& options() {
          C::one_of({"sparse", "staged"})},
         {"--maze-reward", "maze_reward", &S::maze_reward,
          "Maze2D's true reward, the Oracle's (logged for the others): sparse (1 within the success radius), dense "
-         "(D4RL's exp(-distance)) or geodesic (sparse plus 1 per cell of corridor distance gained)",
+         "(D4RL's exp(-distance)) or geodesic (sparse plus --maze-shaping per cell of corridor distance gained)",
          C::one_of({"sparse", "dense", "geodesic"})},
         {"--maze-shaping", "maze_shaping", &S::maze_shaping,
          "the geodesic reward's pay per cell of corridor distance gained (Maze2DOptions::shaping_per_cell)",
