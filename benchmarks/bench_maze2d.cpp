@@ -83,8 +83,7 @@ void BM_Maze2D_Step(benchmark::State& state) {
 BENCHMARK(BM_Maze2D_Step);
 
 // step_into(): the observation goes into a caller-owned vector.
-void BM_Maze2D_StepInto(benchmark::State& state) {
-    Maze2D env;
+void step_into_loop(benchmark::State& state, Maze2D env) {
     Rng rng(1);
     env.reset(rng);
     const auto actions = action_table(2);
@@ -103,7 +102,16 @@ void BM_Maze2D_StepInto(benchmark::State& state) {
     state.SetItemsProcessed(steps);
     report_allocations(state, before, steps);
 }
+void BM_Maze2D_StepInto(benchmark::State& state) { step_into_loop(state, Maze2D()); }
 BENCHMARK(BM_Maze2D_StepInto);
+
+// The same with the geodesic reward: two corridor distances per step.
+void BM_Maze2D_StepIntoGeodesic(benchmark::State& state) {
+    mpirl::envs::Maze2DOptions o;
+    o.reward = mpirl::envs::Maze2DReward::Geodesic;
+    step_into_loop(state, Maze2D(o));
+}
+BENCHMARK(BM_Maze2D_StepIntoGeodesic);
 
 // Worst case for the collision code: the ball is driven into a wall or a
 // corner on every step, so each step computes and resolves contacts.

@@ -232,7 +232,8 @@ int main(int argc, char** argv) {
         else
             std::fprintf(stderr, "run_experiment (rank %d on %s): %s\n", mpi.rank(), ex::host_name().c_str(), e.what());
         std::fflush(stderr);
-        if (mpi.size() > 1) ex::MpiSession::abort(1);  // the other ranks may be waiting on this one
+        // The other ranks may be waiting on this one, unless they know the sweep stops.
+        if (mpi.size() > 1 && !spread.failure_shared()) ex::MpiSession::abort(1);
         return 1;
     }
 }

@@ -374,11 +374,8 @@ public:
     /// corridors, in cells: in the goal cell the straight distance to the
     /// ball; elsewhere, over the neighbours one cell move nearer the goal
     /// (breadth-first), the least of that neighbour's cell moves to the goal
-    /// plus the straight distance to its centre. Exact at cell centres and
-    /// continuous along straight corridors; where the path turns it jumps
-    /// at the cell boundary (by 0.38 mid-edge, up to 0.86 beside the inner
-    /// corner's wall), which a potential may do: the shaping still sums to
-    /// its difference over an episode.
+    /// plus the straight distance to its centre. Exact at cell centres; it
+    /// jumps (by up to 0.86) at a cell boundary where the path turns.
     double corridor_distance(const Maze2DState& s, Index task) const {
         check_task(task, "corridor_distance");
         const std::vector<int>& d = corridor_cells_[static_cast<std::size_t>(task)];

@@ -97,6 +97,7 @@ public:
     bool prepared(bool ok, const std::filesystem::path& out) override {
         int go = ok ? 1 : 0;
         MPI_Bcast(&go, 1, MPI_INT, 0, comm_);
+        failure_shared_ = !go;
         if (!go) return false;
         const std::string host = host_name();
         std::string problem;
@@ -120,6 +121,7 @@ public:
             }
         int bad = report.empty() ? 0 : 1;
         MPI_Bcast(&bad, 1, MPI_INT, 0, comm_);
+        failure_shared_ = bad != 0;
         if (!bad) return true;
         if (root())
             throw IoError(report + " (every rank needs --out on a filesystem they share, writable by each)");
@@ -137,6 +139,11 @@ public:
     std::string where() const override {
         return " on each of " + std::to_string(size_) + " MPI rank" + (size_ == 1 ? "" : "s");
     }
+
+    /// True once prepared() has told every rank that the sweep stops: each
+    /// rank then ends by MPI_Finalize with the others, where an MPI_Abort
+    /// racing their MPI_Finalize can hang the job or crash mpiexec.
+    bool failure_shared() const { return failure_shared_; }
 
 private:
     static constexpr int kRequest = 1, kAssign = 2, kDone = 3;  // message tags
@@ -283,6 +290,7 @@ private:
 
     MPI_Comm comm_;
     int rank_ = 0, size_ = 1;
+    bool failure_shared_ = false;
 };
 
 }  // namespace mpirl::experiment
