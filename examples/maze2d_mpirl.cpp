@@ -45,6 +45,11 @@ struct Args {
     mpirl::Index eval_episodes = 10;
     mpirl::Index heatmap_interval = 0;
     double lambda = 1.0;
+    std::string policy_label = "prediction";  // P's initial label of policy states: prediction or minimum
+    double c_thresh = 0.5;
+    std::string shaping = "additive";  // the proximity term: additive (lambda P(s)) or potential
+    mpirl::Index relabel_passes = 1;
+    double disc_lr = 1e-3;
     // PPO's Maze2D configuration, the fine-tuning preset with wide exploration
     // (the runner's default on Maze2D too, docs/algorithms.md); flags set some fields
     mpirl::rl::PpoConfig ppo = mpirl::rl::exploring_fine_tuning_ppo_config();
@@ -114,7 +119,26 @@ int main(int argc, char** argv) try {
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     app.add_option("--lambda", a.lambda, "weight of the proximity reward")->capture_default_str()->check(CLI::NonNegativeNumber);
+    app.add_option("--prox-policy-label", a.policy_label,
+                   "initial proximity label of stored policy states: prediction (P's, the paper) or minimum (-1)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"prediction", "minimum"}));
+    app.add_option("--c-thresh", a.c_thresh, "D above this flags a state expert in relabelling")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
+    app.add_option("--prox-shaping", a.shaping,
+                   "the proximity term: additive (lambda P(s), the paper) or potential (lambda (P(s') - P(s)))")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"additive", "potential"}));
+    app.add_option("--relabel-passes", a.relabel_passes, "proximity relabelling passes (of 64 anchors) per iteration")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    app.add_option("--disc-lr", a.disc_lr, "the discriminator's learning rate")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
     app.add_option("--init-log-std", a.ppo.init_log_std, "PPO's initial log standard deviation (after BC)")
+        ->capture_default_str();
+    app.add_option("--log-std-max", a.ppo.log_std_max, "upper bound of PPO's state-dependent log-std")
         ->capture_default_str();
     app.add_option("--adaptive-kl", a.ppo.adaptive_kl,
                    "PPO's KL target of the adaptive actor step (0: a fixed step, no step control)")
@@ -167,6 +191,13 @@ int main(int argc, char** argv) try {
     cfg.train.final_eval_episodes = a.final_episodes;
     cfg.reward.lambda_prox = a.lambda;
     cfg.proximity_data.gamma = 1.0 / static_cast<double>(env.options().horizon);
+    cfg.proximity_data.policy_label =
+        a.policy_label == "minimum" ? mpirl::reward::PolicyLabel::Minimum : mpirl::reward::PolicyLabel::Prediction;
+    cfg.c_thresh = a.c_thresh;
+    cfg.reward.shaping = a.shaping == "potential" ? mpirl::reward::ProximityShaping::PotentialDifference
+                                                  : mpirl::reward::ProximityShaping::Additive;
+    cfg.relabel_passes = a.relabel_passes;
+    cfg.discriminator.lr = a.disc_lr;
     mpirl::rl::PpoConfig ppo = a.ppo;
     if (a.anneal) ppo.lr_anneal_steps = a.steps;
     if (a.sigma_anneal > 0) {

@@ -168,6 +168,31 @@ TEST_CASE("experiment: the reward settings pick the families' true rewards") {
     CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--maze-shaping"));
 }
 
+TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and bad ones are named") {
+    using M = irl::Mpirl<PointFamily::Env>;
+    ex::Settings s = ex::family_defaults<PointFamily>();
+    const irl::TrainOptions t;
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).proximity_data.policy_label == reward::PolicyLabel::Prediction);
+    s.prox_policy_label = "minimum";
+    s.c_thresh = 0.7;
+    s.relabel_passes = 3;
+    const auto c = ex::method_config<M>(s, "mpirl", t, 100);
+    CHECK(c.proximity_data.policy_label == reward::PolicyLabel::Minimum);
+    CHECK(c.c_thresh == 0.7);
+    CHECK(c.relabel_passes == 3);
+    s.disc_lr = 1e-4;
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.lr == 1e-4);
+    CHECK(ex::method_config<irl::Gail<PointFamily::Env>>(s, "gail", t, 100).discriminator.lr == 1e-4);
+    s.disc_lr = 1e-3;
+    CHECK(ex::settings_json(s).at("prox_policy_label") == "minimum");
+    s.prox_policy_label = "maximum";
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--prox-policy-label"));
+    s.prox_policy_label = "minimum";
+    s.c_thresh = 1.0;  // inside the flag's range, refused by MPIRL's own check, which names the flag
+    s.methods = {"mpirl"};
+    CHECK_THROWS_WITH(ex::check_configs<PointFamily>(s), Catch::Contains("--c-thresh"));
+}
+
 TEST_CASE("experiment: tasks resolve by index or name, and bad ones are named") {
     const auto env = ex::BlockStackingFamily::make(ex::Settings{});
     ex::Settings s;

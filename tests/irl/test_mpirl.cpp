@@ -203,6 +203,16 @@ TEST_CASE("MPIRL runs a few iterations on the U maze with finite diagnostics", "
         REQUIRE(d.at("disc/expert_acc") <= 1.0);
         REQUIRE(d.at("rollout/success") >= 0.0);
         REQUIRE(d.at("rollout/success") <= 1.0);
+        // the probes of D and P
+        for (const char* key : {"disc/D_target_demos", "disc/D_pool_demos"}) {
+            REQUIRE(d.at(key) > 0.0);
+            REQUIRE(d.at(key) < 1.0);
+        }
+        REQUIRE(d.at("disc/D_target_demos") > d.at("disc/D_pool_demos"));  // D was pretrained to tell them apart
+        REQUIRE(d.at("prox/P_target_demos") >= -1.0);
+        REQUIRE(d.at("prox/P_target_demos") <= 0.0);
+        REQUIRE(d.at("prox/flagged_states") >= 0.0);
+        REQUIRE(std::abs(d.at("prox/label_minus_P_policy")) <= 1.0);
     }
 
     REQUIRE(m.history().size() == 2);

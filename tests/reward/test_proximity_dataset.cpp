@@ -208,6 +208,57 @@ TEST_CASE("Proximity: the policy FIFO drops the oldest segments beyond capacity"
     REQUIRE(d.trajectory(2).labels.isApproxToConstant(-0.3));
 }
 
+TEST_CASE("Proximity: policy states start at P's prediction, or at -1 with the minimum label",
+          "[reward][proximity]") {
+    Dataset paper(1, 1, opts(0.1));
+    paper.add_policy(corridor(4), zeros_act(4), VectorD::Constant(4, -0.3));
+    REQUIRE(paper.trajectory(0).labels.isApproxToConstant(-0.3));
+    reward::ProximityOptions o = opts(0.1);
+    o.policy_label = reward::PolicyLabel::Minimum;
+    Dataset d(1, 1, o);
+    d.add_policy(corridor(4), zeros_act(4), VectorD::Constant(4, -0.3));
+    REQUIRE(d.trajectory(0).labels.isApproxToConstant(-1.0));
+    // relabelling still raises them from an expert anchor, one gamma per step back
+    d.relabel_from(0, 2, /*expert*/ true, -1.0);
+    REQUIRE(d.trajectory(0).labels(2) == 0.0);
+    REQUIRE(d.trajectory(0).labels(0) == Approx(-0.2));
+    REQUIRE(d.trajectory(0).labels(3) == -1.0);
+    // the labels' shape is still checked
+    REQUIRE_THROWS_AS(d.add_policy(corridor(4), zeros_act(4), VectorD::Constant(3, -0.3)), ShapeError);
+}
+
+TEST_CASE("Proximity: the probes sample policy states with their labels and count the flagged states",
+          "[reward][proximity]") {
+    Dataset d(1, 1, opts(0.1));
+    d.add_target(corridor(3), zeros_act(3));
+    d.add_multitask(corridor(5, 100.0), zeros_act(5));
+    Rng rng(3);
+    MatrixD s;
+    VectorD l;
+    REQUIRE_THROWS_AS(d.sample_policy(8, rng, s, l), StateError);
+    d.add_policy(corridor(4, 200.0), zeros_act(4), VectorD::Constant(4, -0.5));
+    d.add_policy(corridor(2, 300.0), zeros_act(2), VectorD::Constant(2, -0.25));
+    REQUIRE(d.num_flagged() == 0);  // target states are not counted
+    d.relabel_from(1, 2, /*expert*/ true, -1.0);
+    d.relabel_from(2, 3, /*expert*/ true, -1.0);
+    REQUIRE(d.num_flagged() == 2);
+    d.sample_policy(400, rng, s, l);
+    REQUIRE(s.cols() == 400);
+    bool seen_second = false;
+    for (Index j = 0; j < s.cols(); ++j) {
+        REQUIRE(s(0, j) >= 200.0);  // never a target or pool state
+        if (s(0, j) >= 300.0) {
+            seen_second = true;
+            REQUIRE(l(j) == -0.25);
+        } else {
+            const Index t = static_cast<Index>(s(0, j) - 200.0);
+            REQUIRE(l(j) == Approx(d.trajectory(2).labels(t)));
+        }
+    }
+    REQUIRE(seen_second);
+    REQUIRE_THROWS_AS(d.sample_policy(0, rng, s, l), InvalidArgument);
+}
+
 TEST_CASE("Proximity: checkpoint round trip restores labels and flags", "[reward][proximity]") {
     Dataset d(1, 1, opts(0.1));
     d.add_target(corridor(3), zeros_act(3));

@@ -89,9 +89,15 @@ typename M::config_type method_config(const Settings& s, const std::string& name
         c.reward.use_discriminator = name != "mpirl-prox-only";
         c.proximity_data.gamma = 1.0 / horizon;
         c.disc_updates = s.disc_updates;
+        c.discriminator.lr = s.disc_lr;
         c.reward.shaping = s.shaping == "potential" ? reward::ProximityShaping::PotentialDifference : reward::ProximityShaping::Additive;
+        c.proximity_data.policy_label =
+            s.prox_policy_label == "minimum" ? reward::PolicyLabel::Minimum : reward::PolicyLabel::Prediction;
+        c.c_thresh = s.c_thresh;
+        c.relabel_passes = s.relabel_passes;
     } else if constexpr (M::name == "gail" || M::name == "airl") {
         c.disc_updates = s.disc_updates;
+        c.discriminator.lr = s.disc_lr;
     } else if constexpr (M::name == "goalpro") {
         c.delta = std::exp(-1.0 / horizon);
     }

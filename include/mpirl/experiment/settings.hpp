@@ -123,7 +123,11 @@ struct Settings {
     Index rollout_steps = irl::TrainOptions{}.rollout_steps;
     Index stagger_period = 0;
     Index disc_updates = 5;
+    double disc_lr = 1e-3;  // the discriminator's Adam step (MPIRL, GAIL, AIRL; paper C.4)
     std::string shaping = "additive";  // MPIRL's proximity term: additive or potential
+    std::string prox_policy_label = "prediction";  // MPIRL's initial label of policy states: prediction or minimum
+    double c_thresh = 0.5;                         // MPIRL: D above this flags an expert state (MpirlConfig)
+    Index relabel_passes = 1;                      // MPIRL: relabelling passes per iteration (MpirlConfig)
     int jobs = 0;                      // runs in parallel; 0: one per core
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -295,9 +299,20 @@ inline const std::vector<Option>& options() {
          C::non_negative(), {"stagger_period"}},
         {"--disc-updates", "disc_updates", &S::disc_updates, "discriminator steps per iteration (MPIRL, GAIL, AIRL)",
          C::non_negative(), {"disc_updates"}},
+        {"--disc-lr", "disc_lr", &S::disc_lr,
+         "the discriminator's learning rate (MPIRL, GAIL, AIRL; paper: 1e-3, robot-learning's GAIL: 1e-4)",
+         C::positive()},
         {"--prox-shaping", "shaping", &S::shaping,
          "MPIRL's proximity term: additive (lambda P(s), the paper) or potential (lambda (P(s') - P(s)))",
          C::one_of({"additive", "potential"})},
+        {"--prox-policy-label", "prox_policy_label", &S::prox_policy_label,
+         "MPIRL's initial proximity label of stored policy states: prediction (P's, the paper) or minimum (-1)",
+         C::one_of({"prediction", "minimum"})},
+        {"--c-thresh", "c_thresh", &S::c_thresh, "MPIRL: D above this flags a state expert in relabelling",
+         C::range(0, 1), {"c_thresh"}},
+        {"--relabel-passes", "relabel_passes", &S::relabel_passes,
+         "MPIRL: proximity relabelling passes (of 64 anchors each) per iteration", C::non_negative(),
+         {"relabel_passes"}},
         {"--jobs", "", &S::jobs, "runs in parallel, at most 256 (default 0: the number of cores)", C::range(0, kMaxJobs),
          {}, false},
         {"--out", "", &S::out, "output folder (one runner at a time: <out>/.lock)", C::none()},

@@ -115,21 +115,50 @@ private:
         }
     }
 
-    /// Policy pairs for D's negatives; policy episodes for P's data, at P's prediction.
+    /// Policy pairs for D's negatives; policy episodes for P's data, at P's prediction (or -1).
     void store(const rl::Rollout<S>& rollout) {
         policy_.add(rollout.obs, rollout.env_actions);
         for (const auto& ep : rollout.episodes) {
             const Index T = ep.length();
             if (T == 0) continue;
             const Matrix<S> states = ep.obs.leftCols(T);
-            dprox_.add_policy(states, ep.act, prox_.predict(states));
+            const bool predicted = this->cfg_.proximity_data.policy_label == reward::PolicyLabel::Prediction;
+            dprox_.add_policy(states, ep.act, predicted ? prox_.predict(states) : Vector<S>::Constant(T, S(-1)));
         }
     }
 
+    /// The reward's terms on the rollout, and probes of D and P (ours): D's
+    /// mean on target-demo pairs and on pool-demo pairs, P's mean on target
+    /// states, and P's drift from its labels on stored policy states. The
+    /// probes draw from their own stream, so they change no result.
     void reward_diagnostics(const rl::Rollout<S>& rollout, IterationInfo& info) {
         const auto terms = reward_.terms(rollout.transitions(), this->rng_);
         info.diagnostics["reward/D"] = static_cast<double>(terms.discriminator.mean());
         info.diagnostics["reward/P"] = static_cast<double>(terms.proximity.mean());
+        constexpr Index n = 256;
+        Rng probe(0x5851f42d4c957f2dULL ^ static_cast<std::uint64_t>(this->env_steps()));
+        const auto target = this->demos_.sample_pairs(this->target_, n, probe);
+        const bool pool = !this->pool_.empty();
+        Matrix<S> obs = target.obs, act = target.act;
+        if (pool) {
+            Matrix<S> po, pa;
+            data::sample_pairs_over(this->demos_, this->pool_, n, probe, po, pa);
+            obs.conservativeResize(Eigen::NoChange, 2 * n);
+            act.conservativeResize(Eigen::NoChange, 2 * n);
+            obs.rightCols(n) = po;
+            act.rightCols(n) = pa;
+        }
+        const Vector<S> d = disc_reward_.probability(obs, act, probe);
+        info.diagnostics["disc/D_target_demos"] = static_cast<double>(d.head(n).mean());
+        if (pool) info.diagnostics["disc/D_pool_demos"] = static_cast<double>(d.tail(n).mean());
+        info.diagnostics["prox/P_target_demos"] = static_cast<double>(prox_.predict(target.obs).mean());
+        info.diagnostics["prox/flagged_states"] = static_cast<double>(dprox_.num_flagged());
+        if (dprox_.num_policy_states() > 0) {
+            Matrix<S> ps;
+            Vector<S> labels;
+            dprox_.sample_policy(n, probe, ps, labels);
+            info.diagnostics["prox/label_minus_P_policy"] = static_cast<double>((labels - prox_.predict(ps)).mean());
+        }
     }
 
     /// D's steps (policy pairs are negatives for every task), P's steps on

@@ -31,6 +31,12 @@ enum class RelabelMode : std::uint8_t {
     KeepMax = 1,    ///< keep the larger (closer to expert) of old and new
 };
 
+/// The label a policy segment's states start with when stored.
+enum class PolicyLabel : std::uint8_t {
+    Prediction = 0,  ///< the paper: P's current prediction
+    Minimum = 1,     ///< -1, as goal proximity labels every agent state (ours for MPIRL)
+};
+
 /// Options of the proximity dataset and its relabelling. Defaults follow
 /// docs/algorithms.md; `gamma` is per step and must be set from the horizon.
 struct ProximityOptions {
@@ -50,6 +56,10 @@ struct ProximityOptions {
     /// Fraction of each training batch drawn from target-demo states (label 0);
     /// the rest is uniform over the other states. Negative: uniform over all.
     double target_fraction = 0.1;
+    /// Initial label of stored policy states: P's prediction (the paper) or
+    /// the minimum -1 (ours), which relabelling then raises only from an
+    /// anchor D flags expert or P ranks higher.
+    PolicyLabel policy_label = PolicyLabel::Prediction;
 };
 
 template <class Scalar = float>
@@ -89,12 +99,14 @@ public:
         add(states, actions, ProximitySource::MultiTask, Scalar(-1));
     }
     /// A policy segment with initial labels (the paper stores P's current
-    /// prediction); the oldest policy segments are dropped beyond capacity.
+    /// prediction; with PolicyLabel::Minimum they are ignored and every label
+    /// is -1); the oldest policy segments are dropped beyond capacity.
     void add_policy(const Eigen::Ref<const Matrix<Scalar>>& states, const Eigen::Ref<const Matrix<Scalar>>& actions,
                     const Eigen::Ref<const Vector<Scalar>>& initial_labels) {
         check_shape(initial_labels, states.cols(), 1, "ProximityDataset::add_policy labels");
         add(states, actions, ProximitySource::Policy, Scalar(-1));
-        trajectories_.back().labels = initial_labels.cwiseMax(Scalar(-1)).cwiseMin(Scalar(0));
+        if (opt_.policy_label == PolicyLabel::Prediction)
+            trajectories_.back().labels = initial_labels.cwiseMax(Scalar(-1)).cwiseMin(Scalar(0));
         policy_states_ += states.cols();
         while (policy_states_ > opt_.policy_capacity) drop_oldest_policy();
     }
@@ -222,6 +234,37 @@ public:
             states.col(j) = tr.states.col(t);
             labels(j) = tr.labels(t);
         }
+    }
+
+    /// `n` policy states drawn uniformly (with their labels), for probes of
+    /// P's drift from its labels; StateError if no policy state is stored.
+    void sample_policy(Index n, Rng& rng, Matrix<Scalar>& states, Vector<Scalar>& labels) const {
+        if (n <= 0) throw InvalidArgument("ProximityDataset::sample_policy: n must be positive");
+        if (policy_states_ == 0) throw StateError("ProximityDataset::sample_policy: no policy states stored");
+        std::vector<Group> policy;
+        Index end = 0;
+        for (std::size_t i = 0; i < trajectories_.size(); ++i)
+            if (trajectories_[i].source == ProximitySource::Policy) policy.push_back({end += trajectories_[i].length(), i});
+        states.resize(obs_dim_, n);
+        labels.resize(n);
+        for (Index j = 0; j < n; ++j) {
+            const Index flat = rng.index(policy_states_);
+            const auto it = std::upper_bound(policy.begin(), policy.end(), flat,
+                                             [](Index f, const Group& g) { return f < g.end; });
+            const Trajectory& tr = trajectories_[it->index];
+            const Index t = flat - (it->end - tr.length());
+            states.col(j) = tr.states.col(t);
+            labels(j) = tr.labels(t);
+        }
+    }
+
+    /// States of pool demos and policy segments flagged expert so far.
+    Index num_flagged() const {
+        Index n = 0;
+        for (const auto& tr : trajectories_)
+            if (tr.source != ProximitySource::Target)
+                n += static_cast<Index>(std::count(tr.expert.begin(), tr.expert.end(), std::uint8_t{1}));
+        return n;
     }
 
     void save(ArchiveWriter& w, std::string_view prefix) const {
