@@ -385,8 +385,7 @@ public:
         const int dc = d[layout_.index(c)];
         if (dc == 0) return goal_distance(s, task);
         double best = std::numeric_limits<double>::infinity();
-        for (const MazeCell n : {MazeCell{c.row - 1, c.col}, MazeCell{c.row + 1, c.col}, MazeCell{c.row, c.col - 1},
-                                 MazeCell{c.row, c.col + 1}})
+        for (const MazeCell n : MazeLayout::neighbours(c))
             if (layout_.is_free(n) && d[layout_.index(n)] == dc - 1)
                 best = std::min(best, (dc - 1) + (s.position - MazeLayout::center(n)).norm());
         return best;

@@ -204,10 +204,13 @@ public:
         if (is_wall(c)) throw InvalidArgument(what + ": cell " + envs::to_string(c) + " is a wall");
     }
 
-private:
+    /// The four cells next to c (north, south, west, east), walls and
+    /// out-of-bounds cells included.
     static std::array<MazeCell, 4> neighbours(MazeCell c) {
         return {{{c.row - 1, c.col}, {c.row + 1, c.col}, {c.row, c.col - 1}, {c.row, c.col + 1}}};
     }
+
+private:
 
     void parse(std::string_view text) {
         const auto is_space = [](char ch) { return ch == ' ' || ch == '\t' || ch == '\n' || ch == '\r'; };
