@@ -184,6 +184,12 @@ TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and b
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.lr == 1e-4);
     CHECK(ex::method_config<irl::Gail<PointFamily::Env>>(s, "gail", t, 100).discriminator.lr == 1e-4);
     s.disc_lr = 1e-3;
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);
+    s.disc_input = "state";
+    CHECK_FALSE(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);
+    s.disc_input = "action";
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--disc-input"));
+    s.disc_input = "state-action";
     CHECK(ex::settings_json(s).at("prox_policy_label") == "minimum");
     s.prox_policy_label = "maximum";
     CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--prox-policy-label"));

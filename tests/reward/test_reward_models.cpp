@@ -149,6 +149,39 @@ TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", 
     REQUIRE(mean_reward.label(b, rng).mean() > 0.7f);
 }
 
+TEST_CASE("Multi-task discriminator without the action in its head scores a state alike for every action",
+          "[reward][multitask]") {
+    Rng rng(8);
+    const auto data = synthetic_dataset(3, 6, 40, rng);
+    reward::MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 16;
+    o.head_hidden = {32, 32};
+    o.demo_stride = 4;
+    o.positives_per_task = 32;
+    o.head_sees_action = false;
+    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    const auto all = data.task(0).all_pairs();
+    d.fit_input_scaler(all.obs, all.act);
+    MatrixF pol_obs = MatrixF::Random(2, 200) * 3.0f, pol_act = MatrixF::Random(2, 200);
+    reward::MultiTaskDiscriminatorStats st;
+    for (int i = 0; i < 100; ++i) st = d.update_from(data, &pol_obs, &pol_act, rng);
+    REQUIRE(std::isfinite(st.loss));
+    // policy states spread over [-3, 3]^2 against demo states near their paths: told apart by the state
+    REQUIRE(st.other_accuracy > 0.6);
+    const auto tau = data.task(1).demos().front();
+    const MatrixF seq = d.make_sequence(tau.observations(), tau.actions());
+    const MatrixF obs = tau.observations().leftCols(40);
+    const VectorF p = d.probability(seq, obs, tau.actions());
+    REQUIRE(p == d.probability(seq, obs, MatrixF::Random(2, 40) * 5.0f));
+    REQUIRE(p == d.probability(seq, obs, MatrixF::Zero(2, 40)));
+    // the paper's head does see it
+    o.head_sees_action = true;
+    reward::MultiTaskDiscriminator<float> e(2, 2, o, rng);
+    e.fit_input_scaler(all.obs, all.act);
+    const MatrixF eseq = e.make_sequence(tau.observations(), tau.actions());
+    REQUIRE(e.probability(eseq, obs, tau.actions()) != e.probability(eseq, obs, MatrixF::Zero(2, 40)));
+}
+
 TEST_CASE("Multi-task discriminator: strided sequences, errors, checkpoints", "[reward][multitask]") {
     Rng rng(2);
     reward::MultiTaskDiscriminatorOptions o;

@@ -90,6 +90,7 @@ typename M::config_type method_config(const Settings& s, const std::string& name
         c.proximity_data.gamma = 1.0 / horizon;
         c.disc_updates = s.disc_updates;
         c.discriminator.lr = s.disc_lr;
+        c.discriminator.head_sees_action = s.disc_input != "state";
         c.reward.shaping = s.shaping == "potential" ? reward::ProximityShaping::PotentialDifference : reward::ProximityShaping::Additive;
         c.proximity_data.policy_label =
             s.prox_policy_label == "minimum" ? reward::PolicyLabel::Minimum : reward::PolicyLabel::Prediction;

@@ -124,6 +124,7 @@ struct Settings {
     Index stagger_period = 0;
     Index disc_updates = 5;
     double disc_lr = 1e-3;  // the discriminator's Adam step (MPIRL, GAIL, AIRL; paper C.4)
+    std::string disc_input = "state-action";  // MPIRL's D head: state-action (the paper) or state
     std::string shaping = "additive";  // MPIRL's proximity term: additive or potential
     std::string prox_policy_label = "prediction";  // MPIRL's initial label of policy states: prediction or minimum
     double c_thresh = 0.5;                         // MPIRL: D above this flags an expert state (MpirlConfig)
@@ -302,6 +303,10 @@ inline const std::vector<Option>& options() {
         {"--disc-lr", "disc_lr", &S::disc_lr,
          "the discriminator's learning rate (MPIRL, GAIL, AIRL; paper: 1e-3, robot-learning's GAIL: 1e-4)",
          C::positive()},
+        {"--disc-input", "disc_input", &S::disc_input,
+         "MPIRL's discriminator head sees state-action (the paper) or state (D(tau, s); the demo encoder reads "
+         "(s, a) either way)",
+         C::one_of({"state-action", "state"})},
         {"--prox-shaping", "shaping", &S::shaping,
          "MPIRL's proximity term: additive (lambda P(s), the paper) or potential (lambda (P(s') - P(s)))",
          C::one_of({"additive", "potential"})},

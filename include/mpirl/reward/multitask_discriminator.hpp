@@ -48,6 +48,11 @@ struct MultiTaskDiscriminatorOptions {
     /// Share of the negatives that come from the policy buffer when one is
     /// given (the rest are other tasks' demo pairs). Paper: both kinds.
     double policy_negative_fraction = 0.5;
+    /// The head's input beside the demo embedding: (s, a), the paper's, or
+    /// s alone (ours; false holds the action inputs at 0 after scaling, so
+    /// D(tau, s) cannot tell pairs apart by the action). The demo encoder
+    /// reads (s, a) either way.
+    bool head_sees_action = true;
 };
 
 /// One group of a training batch: pairs scored against one encoded demo.
@@ -139,7 +144,7 @@ public:
     Vector<Scalar> logits_given(const Eigen::Ref<const Vector<Scalar>>& e, const Eigen::Ref<const Matrix<Scalar>>& obs,
                                 const Eigen::Ref<const Matrix<Scalar>>& act) {
         check_shape(e, opt_.lstm_hidden, 1, "MultiTaskDiscriminator::logits_given embedding");
-        const Matrix<Scalar> sa = scaler_.normalize(stack(obs, act, "MultiTaskDiscriminator::logits_given"));
+        const Matrix<Scalar> sa = head_pairs(obs, act, "MultiTaskDiscriminator::logits_given");
         head_in_.resize(head_.in_dim(), sa.cols());
         head_in_.topRows(opt_.lstm_hidden) = e.replicate(1, sa.cols());
         head_in_.bottomRows(obs_dim_ + act_dim_) = sa;
@@ -183,7 +188,7 @@ public:
             const Index m = g.obs.cols();
             head_in_.block(0, c, opt_.lstm_hidden, m) = E.col(g.sequence).replicate(1, m);
             head_in_.block(opt_.lstm_hidden, c, obs_dim_ + act_dim_, m) =
-                scaler_.normalize(stack(g.obs, g.act, "MultiTaskDiscriminator::update"));
+                head_pairs(g.obs, g.act, "MultiTaskDiscriminator::update");
             for (Index j = 0; j < m; ++j) {
                 y(0, c + j) = g.labels(j);
                 w(0, c + j) = g.labels(j) > Scalar(0.5) ? wp : wn;
@@ -297,6 +302,15 @@ private:
     Matrix<Scalar> stack(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
                          const char* what) const {
         return detail::stack_pairs<Scalar>(obs, act, obs_dim_, act_dim_, what);
+    }
+
+    /// The scaled (s, a) rows of the head's input; the action rows at 0
+    /// unless the head sees the action.
+    Matrix<Scalar> head_pairs(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
+                              const char* what) const {
+        Matrix<Scalar> sa = scaler_.normalize(stack(obs, act, what));
+        if (!opt_.head_sees_action) sa.bottomRows(act_dim_).setZero();
+        return sa;
     }
 
     void clip_all(Scalar max_norm) {
