@@ -211,7 +211,6 @@ public:
     }
 
 private:
-
     void parse(std::string_view text) {
         const auto is_space = [](char ch) { return ch == ' ' || ch == '\t' || ch == '\n' || ch == '\r'; };
         while (!text.empty() && is_space(text.front())) text.remove_prefix(1);

@@ -118,11 +118,11 @@ private:
     /// Policy pairs for D's negatives; policy episodes for P's data, at P's prediction (or -1).
     void store(const rl::Rollout<S>& rollout) {
         policy_.add(rollout.obs, rollout.env_actions);
+        const bool predicted = this->cfg_.proximity_data.policy_label == reward::PolicyLabel::Prediction;
         for (const auto& ep : rollout.episodes) {
             const Index T = ep.length();
             if (T == 0) continue;
             const Matrix<S> states = ep.obs.leftCols(T);
-            const bool predicted = this->cfg_.proximity_data.policy_label == reward::PolicyLabel::Prediction;
             dprox_.add_policy(states, ep.act, predicted ? prox_.predict(states) : Vector<S>::Constant(T, S(-1)));
         }
     }

@@ -9,6 +9,7 @@
 #include <deque>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "mpirl/core/error.hpp"
@@ -226,13 +227,9 @@ public:
             } else {
                 flat = rng.index(total_states_);
             }
-            // first group whose cumulative end exceeds flat
-            const auto it = std::upper_bound(group->begin(), group->end(), flat,
-                                             [](Index f, const Group& g) { return f < g.end; });
-            const Trajectory& tr = trajectories_[it->index];
-            const Index t = flat - (it->end - tr.length());
-            states.col(j) = tr.states.col(t);
-            labels(j) = tr.labels(t);
+            const auto [tr, t] = locate(*group, flat);
+            states.col(j) = tr->states.col(t);
+            labels(j) = tr->labels(t);
         }
     }
 
@@ -248,13 +245,9 @@ public:
         states.resize(obs_dim_, n);
         labels.resize(n);
         for (Index j = 0; j < n; ++j) {
-            const Index flat = rng.index(policy_states_);
-            const auto it = std::upper_bound(policy.begin(), policy.end(), flat,
-                                             [](Index f, const Group& g) { return f < g.end; });
-            const Trajectory& tr = trajectories_[it->index];
-            const Index t = flat - (it->end - tr.length());
-            states.col(j) = tr.states.col(t);
-            labels(j) = tr.labels(t);
+            const auto [tr, t] = locate(policy, rng.index(policy_states_));
+            states.col(j) = tr->states.col(t);
+            labels(j) = tr->labels(t);
         }
     }
 
@@ -315,6 +308,15 @@ private:
         Index end;          // cumulative number of states up to and including this trajectory
         std::size_t index;  // position in trajectories_
     };
+
+    /// The trajectory and step of the flat state index `flat` within `group`
+    /// (the first trajectory whose cumulative end exceeds it).
+    std::pair<const Trajectory*, Index> locate(const std::vector<Group>& group, Index flat) const {
+        const auto it = std::upper_bound(group.begin(), group.end(), flat,
+                                         [](Index f, const Group& g) { return f < g.end; });
+        const Trajectory& tr = trajectories_[it->index];
+        return {&tr, flat - (it->end - tr.length())};
+    }
 
     void rebuild_index() const {
         if (!index_dirty_) return;
