@@ -144,6 +144,8 @@ TEST_CASE("experiment: a family's defaults apply where the user set nothing") {
     CHECK(maze.ppo_bc_coef == exploring.bc_coef);
     CHECK(maze.ppo_log_std == exploring.init_log_std);
     CHECK(maze.ppo_target_kl == exploring.target_kl);
+    CHECK(maze.ppo_ent == exploring.ent_coef);
+    CHECK(exploring.ent_coef != rl::fine_tuning_ppo_config().ent_coef);
     CHECK(ex::ppo_config(maze, 1000).adaptive_kl == exploring.adaptive_kl);
     const ex::Settings blocks = ex::family_defaults<ex::BlockStackingFamily>();
     CHECK(blocks.env == "block-stacking");

@@ -176,8 +176,11 @@ inline PpoConfig fine_tuning_ppo_config() {
 /// study): sigma 1 at the start instead of 0.2, a fixed actor step instead
 /// of the adaptive-KL rule, an update's epochs stopped once a minibatch's
 /// approximate KL passes 1.5 x 0.1 (a brake on the rare update that moves
-/// the policy far, not a trust region), and the BC term on the target demos
-/// at weight 0.7. The runner's and maze2d_mpirl's default on Maze2D, where
+/// the policy far, not a trust region), the BC term on the target demos
+/// at weight 0.7, and an entropy coefficient of 3e-3 instead of 1e-4
+/// (thirteenth block: it keeps the mean actions small enough to turn, so
+/// the deterministic policy follows the stochastic one on the main job).
+/// The runner's and maze2d_mpirl's default on Maze2D, where
 /// a ball that stalls against a wall needs the wide noise to learn from;
 /// on Block Stacking sigma 1 is far too wide for the grasp, and on the
 /// tabletop suite it helps the Oracle but not the learned rewards.
@@ -187,6 +190,7 @@ inline PpoConfig exploring_fine_tuning_ppo_config() {
     c.adaptive_kl = 0.0;
     c.target_kl = 0.1;
     c.bc_coef = 0.7;
+    c.ent_coef = 3e-3;
     return c;
 }
 
