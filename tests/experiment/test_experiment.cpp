@@ -175,10 +175,15 @@ TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and b
     ex::Settings s = ex::family_defaults<PointFamily>();
     const irl::TrainOptions t;
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).proximity_data.policy_label == reward::PolicyLabel::Prediction);
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).disc_pretrain_steps == irl::MpirlConfig{}.disc_pretrain_steps);
     s.prox_policy_label = "minimum";
     s.c_thresh = 0.7;
     s.relabel_passes = 3;
+    s.mpirl_disc_pretrain = 1000;
     const auto c = ex::method_config<M>(s, "mpirl", t, 100);
+    CHECK(c.disc_pretrain_steps == 1000);
+    CHECK(ex::method_config<irl::Gail<PointFamily::Env>>(s, "gail", t, 100).disc_pretrain_steps ==
+          irl::GailConfig{}.disc_pretrain_steps);
     CHECK(c.proximity_data.policy_label == reward::PolicyLabel::Minimum);
     CHECK(c.c_thresh == 0.7);
     CHECK(c.relabel_passes == 3);
@@ -196,6 +201,10 @@ TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and b
     s.prox_policy_label = "maximum";
     CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--prox-policy-label"));
     s.prox_policy_label = "minimum";
+    s.mpirl_disc_pretrain = -1;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--mpirl-disc-pretrain"));
+    s.mpirl_disc_pretrain = 0;
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).disc_pretrain_steps == 0);
     s.c_thresh = 1.0;  // inside the flag's range, refused by MPIRL's own check, which names the flag
     s.methods = {"mpirl"};
     CHECK_THROWS_WITH(ex::check_configs<PointFamily>(s), Catch::Contains("--c-thresh"));

@@ -129,6 +129,7 @@ struct Settings {
     std::string prox_policy_label = "prediction";  // MPIRL's initial label of policy states: prediction or minimum
     double c_thresh = 0.5;                         // MPIRL: D above this flags an expert state (MpirlConfig)
     Index relabel_passes = 1;                      // MPIRL: relabelling passes per iteration (MpirlConfig)
+    Index mpirl_disc_pretrain = 200;               // MPIRL: offline D steps before stage 2 (MpirlConfig)
     int jobs = 0;                      // runs in parallel; 0: one per core
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -318,6 +319,9 @@ inline const std::vector<Option>& options() {
         {"--relabel-passes", "relabel_passes", &S::relabel_passes,
          "MPIRL: proximity relabelling passes (of 64 anchors each) per iteration", C::non_negative(),
          {"relabel_passes"}},
+        {"--mpirl-disc-pretrain", "mpirl_disc_pretrain", &S::mpirl_disc_pretrain,
+         "MPIRL: offline discriminator steps on the target and pool demos before stage 2", C::non_negative(),
+         {"disc_pretrain_steps"}},
         {"--jobs", "", &S::jobs, "runs in parallel, at most 256 (default 0: the number of cores)", C::range(0, kMaxJobs),
          {}, false},
         {"--out", "", &S::out, "output folder (one runner at a time: <out>/.lock)", C::none()},
