@@ -271,6 +271,27 @@ TEST_CASE("experiment: a resumed sweep must be the same sweep, and keys added la
     CHECK_FALSE(ex::same_sweep(other, now));
 }
 
+TEST_CASE("experiment: a mean curve's hold is its start against its lowest point after the first part of the budget") {
+    ex::MethodStats st;
+    st.runs = 4;
+    st.x = {0, 50, 100, 300, 400, 500};
+    st.mean = {0.8, 0.1, 0.7, 0.5, 0.6, 0.9};  // the fall at step 50 is inside the first 20% (100 steps)
+    const ex::CurveHold h = ex::curve_hold(st, 500, 10);
+    REQUIRE(h.valid);
+    CHECK(h.start == Approx(0.8));
+    CHECK(h.lowest == Approx(0.5));
+    CHECK(h.lowest_at == Approx(300));
+    CHECK(h.point_se == Approx(std::sqrt(0.8 * 0.2 / 40.0)));
+    CHECK(ex::curve_hold(st, 500, 100).point_se == Approx(std::sqrt(0.8 * 0.2 / 400.0)));
+    CHECK(ex::curve_hold(st, 500, 10, 0.0).lowest == Approx(0.1));  // from the first point on
+    st.x.resize(1);
+    st.mean.resize(1);  // an offline method: one point, nothing to hold
+    CHECK_FALSE(ex::curve_hold(st, 500, 10).valid);
+    CHECK_THROWS_AS(ex::curve_hold(st, 0, 10), mpirl::InvalidArgument);
+    CHECK_THROWS_WITH(ex::curve_hold(st, 500, 0), Catch::Contains("episodes must be > 0"));
+    CHECK_THROWS_WITH(ex::curve_hold(st, 500, 10, 1.0), Catch::Contains("after must be in [0, 1)"));
+}
+
 TEST_CASE("experiment: a sweep over a user's family writes every output, resumes, and does not depend on --jobs") {
     const fs::path root = fs::temp_directory_path() / "mpirl_test_experiment_sweep";
     fs::remove_all(root);
@@ -280,6 +301,7 @@ TEST_CASE("experiment: a sweep over a user's family writes every output, resumes
     for (const char* f : {"config.json", "summary.md", "curves.svg", "final.svg"}) CHECK(fs::exists(root / "two" / f));
     const std::string md = read_text(root / "two" / "summary.md");
     CHECK_THAT(md, Catch::Contains("| bc |") && Catch::Contains("| gail |"));
+    CHECK_THAT(md, Catch::Contains("Hold of the mean curve"));
     CHECK_THAT(read_text(root / "two" / "config.json"), Catch::Contains("\"env\": \"point\""));
     for (const char* m : {"bc", "gail"})
         for (const char* k : {"seed0", "seed1"})

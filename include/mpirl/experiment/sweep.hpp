@@ -15,7 +15,8 @@
 // Per run (<out>/<method>/seed<k>/): curve.csv, diagnostics.csv,
 // summary.json, config.json. Per sweep (<out>/): config.json, summary.md
 // (mean +- std of the final success per method, the 100-episode final
-// evaluations, MPIRL minus the next best method), curves.svg (success
+// evaluations, how each mean curve holds its start, MPIRL minus the next
+// best method), curves.svg (success
 // curves with std bands, as the paper's Figure 4), final.svg, and .png
 // versions when gnuplot is on PATH.
 #pragma once
@@ -110,6 +111,35 @@ inline MethodStats stats_of(const std::vector<const RunState*>& runs) {
     return st;
 }
 
+/// How well a method's mean curve holds its start: the first point (the
+/// stage-1 policy, before any fine-tuning), the lowest point at or after
+/// `after` of the budget and its step, and the binomial standard error of
+/// one point of the mean curve at the start's success rate, for points of
+/// `episodes` episodes averaged over the method's runs. A fall of about two
+/// standard errors is what evaluation noise alone gives over a dozen points;
+/// more episodes per point (Settings::eval_episodes) measure a fall precisely.
+struct CurveHold {
+    bool valid = false;  // false: fewer than two points, or none after `after`
+    double start = 0, lowest = 0, lowest_at = 0, point_se = 0;
+};
+
+inline CurveHold curve_hold(const MethodStats& st, double total_steps, int episodes, double after = 0.2) {
+    if (!(total_steps > 0)) throw InvalidArgument("curve_hold: total_steps must be > 0, got " + std::to_string(total_steps));
+    if (episodes <= 0) throw InvalidArgument("curve_hold: episodes must be > 0, got " + std::to_string(episodes));
+    if (!(after >= 0 && after < 1)) throw InvalidArgument("curve_hold: after must be in [0, 1), got " + std::to_string(after));
+    CurveHold h;
+    if (st.mean.size() < 2 || st.runs < 1) return h;
+    h.start = st.mean.front();
+    for (std::size_t k = 1; k < st.mean.size(); ++k)
+        if (st.x[k] >= after * total_steps && (!h.valid || st.mean[k] < h.lowest)) {
+            h.valid = true;
+            h.lowest = st.mean[k];
+            h.lowest_at = st.x[k];
+        }
+    h.point_se = std::sqrt(h.start * (1 - h.start) / (double(episodes) * double(st.runs)));
+    return h;
+}
+
 /// A sweep's plot title: the family's (EnvFamily::title, optional) or its name.
 template <EnvFamily F>
 std::string sweep_title(const Settings& s) {
@@ -160,12 +190,14 @@ inline std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s,
                                                       double sweep_wall, std::vector<std::string>& pngs) {
     const std::filesystem::path out(s.out);
     std::map<std::string, MethodStats> stats;
+    std::map<std::string, CurveHold> holds;  // of the measured points, before any flat continuation
     for (const auto& m : s.methods) {
         std::vector<const RunState*> mine;
         for (const auto& r : runs)
             if (r->method == m && r->status == 2) mine.push_back(r.get());
         if (mine.empty()) continue;
         MethodStats st = stats_of(mine);
+        holds[m] = curve_hold(st, double(steps_of(s, m)), s.eval_episodes);
         // An offline method (BC), or SQIL on its own shorter budget: its
         // converged success continues as a flat (dashed) line, as in the paper.
         if (!st.x.empty() && st.x.back() < double(s.steps)) {
@@ -206,6 +238,26 @@ inline std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s,
             const MethodStats& st = it->second;
             md << "| " << m << " | " << cell(st.final_det) << " | " << st.final_det.per_seed << " | "
                << cell(st.final_sto) << " | " << cell(st.start_det) << " | " << cell(st.start_sto) << " |\n";
+        }
+    }
+    bool any_hold = false;
+    for (const auto& [m, h] : holds) any_hold = any_hold || h.valid;
+    if (any_hold) {
+        md << "\nHold of the mean curve: its first point (stage 1), its lowest point after the first 20% of the "
+              "budget, and the fall between them. A point averages "
+           << s.eval_episodes
+           << " episodes per seed; its binomial standard error at the start's success is in the last column, and a "
+              "fall of about two of them is what evaluation noise alone gives (more --eval-episodes measure a fall "
+              "precisely).\n\n";
+        md << "| method | start | lowest after 20% (at step) | fall | a point's standard error |\n"
+              "|---|---:|---:|---:|---:|\n";
+        for (const auto& m : s.methods) {
+            if (!holds.count(m) || !holds.at(m).valid) continue;
+            const CurveHold& h = holds.at(m);
+            char buf[200];
+            std::snprintf(buf, sizeof buf, "| %s | %.1f%% | %.1f%% (%.0f) | %.1f | %.1f |\n", m.c_str(), 100 * h.start,
+                          100 * h.lowest, h.lowest_at, 100 * std::max(0.0, h.start - h.lowest), 100 * h.point_se);
+            md << buf;
         }
     }
     if (stats.count("mpirl") && stats.size() > 1) {
