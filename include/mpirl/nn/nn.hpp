@@ -7,6 +7,7 @@
 #include "mpirl/nn/adam.hpp"
 #include "mpirl/nn/clip.hpp"
 #include "mpirl/nn/gaussian.hpp"
+#include "mpirl/nn/gradient_penalty.hpp"
 #include "mpirl/nn/init.hpp"
 #include "mpirl/nn/linear.hpp"
 #include "mpirl/nn/loss.hpp"
