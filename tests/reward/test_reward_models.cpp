@@ -97,6 +97,79 @@ TEST_CASE("Discriminator separates expert from other pairs", "[reward][discrimin
     REQUIRE_THROWS_AS(d.logits(MatrixF::Zero(3, 4), MatrixF::Zero(1, 4)), ShapeError);
 }
 
+TEST_CASE("Discriminator: a gradient penalty keeps D's slope bounded between expert and other pairs",
+          "[reward][discriminator]") {
+    auto draw = [](Rng& rng, double cx, Index n, MatrixF& obs, MatrixF& act) {
+        obs.resize(2, n);
+        act.resize(1, n);
+        for (Index j = 0; j < n; ++j) {
+            obs(0, j) = static_cast<float>(cx + 0.3 * rng.normal());
+            obs(1, j) = static_cast<float>(rng.normal());
+            act(0, j) = static_cast<float>(cx > 0 ? 0.5 : -0.5);
+        }
+    };
+    // Trains a D on a separable stream; returns it with the last step's stats.
+    auto train = [&](double gp, double target, Rng& step_rng, reward::DiscriminatorStats& st) {
+        Rng init(11), data(12);
+        reward::DiscriminatorOptions o;
+        o.hidden = {64, 64};
+        o.grad_penalty = gp;
+        o.grad_penalty_target = target;
+        reward::Discriminator<float> d(2, 1, o, init);
+        MatrixF eo, ea, oo, oa;
+        draw(data, 1.0, 512, eo, ea);
+        d.fit_input_scaler(eo, ea);
+        for (int i = 0; i < 300; ++i) {
+            draw(data, 1.0, 64, eo, ea);
+            draw(data, -1.0, 64, oo, oa);
+            st = d.update(eo, ea, oo, oa, &step_rng);
+        }
+        return d;
+    };
+    // Mean squared input-gradient norm of the logit on the segment between the two clusters.
+    auto slope = [&](reward::Discriminator<float>& d) {
+        MatrixF x(3, 41);
+        for (Index j = 0; j < 41; ++j) x.col(j) << -1.0f + 0.05f * float(j), 0.0f, -0.5f + 0.025f * float(j);
+        return nn::input_gradient_penalty(d.network(), x, {.coef = 1.0, .target = 0.0});
+    };
+    Rng r0(5), r1(5), r2(5), r3(5);
+    reward::DiscriminatorStats plain, pen, again, two_sided;
+    auto d0 = train(0.0, 1.0, r0, plain);
+    auto d1 = train(10.0, 0.0, r1, pen);
+    auto d2 = train(10.0, 0.0, r2, again);
+    auto d3 = train(10.0, 1.0, r3, two_sided);
+    CHECK_FALSE(plain.penalised);
+    CHECK(pen.penalised);
+    CHECK(pen.gradient_penalty >= 0.0);
+    // All three separate the clusters.
+    for (const auto* st : {&plain, &pen, &two_sided}) {
+        CHECK(st->expert_accuracy > 0.95);
+        CHECK(st->other_accuracy > 0.95);
+    }
+    // Zero-centred: the slope falls well below the plain D's; two-sided: it
+    // sits near the target norm 1.
+    const double s0 = slope(d0), s1 = slope(d1), s3 = slope(d3);
+    CAPTURE(s0, s1, s3);
+    CHECK(s1 < 0.25 * s0);
+    CHECK(s3 == Approx(1.0).margin(0.5));
+    CHECK(s3 < 0.5 * s0);
+    // Same seeds, same discriminator; without a penalty the step's Rng is not drawn from.
+    CHECK(std::equal(d1.network().parameters().begin(), d1.network().parameters().end(),
+                     d2.network().parameters().begin()));
+    Rng fresh(5);
+    CHECK(r0() == fresh());
+    // Errors.
+    MatrixF eo = MatrixF::Ones(2, 4), ea = MatrixF::Ones(1, 4);
+    CHECK_THROWS_WITH(d1.update(eo, ea, eo, ea), Catch::Contains("gradient penalty needs an Rng"));
+    reward::DiscriminatorOptions bad;
+    bad.grad_penalty = -1.0;
+    Rng rng(1);
+    CHECK_THROWS_WITH(reward::Discriminator<float>(2, 1, bad, rng), Catch::Contains("grad_penalty must be finite and >= 0"));
+    bad.grad_penalty = 1.0;
+    bad.grad_penalty_target = std::numeric_limits<double>::infinity();
+    CHECK_THROWS_WITH(reward::Discriminator<float>(2, 1, bad, rng), Catch::Contains("grad_penalty_target"));
+}
+
 TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", "[reward][multitask]") {
     Rng rng(5);
     const Index K = 3;

@@ -121,18 +121,24 @@ private:
 /// "disc/loss", "disc/expert_acc" and "disc/other_acc" (none when steps is 0).
 template <class Step>
 void run_disc_steps(Index steps, Step&& step, IterationInfo& info) {
-    double loss = 0, acc_e = 0, acc_o = 0;
+    double loss = 0, acc_e = 0, acc_o = 0, pen = 0;
+    bool penalised = false;
     for (Index k = 0; k < steps; ++k) {
         const auto st = step();
         loss += st.loss;
         acc_e += st.expert_accuracy;
         acc_o += st.other_accuracy;
+        if constexpr (requires { st.penalised; }) {
+            penalised = penalised || st.penalised;
+            pen += st.gradient_penalty;
+        }
     }
     if (steps == 0) return;
     const double m = static_cast<double>(steps);
     info.diagnostics["disc/loss"] = loss / m;
     info.diagnostics["disc/expert_acc"] = acc_e / m;
     info.diagnostics["disc/other_acc"] = acc_o / m;
+    if (penalised) info.diagnostics["disc/grad_penalty"] = pen / m;
 }
 
 /// The archive header of the methods' checkpoints (irl::Trainer::save).

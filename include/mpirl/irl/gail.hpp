@@ -93,7 +93,7 @@ private:
             neg_obs.rightCols(n_pool) = tmp_obs_;
             neg_act.rightCols(n_pool) = tmp_act_;
         }
-        return disc_.update(pos.obs, pos.act, neg_obs, neg_act);
+        return disc_.update(pos.obs, pos.act, neg_obs, neg_act, &this->rng_);
     }
 
     // ---- the trainer's hooks ----

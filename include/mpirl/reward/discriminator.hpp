@@ -4,6 +4,7 @@
 // reward forms (log D, -log(1 - D), the logit) come from stable log-sigmoids.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <string_view>
@@ -15,6 +16,7 @@
 #include "mpirl/core/serialize.hpp"
 #include "mpirl/nn/adam.hpp"
 #include "mpirl/nn/clip.hpp"
+#include "mpirl/nn/gradient_penalty.hpp"
 #include "mpirl/nn/loss.hpp"
 #include "mpirl/nn/math.hpp"
 #include "mpirl/nn/mlp.hpp"
@@ -65,6 +67,12 @@ struct DiscriminatorOptions {
     nn::Activation activation = nn::Activation::Tanh;  ///< paper C.4: tanh
     double lr = 1e-3;                                  ///< paper C.4: reward-model lr
     double max_grad_norm = 0.0;                        ///< global clip; 0 = none
+    /// Ours by default off (0): the weight of a gradient penalty on D's
+    /// logit at random interpolates of expert and non-expert inputs (in the
+    /// standardised input space), added to each update's loss;
+    /// robot-learning's GAIL uses 10 (nn/gradient_penalty.hpp).
+    double grad_penalty = 0.0;
+    double grad_penalty_target = 1.0;  ///< the norm it pulls to: 1 two-sided (WGAN-GP), 0 zero-centred
 };
 
 /// What one discriminator update saw.
@@ -72,6 +80,8 @@ struct DiscriminatorStats {
     double loss = 0.0;
     double expert_accuracy = 0.0;  ///< fraction of positives with D > 0.5
     double other_accuracy = 0.0;   ///< fraction of negatives with D < 0.5
+    bool penalised = false;        ///< a gradient penalty was part of the step
+    double gradient_penalty = 0.0; ///< its value (weighted), when penalised
 };
 
 template <class Scalar = float>
@@ -86,6 +96,12 @@ public:
           scaler_(obs_dim + act_dim) {
         if (obs_dim <= 0 || act_dim <= 0) throw InvalidArgument("Discriminator: dims must be positive");
         if (opt_.max_grad_norm < 0.0) throw InvalidArgument("DiscriminatorOptions: max_grad_norm must be >= 0");
+        if (!(opt_.grad_penalty >= 0.0) || !std::isfinite(opt_.grad_penalty))
+            throw InvalidArgument("DiscriminatorOptions: grad_penalty must be finite and >= 0, got " +
+                                  std::to_string(opt_.grad_penalty));
+        if (!(opt_.grad_penalty_target >= 0.0) || !std::isfinite(opt_.grad_penalty_target))
+            throw InvalidArgument("DiscriminatorOptions: grad_penalty_target must be finite and >= 0, got " +
+                                  std::to_string(opt_.grad_penalty_target));
         scaler_.freeze();
     }
 
@@ -118,13 +134,18 @@ public:
     }
 
     /// One Adam step of BCE with expert pairs labelled 1 and the others 0;
-    /// each side weighs half of the loss whatever the batch sizes.
+    /// each side weighs half of the loss whatever the batch sizes. With
+    /// DiscriminatorOptions::grad_penalty > 0 the step also descends the
+    /// penalty at min(expert, other) interpolates of the first pairs of
+    /// each side, drawn from `rng` (StateError without one).
     DiscriminatorStats update(const Eigen::Ref<const Matrix<Scalar>>& expert_obs,
                               const Eigen::Ref<const Matrix<Scalar>>& expert_act,
                               const Eigen::Ref<const Matrix<Scalar>>& other_obs,
-                              const Eigen::Ref<const Matrix<Scalar>>& other_act) {
+                              const Eigen::Ref<const Matrix<Scalar>>& other_act, Rng* rng = nullptr) {
         const Index np = expert_obs.cols(), nn_ = other_obs.cols();
         if (np == 0 || nn_ == 0) throw InvalidArgument("Discriminator::update: need expert and non-expert samples");
+        if (opt_.grad_penalty > 0.0 && !rng)
+            throw StateError("Discriminator::update: a gradient penalty needs an Rng for its interpolates");
         Matrix<Scalar> x(obs_dim_ + act_dim_, np + nn_);
         x.leftCols(np) = stack(expert_obs, expert_act, "Discriminator::update expert");
         x.rightCols(nn_) = stack(other_obs, other_act, "Discriminator::update non-expert");
@@ -134,13 +155,22 @@ public:
         // Mean reduction divides by np + nn: weights restore a 50/50 split.
         w.leftCols(np).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(np)));
         w.rightCols(nn_).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(nn_)));
-        const Matrix<Scalar>& z = net_.forward(scaler_.normalize(x));
+        const Matrix<Scalar> xn = scaler_.normalize(x);
+        const Matrix<Scalar>& z = net_.forward(xn);
         DiscriminatorStats st;
         st.loss = static_cast<double>(nn::bce_with_logits(z, y, w, grad_));
         st.expert_accuracy = static_cast<double>((z.leftCols(np).array() > Scalar(0)).template cast<double>().mean());
         st.other_accuracy = static_cast<double>((z.rightCols(nn_).array() < Scalar(0)).template cast<double>().mean());
         net_.zero_grad();
         net_.accumulate_gradients(grad_);
+        if (opt_.grad_penalty > 0.0) {
+            const Index m = std::min(np, nn_);
+            const Matrix<Scalar> mix =
+                nn::random_interpolates<Scalar>(xn.leftCols(m), xn.middleCols(np, m), *rng);
+            st.gradient_penalty = static_cast<double>(nn::input_gradient_penalty(
+                net_, mix, {.coef = opt_.grad_penalty, .target = opt_.grad_penalty_target}));
+            st.penalised = true;
+        }
         if (opt_.max_grad_norm > 0.0) nn::clip_grad_norm(net_.gradients(), static_cast<Scalar>(opt_.max_grad_norm));
         adam_.step(net_.parameters(), net_.gradients());
         return st;
