@@ -191,6 +191,14 @@ TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and b
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.lr == 1e-4);
     CHECK(ex::method_config<irl::Gail<PointFamily::Env>>(s, "gail", t, 100).discriminator.lr == 1e-4);
     s.disc_lr = 1e-3;
+    using G = irl::Gail<PointFamily::Env>;
+    CHECK(ex::method_config<G>(s, "gail", t, 100).discriminator.grad_penalty ==
+          reward::DiscriminatorOptions{}.grad_penalty);
+    s.gail_grad_penalty = 10;
+    CHECK(ex::method_config<G>(s, "gail", t, 100).discriminator.grad_penalty == 10);
+    s.gail_grad_penalty = -1;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--gail-grad-penalty"));
+    s.gail_grad_penalty = 0;
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);
     s.disc_input = "state";
     CHECK_FALSE(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);

@@ -100,6 +100,7 @@ typename M::config_type method_config(const Settings& s, const std::string& name
     } else if constexpr (M::name == "gail" || M::name == "airl") {
         c.disc_updates = s.disc_updates;
         c.discriminator.lr = s.disc_lr;
+        if constexpr (M::name == "gail") c.discriminator.grad_penalty = s.gail_grad_penalty;
     } else if constexpr (M::name == "goalpro") {
         c.delta = std::exp(-1.0 / horizon);
     }

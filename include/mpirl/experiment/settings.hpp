@@ -130,6 +130,7 @@ struct Settings {
     double c_thresh = 0.5;                         // MPIRL: D above this flags an expert state (MpirlConfig)
     Index relabel_passes = 1;                      // MPIRL: relabelling passes per iteration (MpirlConfig)
     Index mpirl_disc_pretrain = 200;               // MPIRL: offline D steps before stage 2 (MpirlConfig)
+    double gail_grad_penalty = 0.0;                // GAIL: D's gradient-penalty weight (DiscriminatorOptions; robot-learning: 10)
     int jobs = 0;                      // runs in parallel; 0: one per core
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -322,6 +323,9 @@ inline const std::vector<Option>& options() {
         {"--mpirl-disc-pretrain", "mpirl_disc_pretrain", &S::mpirl_disc_pretrain,
          "MPIRL: offline discriminator steps on the target and pool demos before stage 2", C::non_negative(),
          {"disc_pretrain_steps"}},
+        {"--gail-grad-penalty", "gail_grad_penalty", &S::gail_grad_penalty,
+         "GAIL: weight of a gradient penalty on D at expert-policy interpolates (0: none; robot-learning: 10)",
+         C::non_negative(), {"grad_penalty"}},
         {"--jobs", "", &S::jobs, "runs in parallel, at most 256 (default 0: the number of cores)", C::range(0, kMaxJobs),
          {}, false},
         {"--out", "", &S::out, "output folder (one runner at a time: <out>/.lock)", C::none()},
