@@ -35,6 +35,30 @@ data::Trajectory<float> synthetic_demo(Index task, Index T, Rng& rng, Index num_
                              task, 0);
 }
 
+/// Central differences of f over the entries of x (perturbed in place).
+template <class F>
+VectorD numeric_gradient_of(F&& f, std::span<double> x, double h = 1e-6) {
+    VectorD g(static_cast<Index>(x.size()));
+    for (std::size_t i = 0; i < x.size(); ++i) {
+        const double keep = x[i];
+        x[i] = keep + h;
+        const double fp = f();
+        x[i] = keep - h;
+        const double fm = f();
+        x[i] = keep;
+        g(static_cast<Index>(i)) = (fp - fm) / (2 * h);
+    }
+    return g;
+}
+
+double nn_test_max_rel(const VectorD& a, const VectorD& n) {
+    REQUIRE(a.size() == n.size());
+    double worst = 0;
+    for (Index i = 0; i < a.size(); ++i)
+        worst = std::max(worst, std::abs(a(i) - n(i)) / std::max({1.0, std::abs(a(i)), std::abs(n(i))}));
+    return worst;
+}
+
 data::MultiTaskDataset<float> synthetic_dataset(Index num_tasks, Index demos, Index T, Rng& rng) {
     data::MultiTaskDataset<float> d;
     for (Index k = 0; k < num_tasks; ++k)
@@ -220,6 +244,74 @@ TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", 
     REQUIRE(r.mean() > 0.7f);
     reward::TargetDiscriminatorReward<float> mean_reward(d, data, 1, reward::DemoConditioning::MeanOfAll);
     REQUIRE(mean_reward.label(b, rng).mean() > 0.7f);
+}
+
+TEST_CASE("Multi-task discriminator: the gradient penalty reaches head and encoder exactly (double)",
+          "[reward][multitask][gradcheck]") {
+    for (bool sees_action : {true, false}) {
+        CAPTURE(sees_action);
+        Rng rng(21);
+        reward::MultiTaskDiscriminatorOptions o;
+        o.lstm_hidden = 3;
+        o.lstm_layers = 2;
+        o.head_hidden = {5};
+        o.grad_penalty = 2.0;
+        o.head_sees_action = sees_action;
+        reward::MultiTaskDiscriminator<double> d(2, 1, o, rng);
+        std::vector<MatrixD> seqs(2, MatrixD(3, 4));
+        for (auto& q : seqs) rng.fill_uniform(q, -1, 1);
+        std::vector<reward::DiscriminatorGroup<double>> groups(2);
+        const Index sizes[2] = {5, 4};
+        for (int k = 0; k < 2; ++k) {
+            auto& g = groups[static_cast<std::size_t>(k)];
+            g.sequence = k;
+            g.obs.resize(2, sizes[k]);
+            g.act.resize(1, sizes[k]);
+            rng.fill_uniform(g.obs, -1, 1);
+            rng.fill_uniform(g.act, -1, 1);
+            g.labels = VectorD::Zero(sizes[k]);
+            for (Index j = 0; j < sizes[k]; j += 2) g.labels(j) = 1;  // mixed order: 3 + 2 and 2 + 2
+        }
+        const std::span<const MatrixD> sp(seqs);
+        auto penalty = [&] {
+            Rng r(9);
+            return d.penalty_gradient(sp, groups, r);
+        };
+        REQUIRE(penalty() > 0);
+        const VectorD head_g = Eigen::Map<const VectorD>(d.head().gradients().data(), d.head().parameter_count());
+        const VectorD enc_g =
+            Eigen::Map<const VectorD>(d.encoder().gradients().data(), static_cast<Index>(d.encoder().gradients().size()));
+        CHECK(enc_g.norm() > 0);
+        CHECK(nn_test_max_rel(head_g, numeric_gradient_of(penalty, d.head().parameters())) < 1e-5);
+        CHECK(nn_test_max_rel(enc_g, numeric_gradient_of(penalty, d.encoder().parameters())) < 1e-5);
+    }
+    Rng rng(1);
+    reward::MultiTaskDiscriminatorOptions bad;
+    bad.grad_penalty = -0.1;
+    CHECK_THROWS_WITH(reward::MultiTaskDiscriminator<float>(2, 1, bad, rng), Catch::Contains("grad_penalty must be finite"));
+}
+
+TEST_CASE("Multi-task discriminator: a penalised update reports its penalty and needs an Rng", "[reward][multitask]") {
+    Rng rng(4);
+    const auto demos = synthetic_dataset(3, 4, 30, rng);
+    reward::MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 8;
+    o.head_hidden = {16};
+    o.positives_per_task = 8;
+    reward::MultiTaskDiscriminator<float> plain(2, 2, o, rng);
+    o.grad_penalty = 10.0;
+    reward::MultiTaskDiscriminator<float> pen(2, 2, o, rng);
+    CHECK_FALSE(plain.update_from(demos, nullptr, nullptr, rng).penalised);
+    const auto st = pen.update_from(demos, nullptr, nullptr, rng);
+    CHECK(st.penalised);
+    CHECK(st.gradient_penalty > 0.0);
+    std::vector<MatrixF> seqs(1, MatrixF::Zero(4, 3));
+    std::vector<reward::DiscriminatorGroup<float>> groups(1);
+    groups[0].obs = MatrixF::Zero(2, 2);
+    groups[0].act = MatrixF::Zero(2, 2);
+    groups[0].labels = VectorF(2);
+    groups[0].labels << 1, 0;
+    CHECK_THROWS_WITH(pen.update(std::span<const MatrixF>(seqs), groups), Catch::Contains("needs an Rng"));
 }
 
 TEST_CASE("Multi-task discriminator without the action in its head scores a state alike for every action",

@@ -67,8 +67,8 @@ void activation_derivatives(const Matrix<S>& y, Activation act, Matrix<S>& d1, M
 /// to net.gradients() (call zero_grad() first for P's gradient alone) and,
 /// when `dx` is given, writes dP/dX to it. InvalidArgument for a net with
 /// more than one output, bad options or an empty batch; ShapeError for the
-/// wrong input rows; NumericError for a non-finite input. Invalidates the
-/// net's cached forward (it runs its own).
+/// wrong input rows; NumericError for a non-finite input. It runs its own
+/// forward pass and leaves the net's cached one (for backward) untouched.
 template <class S>
 S input_gradient_penalty(Mlp<S>& net, const Matrix<S>& x, const GradientPenaltyOptions& opt,
                          Matrix<S>* dx = nullptr) {

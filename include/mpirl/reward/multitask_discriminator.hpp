@@ -22,6 +22,7 @@
 #include "mpirl/nn/adam.hpp"
 #include "mpirl/nn/clip.hpp"
 #include "mpirl/nn/loss.hpp"
+#include "mpirl/nn/gradient_penalty.hpp"
 #include "mpirl/nn/lstm.hpp"
 #include "mpirl/nn/math.hpp"
 #include "mpirl/nn/mlp.hpp"
@@ -53,6 +54,13 @@ struct MultiTaskDiscriminatorOptions {
     /// D(tau, s) cannot tell pairs apart by the action). The demo encoder
     /// reads (s, a) either way.
     bool head_sees_action = true;
+    /// Ours, off by default (0): the weight of a gradient penalty on the
+    /// head's logit with respect to its (s, a) inputs (s alone without
+    /// head_sees_action), at interpolates of each group's positives and
+    /// negatives under the group's demo embedding; it reaches the encoder
+    /// through the embedding's part of the head's input (nn/gradient_penalty.hpp).
+    double grad_penalty = 0.0;
+    double grad_penalty_target = 1.0;  ///< 1 two-sided (WGAN-GP), 0 zero-centred
 };
 
 /// One group of a training batch: pairs scored against one encoded demo.
@@ -68,6 +76,8 @@ struct MultiTaskDiscriminatorStats {
     double expert_accuracy = 0.0;  ///< positives with D > 0.5
     double other_accuracy = 0.0;   ///< negatives with D < 0.5
     Index samples = 0;
+    bool penalised = false;        ///< a gradient penalty was part of the step
+    double gradient_penalty = 0.0; ///< its value (weighted), when penalised
 };
 
 template <class Scalar = float>
@@ -90,12 +100,20 @@ public:
         if (!(opt_.policy_negative_fraction >= 0.0 && opt_.policy_negative_fraction <= 1.0))
             throw InvalidArgument("MultiTaskDiscriminatorOptions: policy_negative_fraction must lie in [0, 1]");
         if (opt_.max_grad_norm < 0.0) throw InvalidArgument("MultiTaskDiscriminatorOptions: max_grad_norm must be >= 0");
+        if (!(opt_.grad_penalty >= 0.0) || !std::isfinite(opt_.grad_penalty))
+            throw InvalidArgument("MultiTaskDiscriminatorOptions: grad_penalty must be finite and >= 0, got " +
+                                  std::to_string(opt_.grad_penalty));
+        if (!(opt_.grad_penalty_target >= 0.0) || !std::isfinite(opt_.grad_penalty_target))
+            throw InvalidArgument("MultiTaskDiscriminatorOptions: grad_penalty_target must be finite and >= 0, got " +
+                                  std::to_string(opt_.grad_penalty_target));
         scaler_.freeze();
     }
 
     Index obs_dim() const { return obs_dim_; }
     Index act_dim() const { return act_dim_; }
     const MultiTaskDiscriminatorOptions& options() const { return opt_; }
+    nn::Lstm<Scalar>& encoder() { return encoder_; }
+    nn::Mlp<Scalar>& head() { return head_; }
 
     /// Fixes the standardisation of [s, a] (used for the demo sequences and
     /// the scored pairs alike) from representative data; clears cached sequences.
@@ -162,10 +180,15 @@ public:
 
     /// One Adam step of BCE over groups of pairs, each scored against one of
     /// `seqs`; each distinct sequence is encoded once, all together. Positives
-    /// and negatives weigh half of the loss each.
+    /// and negatives weigh half of the loss each. With grad_penalty > 0 the
+    /// step also descends the penalty at interpolates of the k-th positive
+    /// and the k-th negative of each group (as many as the smaller side has),
+    /// drawn from `rng` (StateError without one).
     MultiTaskDiscriminatorStats update(std::span<const Matrix<Scalar>> seqs,
-                                       const std::vector<DiscriminatorGroup<Scalar>>& groups) {
+                                       const std::vector<DiscriminatorGroup<Scalar>>& groups, Rng* rng = nullptr) {
         if (seqs.empty() || groups.empty()) throw InvalidArgument("MultiTaskDiscriminator::update: empty batch");
+        if (opt_.grad_penalty > 0.0 && !rng)
+            throw StateError("MultiTaskDiscriminator::update: a gradient penalty needs an Rng for its interpolates");
         Index n = 0, npos = 0;
         for (const auto& g : groups) {
             if (g.sequence < 0 || g.sequence >= static_cast<Index>(seqs.size()))
@@ -216,11 +239,34 @@ public:
             dE.col(g.sequence) += dx.block(0, c, opt_.lstm_hidden, m).rowwise().sum();
             c += m;
         }
+        if (opt_.grad_penalty > 0.0) {
+            st.gradient_penalty = penalty_step(E, groups, *rng, dE);
+            st.penalised = true;
+        }
         encoder_.backward(dE);
         if (opt_.max_grad_norm > 0.0) clip_all(static_cast<Scalar>(opt_.max_grad_norm));
         enc_adam_.step(encoder_.parameters(), encoder_.gradients());
         head_adam_.step(head_.parameters(), head_.gradients());
         return st;
+    }
+
+    /// The gradient penalty of `update` alone at these groups, with no step:
+    /// zeroes the head's and the encoder's gradients, adds the penalty's to
+    /// them and returns it (0 when grad_penalty is 0). For checks and probes.
+    double penalty_gradient(std::span<const Matrix<Scalar>> seqs, const std::vector<DiscriminatorGroup<Scalar>>& groups,
+                            Rng& rng) {
+        for (const auto& g : groups)
+            if (g.sequence < 0 || g.sequence >= static_cast<Index>(seqs.size()))
+                throw InvalidArgument("MultiTaskDiscriminator::penalty_gradient: group refers to sequence " +
+                                      std::to_string(g.sequence) + " of " + std::to_string(seqs.size()));
+        head_.zero_grad();
+        encoder_.zero_grad();
+        if (opt_.grad_penalty == 0.0) return 0.0;
+        const Matrix<Scalar> E = encoder_.forward(seqs);
+        Matrix<Scalar> dE = Matrix<Scalar>::Zero(opt_.lstm_hidden, static_cast<Index>(seqs.size()));
+        const double pen = penalty_step(E, groups, rng, dE);
+        encoder_.backward(dE);
+        return pen;
     }
 
     /// One update drawn from demo data as docs/algorithms.md prescribes: for each
@@ -272,7 +318,7 @@ public:
             }
             groups.push_back(std::move(g));
         }
-        return update(std::span<const Matrix<Scalar>>(seqs), groups);
+        return update(std::span<const Matrix<Scalar>>(seqs), groups, &rng);
     }
 
     void save(ArchiveWriter& w, std::string_view prefix) const {
@@ -306,6 +352,52 @@ private:
 
     /// The scaled (s, a) rows of the head's input; the action rows at 0
     /// unless the head sees the action.
+    /// The gradient penalty's part of an update: interpolates of each group's
+    /// k-th positive and k-th negative under its embedding (a column of E);
+    /// adds the head's gradient and the embeddings' to dE. Returns the penalty.
+    double penalty_step(const Matrix<Scalar>& E, const std::vector<DiscriminatorGroup<Scalar>>& groups, Rng& rng,
+                        Matrix<Scalar>& dE) {
+        const Index h = opt_.lstm_hidden, d = obs_dim_ + act_dim_;
+        Index total = 0;
+        std::vector<std::vector<Index>> pos(groups.size()), neg(groups.size());
+        for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+            for (Index j = 0; j < groups[gi].labels.size(); ++j)
+                (groups[gi].labels(j) > Scalar(0.5) ? pos[gi] : neg[gi]).push_back(j);
+            total += static_cast<Index>(std::min(pos[gi].size(), neg[gi].size()));
+        }
+        if (total == 0) return 0.0;  // no group holds both kinds
+        Matrix<Scalar> mix(h + d, total);
+        std::vector<std::pair<Index, Index>> spans;  // (sequence, columns) per group, in order
+        Index c = 0;
+        for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+            const Index m = static_cast<Index>(std::min(pos[gi].size(), neg[gi].size()));
+            if (m == 0) continue;
+            const auto& g = groups[gi];
+            const Matrix<Scalar> sa = head_pairs(g.obs, g.act, "MultiTaskDiscriminator::update");
+            Matrix<Scalar> a(d, m), b(d, m);
+            for (Index k = 0; k < m; ++k) {
+                a.col(k) = sa.col(pos[gi][static_cast<std::size_t>(k)]);
+                b.col(k) = sa.col(neg[gi][static_cast<std::size_t>(k)]);
+            }
+            mix.block(0, c, h, m) = E.col(g.sequence).replicate(1, m);
+            mix.block(h, c, d, m) = nn::random_interpolates<Scalar>(a, b, rng);
+            spans.emplace_back(g.sequence, m);
+            c += m;
+        }
+        const Index rows = opt_.head_sees_action ? d : obs_dim_;
+        Matrix<Scalar> dmix;
+        const double pen = static_cast<double>(nn::input_gradient_penalty(
+            head_, mix,
+            {.coef = opt_.grad_penalty, .target = opt_.grad_penalty_target, .row_begin = h, .row_count = rows},
+            &dmix));
+        c = 0;
+        for (const auto& [seq, m] : spans) {
+            dE.col(seq) += dmix.block(0, c, h, m).rowwise().sum();
+            c += m;
+        }
+        return pen;
+    }
+
     Matrix<Scalar> head_pairs(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
                               const char* what) const {
         Matrix<Scalar> sa = scaler_.normalize(stack(obs, act, what));
