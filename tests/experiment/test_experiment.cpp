@@ -199,6 +199,14 @@ TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and b
     s.gail_grad_penalty = -1;
     CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--gail-grad-penalty"));
     s.gail_grad_penalty = 0;
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.grad_penalty ==
+          reward::MultiTaskDiscriminatorOptions{}.grad_penalty);
+    s.mpirl_grad_penalty = 5;
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.grad_penalty == 5);
+    CHECK(ex::method_config<G>(s, "gail", t, 100).discriminator.grad_penalty == 0);  // each method its own
+    s.mpirl_grad_penalty = -2;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--mpirl-grad-penalty"));
+    s.mpirl_grad_penalty = 0;
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);
     s.disc_input = "state";
     CHECK_FALSE(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);

@@ -97,6 +97,7 @@ typename M::config_type method_config(const Settings& s, const std::string& name
         c.c_thresh = s.c_thresh;
         c.relabel_passes = s.relabel_passes;
         c.disc_pretrain_steps = s.mpirl_disc_pretrain;
+        c.discriminator.grad_penalty = s.mpirl_grad_penalty;
     } else if constexpr (M::name == "gail" || M::name == "airl") {
         c.disc_updates = s.disc_updates;
         c.discriminator.lr = s.disc_lr;

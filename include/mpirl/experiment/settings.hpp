@@ -131,6 +131,7 @@ struct Settings {
     Index relabel_passes = 1;                      // MPIRL: relabelling passes per iteration (MpirlConfig)
     Index mpirl_disc_pretrain = 200;               // MPIRL: offline D steps before stage 2 (MpirlConfig)
     double gail_grad_penalty = 0.0;                // GAIL: D's gradient-penalty weight (DiscriminatorOptions; robot-learning: 10)
+    double mpirl_grad_penalty = 0.0;               // MPIRL: D(tau, s, a)'s gradient-penalty weight (MultiTaskDiscriminatorOptions)
     int jobs = 0;                      // runs in parallel; 0: one per core
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -325,6 +326,9 @@ inline const std::vector<Option>& options() {
          {"disc_pretrain_steps"}},
         {"--gail-grad-penalty", "gail_grad_penalty", &S::gail_grad_penalty,
          "GAIL: weight of a gradient penalty on D at expert-policy interpolates (0: none; robot-learning: 10)",
+         C::non_negative(), {"grad_penalty"}},
+        {"--mpirl-grad-penalty", "mpirl_grad_penalty", &S::mpirl_grad_penalty,
+         "MPIRL: weight of a gradient penalty on D(tau, s, a)'s (s, a) inputs at expert-negative interpolates (0: none)",
          C::non_negative(), {"grad_penalty"}},
         {"--jobs", "", &S::jobs, "runs in parallel, at most 256 (default 0: the number of cores)", C::range(0, kMaxJobs),
          {}, false},
