@@ -15,6 +15,10 @@
 // BM_MpirlRun: 20 iterations (40k env steps) of the default configuration
 // with the paper's evaluation (10 episodes at 0, 20k and 40k steps):
 // whole-run env steps per second, evaluation included.
+//
+// BM_GailDiscUpdate, BM_MpirlDiscUpdate: one discriminator step, without and
+// with the gradient penalty (its cost is a second forward and the double
+// back-propagation through the head).
 #include <benchmark/benchmark.h>
 
 #include <mpirl/data/collect.hpp>
@@ -132,6 +136,35 @@ void BM_MpirlIteration(benchmark::State& state) {
     state.counters["policy_states"] = static_cast<double>(m.proximity_data().num_policy_states());
 }
 BENCHMARK(BM_MpirlIteration)->Unit(benchmark::kMillisecond)->UseManualTime();
+
+/// One discriminator step of GAIL's D(s, a) (2 x 256 tanh, 128 target-demo
+/// pairs against 128 pool pairs), without (arg 0) and with a gradient
+/// penalty of that weight.
+void BM_GailDiscUpdate(benchmark::State& state) {
+    mpirl::Rng rng(3);
+    mpirl::reward::DiscriminatorOptions o;
+    o.grad_penalty = static_cast<double>(state.range(0));
+    mpirl::reward::Discriminator<float> d(large_maze().obs_dim(), large_maze().act_dim(), o, rng);
+    const auto pos = demos().task(kTarget).sample_pairs(128, rng);
+    const auto neg = demos().task(1).sample_pairs(128, rng);
+    d.fit_input_scaler(neg.obs, neg.act);
+    for (auto _ : state) benchmark::DoNotOptimize(d.update(pos.obs, pos.act, neg.obs, neg.act, &rng).loss);
+}
+BENCHMARK(BM_GailDiscUpdate)->Arg(0)->Arg(10)->Unit(benchmark::kMillisecond);
+
+/// One update of MPIRL's D(tau, s, a) as MPIRL draws it (update_from: per
+/// task a demo through the LSTM, 64 positives and 64 negatives, half of them
+/// policy pairs), without (arg 0) and with a gradient penalty.
+void BM_MpirlDiscUpdate(benchmark::State& state) {
+    mpirl::Rng rng(3);
+    mpirl::reward::MultiTaskDiscriminatorOptions o;
+    o.grad_penalty = static_cast<double>(state.range(0));
+    mpirl::reward::MultiTaskDiscriminator<float> d(large_maze().obs_dim(), large_maze().act_dim(), o, rng);
+    const auto policy = demos().task(2).sample_pairs(2000, rng);
+    for (auto _ : state)
+        benchmark::DoNotOptimize(d.update_from(demos(), &policy.obs, &policy.act, rng).loss);
+}
+BENCHMARK(BM_MpirlDiscUpdate)->Arg(0)->Arg(10)->Unit(benchmark::kMillisecond);
 
 void BM_MpirlRun(benchmark::State& state) {
     constexpr Index kIterations = 20;

@@ -26,6 +26,7 @@
 #include "mpirl/core/rng.hpp"
 #include "mpirl/core/types.hpp"
 #include "mpirl/nn/activation.hpp"
+#include "mpirl/nn/detail/gemm.hpp"
 #include "mpirl/nn/mlp.hpp"
 
 namespace mpirl::nn {
@@ -36,6 +37,14 @@ struct GradientPenaltyOptions {
     double target = 1.0;  ///< 1: two-sided (WGAN-GP), 0: zero-centred (R1)
     Index row_begin = 0;  ///< first input row of the norm
     Index row_count = -1; ///< rows of the norm; -1: to the last row
+};
+
+/// The buffers of input_gradient_penalty, kept between calls so that a
+/// training loop at one batch size allocates nothing after its first call.
+template <class S>
+struct GradientPenaltyWorkspace {
+    std::vector<Matrix<S>> h, d1, d2, d, u, zbar;
+    Matrix<S> gbar, ubar, dbar, hbar;
 };
 
 namespace detail {
@@ -71,7 +80,7 @@ void activation_derivatives(const Matrix<S>& y, Activation act, Matrix<S>& d1, M
 /// forward pass and leaves the net's cached one (for backward) untouched.
 template <class S>
 S input_gradient_penalty(Mlp<S>& net, const Matrix<S>& x, const GradientPenaltyOptions& opt,
-                         Matrix<S>* dx = nullptr) {
+                         Matrix<S>* dx = nullptr, GradientPenaltyWorkspace<S>* workspace = nullptr) {
     if (net.out_dim() != 1)
         throw InvalidArgument("input_gradient_penalty: the network must have one output, it has " +
                               std::to_string(net.out_dim()));
@@ -92,24 +101,39 @@ S input_gradient_penalty(Mlp<S>& net, const Matrix<S>& x, const GradientPenaltyO
     const Index L = net.num_layers(), n = x.cols();
     const auto U = [](Index l) { return static_cast<std::size_t>(l); };
 
+    GradientPenaltyWorkspace<S> local;
+    GradientPenaltyWorkspace<S>& ws = workspace ? *workspace : local;
+    ws.h.resize(U(L) + 1);
+    for (auto* v : {&ws.d1, &ws.d2, &ws.d, &ws.u, &ws.zbar}) v->resize(U(L));
+    auto& h = ws.h;
+    auto& d1 = ws.d1;
+    auto& d2 = ws.d2;
+    auto& d = ws.d;
+    auto& u = ws.u;
+    auto& zbar = ws.zbar;
     // Forward: h[l] the input of layer l (h[0] = x), y[l] its output.
-    std::vector<Matrix<S>> h(U(L) + 1), d1(U(L)), d2(U(L));
     h[0] = x;
+    // The products go through the dense layers' kernels (detail/gemm.hpp).
+    using detail::matmul_nn;
+    using detail::matmul_nt;
+    using detail::matmul_tn;
     for (Index l = 0; l < L; ++l) {
-        h[U(l) + 1] = net.weight(l) * h[U(l)];
+        h[U(l) + 1].resize(net.weight(l).rows(), n);
+        matmul_nn<S>(net.weight(l), h[U(l)], h[U(l) + 1], false);
         bias_activation_inplace(h[U(l) + 1], net.bias(l), net.activation(l));
         detail::activation_derivatives(h[U(l) + 1], net.activation(l), d1[U(l)], d2[U(l)]);
     }
     // The input gradient g = d f / d x, per column: d[l] = d f / d z_l, u[l] = d f / d h_l.
-    std::vector<Matrix<S>> d(U(L)), u(U(L));
     d[U(L) - 1] = d1[U(L) - 1];
     for (Index l = L - 1; l >= 0; --l) {
-        u[U(l)] = net.weight(l).transpose() * d[U(l)];
+        u[U(l)].resize(net.weight(l).cols(), n);
+        matmul_tn<S>(net.weight(l), d[U(l)], u[U(l)], false);
         if (l > 0) d[U(l) - 1] = u[U(l)].cwiseProduct(d1[U(l) - 1]);
     }
     const Matrix<S>& g = u[0];
     // P and its adjoint with respect to g.
-    Matrix<S> gbar = Matrix<S>::Zero(in, n);
+    Matrix<S>& gbar = ws.gbar;
+    gbar.setZero(in, n);
     double pen = 0.0;
     const double scale = opt.coef / double(n);
     for (Index i = 0; i < n; ++i) {
@@ -122,11 +146,13 @@ S input_gradient_penalty(Mlp<S>& net, const Matrix<S>& x, const GradientPenaltyO
     pen *= scale;
     // Reverse of the input-gradient pass (layers in forward order), then of
     // the forward pass through the pre-activations it touched.
-    std::vector<Matrix<S>> zbar(U(L));
-    Matrix<S> ubar = gbar;
+    Matrix<S>& ubar = ws.ubar;
+    Matrix<S>& dbar = ws.dbar;
+    ubar = gbar;
     for (Index l = 0; l < L; ++l) {
-        net.weight_grad(l).noalias() += d[U(l)] * ubar.transpose();  // u_l = W_l^T d_l
-        const Matrix<S> dbar = net.weight(l) * ubar;
+        matmul_nt<S>(d[U(l)], ubar, net.weight_grad(l), true);  // u_l = W_l^T d_l
+        dbar.resize(net.weight(l).rows(), n);
+        matmul_nn<S>(net.weight(l), ubar, dbar, false);
         if (l < L - 1) {  // d_l = u_{l+1} * act_l'(z_l)
             zbar[U(l)] = dbar.cwiseProduct(u[U(l) + 1]).cwiseProduct(d2[U(l)]);
             ubar = dbar.cwiseProduct(d1[U(l)]);
@@ -134,11 +160,14 @@ S input_gradient_penalty(Mlp<S>& net, const Matrix<S>& x, const GradientPenaltyO
             zbar[U(l)] = dbar.cwiseProduct(d2[U(l)]);
         }
     }
-    Matrix<S> hbar;
+    Matrix<S>& hbar = ws.hbar;
     for (Index l = L - 1; l >= 0; --l) {
-        net.weight_grad(l).noalias() += zbar[U(l)] * h[U(l)].transpose();
+        matmul_nt<S>(zbar[U(l)], h[U(l)], net.weight_grad(l), true);
         net.bias_grad(l) += zbar[U(l)].rowwise().sum();
-        if (l > 0 || dx) hbar = net.weight(l).transpose() * zbar[U(l)];
+        if (l > 0 || dx) {
+            hbar.resize(net.weight(l).cols(), n);
+            matmul_tn<S>(net.weight(l), zbar[U(l)], hbar, false);
+        }
         if (l > 0) zbar[U(l) - 1] += hbar.cwiseProduct(d1[U(l) - 1]);
     }
     if (dx) *dx = hbar;

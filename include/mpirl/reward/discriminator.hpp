@@ -167,8 +167,8 @@ public:
             const Index m = std::min(np, nn_);
             const Matrix<Scalar> mix =
                 nn::random_interpolates<Scalar>(xn.leftCols(m), xn.middleCols(np, m), *rng);
-            st.gradient_penalty = static_cast<double>(nn::input_gradient_penalty(
-                net_, mix, {.coef = opt_.grad_penalty, .target = opt_.grad_penalty_target}));
+            st.gradient_penalty = static_cast<double>(nn::input_gradient_penalty<Scalar>(
+                net_, mix, {.coef = opt_.grad_penalty, .target = opt_.grad_penalty_target}, nullptr, &gp_ws_));
             st.penalised = true;
         }
         if (opt_.max_grad_norm > 0.0) nn::clip_grad_norm(net_.gradients(), static_cast<Scalar>(opt_.max_grad_norm));
@@ -201,6 +201,7 @@ private:
     nn::Adam<Scalar> adam_;
     nn::ObservationNormalizer<Scalar> scaler_;
     Matrix<Scalar> grad_;
+    nn::GradientPenaltyWorkspace<Scalar> gp_ws_;
 };
 
 /// D's reward (GAIL's) as a RewardModel: the form of D's logit at each

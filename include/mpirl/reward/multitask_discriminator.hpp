@@ -386,10 +386,10 @@ private:
         }
         const Index rows = opt_.head_sees_action ? d : obs_dim_;
         Matrix<Scalar> dmix;
-        const double pen = static_cast<double>(nn::input_gradient_penalty(
+        const double pen = static_cast<double>(nn::input_gradient_penalty<Scalar>(
             head_, mix,
             {.coef = opt_.grad_penalty, .target = opt_.grad_penalty_target, .row_begin = h, .row_count = rows},
-            &dmix));
+            &dmix, &gp_ws_));
         c = 0;
         for (const auto& [seq, m] : spans) {
             dE.col(seq) += dmix.block(0, c, h, m).rowwise().sum();
@@ -428,6 +428,7 @@ private:
     nn::ObservationNormalizer<Scalar> scaler_;
     std::map<std::pair<Index, Index>, Matrix<Scalar>> cache_;
     Matrix<Scalar> head_in_, grad_;
+    nn::GradientPenaltyWorkspace<Scalar> gp_ws_;
 };
 
 /// How the target-task reward D(s, a) is conditioned on the target demos.
