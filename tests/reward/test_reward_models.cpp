@@ -184,7 +184,7 @@ TEST_CASE("Discriminator: a gradient penalty keeps D's slope bounded between exp
     CHECK(r0() == fresh());
     // Errors.
     MatrixF eo = MatrixF::Ones(2, 4), ea = MatrixF::Ones(1, 4);
-    CHECK_THROWS_WITH(d1.update(eo, ea, eo, ea), Catch::Contains("gradient penalty needs an Rng"));
+    CHECK_THROWS_WITH(d1.update(eo, ea, eo, ea), Catch::Contains("gradient penalty or instance noise needs an Rng"));
     reward::DiscriminatorOptions bad;
     bad.grad_penalty = -1.0;
     Rng rng(1);
@@ -192,6 +192,65 @@ TEST_CASE("Discriminator: a gradient penalty keeps D's slope bounded between exp
     bad.grad_penalty = 1.0;
     bad.grad_penalty_target = std::numeric_limits<double>::infinity();
     CHECK_THROWS_WITH(reward::Discriminator<float>(2, 1, bad, rng), Catch::Contains("grad_penalty_target"));
+}
+
+TEST_CASE("Discriminator: label smoothing bounds D's confidence, instance noise flattens its slope",
+          "[reward][discriminator]") {
+    auto draw = [](Rng& rng, double cx, Index n, MatrixF& obs, MatrixF& act) {
+        obs.resize(2, n);
+        act.resize(1, n);
+        for (Index j = 0; j < n; ++j) {
+            obs(0, j) = static_cast<float>(cx + 0.3 * rng.normal());
+            obs(1, j) = static_cast<float>(rng.normal());
+            act(0, j) = static_cast<float>(cx > 0 ? 0.5 : -0.5);
+        }
+    };
+    auto train = [&](double smoothing, double noise) {
+        Rng init(11), data(12), step(5);
+        reward::DiscriminatorOptions o;
+        o.hidden = {64, 64};
+        o.label_smoothing = smoothing;
+        o.instance_noise = noise;
+        reward::Discriminator<float> d(2, 1, o, init);
+        MatrixF eo, ea, oo, oa;
+        draw(data, 1.0, 512, eo, ea);
+        d.fit_input_scaler(eo, ea);
+        for (int i = 0; i < 300; ++i) {
+            draw(data, 1.0, 64, eo, ea);
+            draw(data, -1.0, 64, oo, oa);
+            d.update(eo, ea, oo, oa, &step);
+        }
+        return d;
+    };
+    auto slope = [&](reward::Discriminator<float>& d) {
+        MatrixF x(3, 41);
+        for (Index j = 0; j < 41; ++j) x.col(j) << -1.0f + 0.05f * float(j), 0.0f, -0.5f + 0.025f * float(j);
+        return nn::input_gradient_penalty(d.network(), x, {.coef = 1.0, .target = 0.0});
+    };
+    Rng probe(77);
+    MatrixF eo, ea, oo, oa;
+    draw(probe, 1.0, 200, eo, ea);
+    draw(probe, -1.0, 200, oo, oa);
+    auto plain = train(0.0, 0.0), smooth = train(0.2, 0.0), noisy = train(0.0, 1.0);
+    const double p_plain = plain.probability(eo, ea).mean(), p_smooth = smooth.probability(eo, ea).mean();
+    const double q_smooth = smooth.probability(oo, oa).mean();
+    CAPTURE(p_plain, p_smooth, q_smooth);
+    CHECK(p_plain > 0.97);
+    CHECK(p_smooth == Approx(0.8).margin(0.06));  // the target 1 - 0.2, not 1
+    CHECK(q_smooth == Approx(0.2).margin(0.06));
+    const double s_plain = slope(plain), s_noisy = slope(noisy);
+    CAPTURE(s_plain, s_noisy);
+    CHECK(s_noisy < 0.5 * s_plain);
+    CHECK(noisy.probability(eo, ea).mean() > 0.8f);  // still separates
+    // Errors.
+    Rng rng(1);
+    reward::DiscriminatorOptions bad;
+    bad.label_smoothing = 0.5;
+    CHECK_THROWS_WITH(reward::Discriminator<float>(2, 1, bad, rng), Catch::Contains("label_smoothing must lie in [0, 0.5)"));
+    bad.label_smoothing = 0.0;
+    bad.instance_noise = -1.0;
+    CHECK_THROWS_WITH(reward::Discriminator<float>(2, 1, bad, rng), Catch::Contains("instance_noise must be finite"));
+    CHECK_THROWS_WITH(noisy.update(eo, ea, oo, oa), Catch::Contains("instance noise needs an Rng"));
 }
 
 TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", "[reward][multitask]") {
@@ -312,6 +371,47 @@ TEST_CASE("Multi-task discriminator: a penalised update reports its penalty and 
     groups[0].labels = VectorF(2);
     groups[0].labels << 1, 0;
     CHECK_THROWS_WITH(pen.update(std::span<const MatrixF>(seqs), groups), Catch::Contains("needs an Rng"));
+}
+
+TEST_CASE("Multi-task discriminator: label smoothing bounds D's confidence; noise needs an Rng", "[reward][multitask]") {
+    Rng rng(5);
+    const auto data = synthetic_dataset(3, 6, 40, rng);
+    reward::MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 16;
+    o.head_hidden = {64, 64};
+    o.demo_stride = 4;
+    o.positives_per_task = 32;
+    o.label_smoothing = 0.2;
+    o.instance_noise = 0.1;
+    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    const auto all = data.task(0).all_pairs();
+    d.fit_input_scaler(all.obs, all.act);
+    reward::MultiTaskDiscriminatorStats st;
+    for (int i = 0; i < 250; ++i) st = d.update_from(data, nullptr, nullptr, rng);
+    CHECK(st.expert_accuracy > 0.9);
+    CHECK(st.other_accuracy > 0.9);
+    Rng fresh(77);
+    const auto tau = synthetic_demo(1, 40, fresh, 3);
+    const auto same = synthetic_demo(1, 40, fresh, 3), other = synthetic_demo(2, 40, fresh, 3);
+    const MatrixF seq = d.make_sequence(tau.observations(), tau.actions());
+    const float p_same = d.probability(seq, same.observations().leftCols(40), same.actions()).mean();
+    const float p_other = d.probability(seq, other.observations().leftCols(40), other.actions()).mean();
+    CAPTURE(p_same, p_other);
+    CHECK(p_same == Approx(0.8).margin(0.08));  // the target 1 - 0.2
+    CHECK(p_other == Approx(0.2).margin(0.08));
+    std::vector<MatrixF> seqs(1, MatrixF::Zero(4, 3));
+    std::vector<reward::DiscriminatorGroup<float>> groups(1);
+    groups[0].obs = MatrixF::Zero(2, 2);
+    groups[0].act = MatrixF::Zero(2, 2);
+    groups[0].labels = VectorF(2);
+    groups[0].labels << 1, 0;
+    CHECK_THROWS_WITH(d.update(std::span<const MatrixF>(seqs), groups), Catch::Contains("instance noise needs an Rng"));
+    reward::MultiTaskDiscriminatorOptions bad;
+    bad.label_smoothing = -0.1;
+    CHECK_THROWS_WITH(reward::MultiTaskDiscriminator<float>(2, 2, bad, rng), Catch::Contains("label_smoothing"));
+    bad.label_smoothing = 0;
+    bad.instance_noise = std::numeric_limits<double>::quiet_NaN();
+    CHECK_THROWS_WITH(reward::MultiTaskDiscriminator<float>(2, 2, bad, rng), Catch::Contains("instance_noise"));
 }
 
 TEST_CASE("Multi-task discriminator without the action in its head scores a state alike for every action",

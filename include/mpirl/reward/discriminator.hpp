@@ -73,6 +73,13 @@ struct DiscriminatorOptions {
     /// robot-learning's GAIL uses 10 (nn/gradient_penalty.hpp).
     double grad_penalty = 0.0;
     double grad_penalty_target = 1.0;  ///< the norm it pulls to: 1 two-sided (WGAN-GP), 0 zero-centred
+    /// Ours, off by default: BCE targets 1 - eps for the expert and eps for
+    /// the others (one-sided confidence bound), eps in [0, 0.5).
+    double label_smoothing = 0.0;
+    /// Ours, off by default: the standard deviation of Gaussian noise added
+    /// to the standardised training inputs of each update (instance noise;
+    /// scoring and the penalty's interpolates see clean inputs).
+    double instance_noise = 0.0;
 };
 
 /// What one discriminator update saw.
@@ -102,6 +109,12 @@ public:
         if (!(opt_.grad_penalty_target >= 0.0) || !std::isfinite(opt_.grad_penalty_target))
             throw InvalidArgument("DiscriminatorOptions: grad_penalty_target must be finite and >= 0, got " +
                                   std::to_string(opt_.grad_penalty_target));
+        if (!(opt_.label_smoothing >= 0.0 && opt_.label_smoothing < 0.5))
+            throw InvalidArgument("DiscriminatorOptions: label_smoothing must lie in [0, 0.5), got " +
+                                  std::to_string(opt_.label_smoothing));
+        if (!(opt_.instance_noise >= 0.0) || !std::isfinite(opt_.instance_noise))
+            throw InvalidArgument("DiscriminatorOptions: instance_noise must be finite and >= 0, got " +
+                                  std::to_string(opt_.instance_noise));
         scaler_.freeze();
     }
 
@@ -137,26 +150,36 @@ public:
     /// each side weighs half of the loss whatever the batch sizes. With
     /// DiscriminatorOptions::grad_penalty > 0 the step also descends the
     /// penalty at min(expert, other) interpolates of the first pairs of
-    /// each side, drawn from `rng` (StateError without one).
+    /// each side, drawn from `rng`; instance noise draws from it too
+    /// (StateError without one when either is on).
     DiscriminatorStats update(const Eigen::Ref<const Matrix<Scalar>>& expert_obs,
                               const Eigen::Ref<const Matrix<Scalar>>& expert_act,
                               const Eigen::Ref<const Matrix<Scalar>>& other_obs,
                               const Eigen::Ref<const Matrix<Scalar>>& other_act, Rng* rng = nullptr) {
         const Index np = expert_obs.cols(), nn_ = other_obs.cols();
         if (np == 0 || nn_ == 0) throw InvalidArgument("Discriminator::update: need expert and non-expert samples");
-        if (opt_.grad_penalty > 0.0 && !rng)
-            throw StateError("Discriminator::update: a gradient penalty needs an Rng for its interpolates");
+        if ((opt_.grad_penalty > 0.0 || opt_.instance_noise > 0.0) && !rng)
+            throw StateError("Discriminator::update: a gradient penalty or instance noise needs an Rng");
         Matrix<Scalar> x(obs_dim_ + act_dim_, np + nn_);
         x.leftCols(np) = stack(expert_obs, expert_act, "Discriminator::update expert");
         x.rightCols(nn_) = stack(other_obs, other_act, "Discriminator::update non-expert");
         Matrix<Scalar> y(1, np + nn_), w(1, np + nn_);
-        y.leftCols(np).setOnes();
-        y.rightCols(nn_).setZero();
+        y.leftCols(np).setConstant(static_cast<Scalar>(1.0 - opt_.label_smoothing));
+        y.rightCols(nn_).setConstant(static_cast<Scalar>(opt_.label_smoothing));
         // Mean reduction divides by np + nn: weights restore a 50/50 split.
         w.leftCols(np).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(np)));
         w.rightCols(nn_).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(nn_)));
         const Matrix<Scalar> xn = scaler_.normalize(x);
-        const Matrix<Scalar>& z = net_.forward(xn);
+        if (opt_.instance_noise > 0.0) {
+            Matrix<Scalar> noisy = xn;
+            for (Index j = 0; j < noisy.cols(); ++j)
+                for (Index i = 0; i < noisy.rows(); ++i)
+                    noisy(i, j) += static_cast<Scalar>(opt_.instance_noise * rng->normal());
+            net_.forward(noisy);
+        } else {
+            net_.forward(xn);
+        }
+        const Matrix<Scalar>& z = net_.output();
         DiscriminatorStats st;
         st.loss = static_cast<double>(nn::bce_with_logits(z, y, w, grad_));
         st.expert_accuracy = static_cast<double>((z.leftCols(np).array() > Scalar(0)).template cast<double>().mean());

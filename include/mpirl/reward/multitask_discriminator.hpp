@@ -61,6 +61,12 @@ struct MultiTaskDiscriminatorOptions {
     /// through the embedding's part of the head's input (nn/gradient_penalty.hpp).
     double grad_penalty = 0.0;
     double grad_penalty_target = 1.0;  ///< 1 two-sided (WGAN-GP), 0 zero-centred
+    /// Ours, off by default: BCE targets 1 - eps and eps, eps in [0, 0.5).
+    double label_smoothing = 0.0;
+    /// Ours, off by default: the standard deviation of Gaussian noise added
+    /// to the head's standardised (s, a) training inputs (s alone without
+    /// head_sees_action; not to the demo embedding, nor when scoring).
+    double instance_noise = 0.0;
 };
 
 /// One group of a training batch: pairs scored against one encoded demo.
@@ -106,6 +112,12 @@ public:
         if (!(opt_.grad_penalty_target >= 0.0) || !std::isfinite(opt_.grad_penalty_target))
             throw InvalidArgument("MultiTaskDiscriminatorOptions: grad_penalty_target must be finite and >= 0, got " +
                                   std::to_string(opt_.grad_penalty_target));
+        if (!(opt_.label_smoothing >= 0.0 && opt_.label_smoothing < 0.5))
+            throw InvalidArgument("MultiTaskDiscriminatorOptions: label_smoothing must lie in [0, 0.5), got " +
+                                  std::to_string(opt_.label_smoothing));
+        if (!(opt_.instance_noise >= 0.0) || !std::isfinite(opt_.instance_noise))
+            throw InvalidArgument("MultiTaskDiscriminatorOptions: instance_noise must be finite and >= 0, got " +
+                                  std::to_string(opt_.instance_noise));
         scaler_.freeze();
     }
 
@@ -183,12 +195,13 @@ public:
     /// and negatives weigh half of the loss each. With grad_penalty > 0 the
     /// step also descends the penalty at interpolates of the k-th positive
     /// and the k-th negative of each group (as many as the smaller side has),
-    /// drawn from `rng` (StateError without one).
+    /// drawn from `rng`; instance noise draws from it too (StateError without
+    /// one when either is on).
     MultiTaskDiscriminatorStats update(std::span<const Matrix<Scalar>> seqs,
                                        const std::vector<DiscriminatorGroup<Scalar>>& groups, Rng* rng = nullptr) {
         if (seqs.empty() || groups.empty()) throw InvalidArgument("MultiTaskDiscriminator::update: empty batch");
-        if (opt_.grad_penalty > 0.0 && !rng)
-            throw StateError("MultiTaskDiscriminator::update: a gradient penalty needs an Rng for its interpolates");
+        if ((opt_.grad_penalty > 0.0 || opt_.instance_noise > 0.0) && !rng)
+            throw StateError("MultiTaskDiscriminator::update: a gradient penalty or instance noise needs an Rng");
         Index n = 0, npos = 0;
         for (const auto& g : groups) {
             if (g.sequence < 0 || g.sequence >= static_cast<Index>(seqs.size()))
@@ -212,12 +225,18 @@ public:
             head_in_.block(0, c, opt_.lstm_hidden, m) = E.col(g.sequence).replicate(1, m);
             head_in_.block(opt_.lstm_hidden, c, obs_dim_ + act_dim_, m) =
                 head_pairs(g.obs, g.act, "MultiTaskDiscriminator::update");
+            const auto eps = static_cast<Scalar>(opt_.label_smoothing);
             for (Index j = 0; j < m; ++j) {
-                y(0, c + j) = g.labels(j);
+                y(0, c + j) = g.labels(j) * (Scalar(1) - Scalar(2) * eps) + eps;
                 w(0, c + j) = g.labels(j) > Scalar(0.5) ? wp : wn;
             }
             c += m;
         }
+        const Index noisy_end = opt_.lstm_hidden + obs_dim_ + (opt_.head_sees_action ? act_dim_ : 0);
+        if (opt_.instance_noise > 0.0)
+            for (Index j = 0; j < n; ++j)
+                for (Index i = opt_.lstm_hidden; i < noisy_end; ++i)
+                    head_in_(i, j) += static_cast<Scalar>(opt_.instance_noise * rng->normal());
         const Matrix<Scalar>& z = head_.forward(head_in_);
         MultiTaskDiscriminatorStats st;
         st.samples = n;
