@@ -207,6 +207,19 @@ TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and b
     s.mpirl_grad_penalty = -2;
     CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--mpirl-grad-penalty"));
     s.mpirl_grad_penalty = 0;
+    s.disc_label_smoothing = 0.1;
+    s.disc_instance_noise = 0.3;
+    for (double v : {ex::method_config<M>(s, "mpirl", t, 100).discriminator.label_smoothing,
+                     ex::method_config<G>(s, "gail", t, 100).discriminator.label_smoothing})
+        CHECK(v == 0.1);
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.instance_noise == 0.3);
+    CHECK(ex::method_config<G>(s, "gail", t, 100).discriminator.instance_noise == 0.3);
+    s.disc_label_smoothing = 0.5;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--disc-label-smoothing"));
+    s.disc_label_smoothing = 0;
+    s.disc_instance_noise = -0.1;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--disc-instance-noise"));
+    s.disc_instance_noise = 0;
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);
     s.disc_input = "state";
     CHECK_FALSE(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);

@@ -98,10 +98,16 @@ typename M::config_type method_config(const Settings& s, const std::string& name
         c.relabel_passes = s.relabel_passes;
         c.disc_pretrain_steps = s.mpirl_disc_pretrain;
         c.discriminator.grad_penalty = s.mpirl_grad_penalty;
+        c.discriminator.label_smoothing = s.disc_label_smoothing;
+        c.discriminator.instance_noise = s.disc_instance_noise;
     } else if constexpr (M::name == "gail" || M::name == "airl") {
         c.disc_updates = s.disc_updates;
         c.discriminator.lr = s.disc_lr;
-        if constexpr (M::name == "gail") c.discriminator.grad_penalty = s.gail_grad_penalty;
+        if constexpr (M::name == "gail") {
+            c.discriminator.grad_penalty = s.gail_grad_penalty;
+            c.discriminator.label_smoothing = s.disc_label_smoothing;
+            c.discriminator.instance_noise = s.disc_instance_noise;
+        }
     } else if constexpr (M::name == "goalpro") {
         c.delta = std::exp(-1.0 / horizon);
     }

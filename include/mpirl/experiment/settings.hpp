@@ -132,6 +132,8 @@ struct Settings {
     Index mpirl_disc_pretrain = 200;               // MPIRL: offline D steps before stage 2 (MpirlConfig)
     double gail_grad_penalty = 0.0;                // GAIL: D's gradient-penalty weight (DiscriminatorOptions; robot-learning: 10)
     double mpirl_grad_penalty = 0.0;               // MPIRL: D(tau, s, a)'s gradient-penalty weight (MultiTaskDiscriminatorOptions)
+    double disc_label_smoothing = 0.0;             // MPIRL and GAIL: D's BCE targets 1 - eps and eps
+    double disc_instance_noise = 0.0;              // MPIRL and GAIL: std of noise on D's standardised training inputs
     int jobs = 0;                      // runs in parallel; 0: one per core
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -327,6 +329,12 @@ inline const std::vector<Option>& options() {
         {"--gail-grad-penalty", "gail_grad_penalty", &S::gail_grad_penalty,
          "GAIL: weight of a gradient penalty on D at expert-policy interpolates (0: none; robot-learning: 10)",
          C::non_negative(), {"grad_penalty"}},
+        {"--disc-label-smoothing", "disc_label_smoothing", &S::disc_label_smoothing,
+         "MPIRL and GAIL: the discriminator's BCE targets 1 - eps and eps (0: none)", C::range(0, 0.49),
+         {"label_smoothing"}},
+        {"--disc-instance-noise", "disc_instance_noise", &S::disc_instance_noise,
+         "MPIRL and GAIL: std of Gaussian noise on the discriminator's standardised training inputs (0: none)",
+         C::non_negative(), {"instance_noise"}},
         {"--mpirl-grad-penalty", "mpirl_grad_penalty", &S::mpirl_grad_penalty,
          "MPIRL: weight of a gradient penalty on D(tau, s, a)'s (s, a) inputs at expert-negative interpolates (0: none)",
          C::non_negative(), {"grad_penalty"}},
