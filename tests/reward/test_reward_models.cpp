@@ -9,6 +9,8 @@
 #include <mpirl/reward/multitask_discriminator.hpp>
 #include <mpirl/reward/proximity_model.hpp>
 
+#include "../nn/gradcheck.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -35,28 +37,43 @@ data::Trajectory<float> synthetic_demo(Index task, Index T, Rng& rng, Index num_
                              task, 0);
 }
 
-/// Central differences of f over the entries of x (perturbed in place).
-template <class F>
-VectorD numeric_gradient_of(F&& f, std::span<double> x, double h = 1e-6) {
-    VectorD g(static_cast<Index>(x.size()));
-    for (std::size_t i = 0; i < x.size(); ++i) {
-        const double keep = x[i];
-        x[i] = keep + h;
-        const double fp = f();
-        x[i] = keep - h;
-        const double fm = f();
-        x[i] = keep;
-        g(static_cast<Index>(i)) = (fp - fm) / (2 * h);
+// Two separable clusters of (s, a) pairs for the single-task
+// discriminator: the expert's around x = +1 with action 0.5, the others'
+// around x = -1 with action -0.5.
+void draw_cluster(Rng& rng, double cx, Index n, MatrixF& obs, MatrixF& act) {
+    obs.resize(2, n);
+    act.resize(1, n);
+    for (Index j = 0; j < n; ++j) {
+        obs(0, j) = static_cast<float>(cx + 0.3 * rng.normal());
+        obs(1, j) = static_cast<float>(rng.normal());
+        act(0, j) = static_cast<float>(cx > 0 ? 0.5 : -0.5);
     }
-    return g;
 }
 
-double nn_test_max_rel(const VectorD& a, const VectorD& n) {
-    REQUIRE(a.size() == n.size());
-    double worst = 0;
-    for (Index i = 0; i < a.size(); ++i)
-        worst = std::max(worst, std::abs(a(i) - n(i)) / std::max({1.0, std::abs(a(i)), std::abs(n(i))}));
-    return worst;
+/// A D (2 x 64) trained 300 steps on the clusters from fixed seeds; its
+/// updates draw from `step_rng`. `last` receives the last step's stats.
+reward::Discriminator<float> train_on_clusters(reward::DiscriminatorOptions o, Rng& step_rng,
+                                               reward::DiscriminatorStats* last = nullptr) {
+    Rng init(11), data(12);
+    o.hidden = {64, 64};
+    reward::Discriminator<float> d(2, 1, o, init);
+    MatrixF eo, ea, oo, oa;
+    draw_cluster(data, 1.0, 512, eo, ea);
+    d.fit_input_scaler(eo, ea);
+    for (int i = 0; i < 300; ++i) {
+        draw_cluster(data, 1.0, 64, eo, ea);
+        draw_cluster(data, -1.0, 64, oo, oa);
+        const auto st = d.update(eo, ea, oo, oa, &step_rng);
+        if (last) *last = st;
+    }
+    return d;
+}
+
+/// The mean squared input gradient of D's logit on the segment between the clusters.
+double slope_between_clusters(reward::Discriminator<float>& d) {
+    MatrixF x(3, 41);
+    for (Index j = 0; j < 41; ++j) x.col(j) << -1.0f + 0.05f * float(j), 0.0f, -0.5f + 0.025f * float(j);
+    return nn::input_gradient_penalty(d.network(), x, {.coef = 1.0, .target = 0.0});
 }
 
 data::MultiTaskDataset<float> synthetic_dataset(Index num_tasks, Index demos, Index T, Rng& rng) {
@@ -123,45 +140,18 @@ TEST_CASE("Discriminator separates expert from other pairs", "[reward][discrimin
 
 TEST_CASE("Discriminator: a gradient penalty keeps D's slope bounded between expert and other pairs",
           "[reward][discriminator]") {
-    auto draw = [](Rng& rng, double cx, Index n, MatrixF& obs, MatrixF& act) {
-        obs.resize(2, n);
-        act.resize(1, n);
-        for (Index j = 0; j < n; ++j) {
-            obs(0, j) = static_cast<float>(cx + 0.3 * rng.normal());
-            obs(1, j) = static_cast<float>(rng.normal());
-            act(0, j) = static_cast<float>(cx > 0 ? 0.5 : -0.5);
-        }
-    };
-    // Trains a D on a separable stream; returns it with the last step's stats.
-    auto train = [&](double gp, double target, Rng& step_rng, reward::DiscriminatorStats& st) {
-        Rng init(11), data(12);
+    auto with_penalty = [](double gp, double target) {
         reward::DiscriminatorOptions o;
-        o.hidden = {64, 64};
         o.grad_penalty = gp;
         o.grad_penalty_target = target;
-        reward::Discriminator<float> d(2, 1, o, init);
-        MatrixF eo, ea, oo, oa;
-        draw(data, 1.0, 512, eo, ea);
-        d.fit_input_scaler(eo, ea);
-        for (int i = 0; i < 300; ++i) {
-            draw(data, 1.0, 64, eo, ea);
-            draw(data, -1.0, 64, oo, oa);
-            st = d.update(eo, ea, oo, oa, &step_rng);
-        }
-        return d;
-    };
-    // Mean squared input-gradient norm of the logit on the segment between the two clusters.
-    auto slope = [&](reward::Discriminator<float>& d) {
-        MatrixF x(3, 41);
-        for (Index j = 0; j < 41; ++j) x.col(j) << -1.0f + 0.05f * float(j), 0.0f, -0.5f + 0.025f * float(j);
-        return nn::input_gradient_penalty(d.network(), x, {.coef = 1.0, .target = 0.0});
+        return o;
     };
     Rng r0(5), r1(5), r2(5), r3(5);
     reward::DiscriminatorStats plain, pen, again, two_sided;
-    auto d0 = train(0.0, 1.0, r0, plain);
-    auto d1 = train(10.0, 0.0, r1, pen);
-    auto d2 = train(10.0, 0.0, r2, again);
-    auto d3 = train(10.0, 1.0, r3, two_sided);
+    auto d0 = train_on_clusters(with_penalty(0.0, 1.0), r0, &plain);
+    auto d1 = train_on_clusters(with_penalty(10.0, 0.0), r1, &pen);
+    auto d2 = train_on_clusters(with_penalty(10.0, 0.0), r2, &again);
+    auto d3 = train_on_clusters(with_penalty(10.0, 1.0), r3, &two_sided);
     CHECK_FALSE(plain.penalised);
     CHECK(pen.penalised);
     CHECK(pen.gradient_penalty >= 0.0);
@@ -172,7 +162,7 @@ TEST_CASE("Discriminator: a gradient penalty keeps D's slope bounded between exp
     }
     // Zero-centred: the slope falls well below the plain D's; two-sided: it
     // sits near the target norm 1.
-    const double s0 = slope(d0), s1 = slope(d1), s3 = slope(d3);
+    const double s0 = slope_between_clusters(d0), s1 = slope_between_clusters(d1), s3 = slope_between_clusters(d3);
     CAPTURE(s0, s1, s3);
     CHECK(s1 < 0.25 * s0);
     CHECK(s3 == Approx(1.0).margin(0.5));
@@ -196,41 +186,17 @@ TEST_CASE("Discriminator: a gradient penalty keeps D's slope bounded between exp
 
 TEST_CASE("Discriminator: label smoothing bounds D's confidence, instance noise flattens its slope",
           "[reward][discriminator]") {
-    auto draw = [](Rng& rng, double cx, Index n, MatrixF& obs, MatrixF& act) {
-        obs.resize(2, n);
-        act.resize(1, n);
-        for (Index j = 0; j < n; ++j) {
-            obs(0, j) = static_cast<float>(cx + 0.3 * rng.normal());
-            obs(1, j) = static_cast<float>(rng.normal());
-            act(0, j) = static_cast<float>(cx > 0 ? 0.5 : -0.5);
-        }
-    };
-    auto train = [&](double smoothing, double noise) {
-        Rng init(11), data(12), step(5);
+    auto train = [](double smoothing, double noise) {
         reward::DiscriminatorOptions o;
-        o.hidden = {64, 64};
         o.label_smoothing = smoothing;
         o.instance_noise = noise;
-        reward::Discriminator<float> d(2, 1, o, init);
-        MatrixF eo, ea, oo, oa;
-        draw(data, 1.0, 512, eo, ea);
-        d.fit_input_scaler(eo, ea);
-        for (int i = 0; i < 300; ++i) {
-            draw(data, 1.0, 64, eo, ea);
-            draw(data, -1.0, 64, oo, oa);
-            d.update(eo, ea, oo, oa, &step);
-        }
-        return d;
-    };
-    auto slope = [&](reward::Discriminator<float>& d) {
-        MatrixF x(3, 41);
-        for (Index j = 0; j < 41; ++j) x.col(j) << -1.0f + 0.05f * float(j), 0.0f, -0.5f + 0.025f * float(j);
-        return nn::input_gradient_penalty(d.network(), x, {.coef = 1.0, .target = 0.0});
+        Rng step(5);
+        return train_on_clusters(o, step);
     };
     Rng probe(77);
     MatrixF eo, ea, oo, oa;
-    draw(probe, 1.0, 200, eo, ea);
-    draw(probe, -1.0, 200, oo, oa);
+    draw_cluster(probe, 1.0, 200, eo, ea);
+    draw_cluster(probe, -1.0, 200, oo, oa);
     auto plain = train(0.0, 0.0), smooth = train(0.2, 0.0), noisy = train(0.0, 1.0);
     const double p_plain = plain.probability(eo, ea).mean(), p_smooth = smooth.probability(eo, ea).mean();
     const double q_smooth = smooth.probability(oo, oa).mean();
@@ -238,7 +204,7 @@ TEST_CASE("Discriminator: label smoothing bounds D's confidence, instance noise 
     CHECK(p_plain > 0.97);
     CHECK(p_smooth == Approx(0.8).margin(0.06));  // the target 1 - 0.2, not 1
     CHECK(q_smooth == Approx(0.2).margin(0.06));
-    const double s_plain = slope(plain), s_noisy = slope(noisy);
+    const double s_plain = slope_between_clusters(plain), s_noisy = slope_between_clusters(noisy);
     CAPTURE(s_plain, s_noisy);
     CHECK(s_noisy < 0.5 * s_plain);
     CHECK(noisy.probability(eo, ea).mean() > 0.8f);  // still separates
@@ -341,8 +307,8 @@ TEST_CASE("Multi-task discriminator: the gradient penalty reaches head and encod
         const VectorD enc_g =
             Eigen::Map<const VectorD>(d.encoder().gradients().data(), static_cast<Index>(d.encoder().gradients().size()));
         CHECK(enc_g.norm() > 0);
-        CHECK(nn_test_max_rel(head_g, numeric_gradient_of(penalty, d.head().parameters())) < 1e-5);
-        CHECK(nn_test_max_rel(enc_g, numeric_gradient_of(penalty, d.encoder().parameters())) < 1e-5);
+        CHECK(nn_test::max_rel_error(head_g, nn_test::numeric_gradient(penalty, d.head().parameters())) < 1e-5);
+        CHECK(nn_test::max_rel_error(enc_g, nn_test::numeric_gradient(penalty, d.encoder().parameters())) < 1e-5);
     }
     Rng rng(1);
     reward::MultiTaskDiscriminatorOptions bad;

@@ -45,6 +45,23 @@ Matrix<S> stack_pairs(const Eigen::Ref<const Matrix<S>>& obs, const Eigen::Ref<c
     return x;
 }
 
+/// The regularisers' options shared by the discriminators (grad_penalty,
+/// grad_penalty_target, label_smoothing, instance_noise): InvalidArgument
+/// naming `who` and the field when one is out of range.
+template <class O>
+void check_regularisers(const O& o, const char* who) {
+    auto non_negative = [who](double v, const char* field) {
+        if (!(v >= 0.0) || !std::isfinite(v))
+            throw InvalidArgument(std::string(who) + ": " + field + " must be finite and >= 0, got " + std::to_string(v));
+    };
+    non_negative(o.grad_penalty, "grad_penalty");
+    non_negative(o.grad_penalty_target, "grad_penalty_target");
+    non_negative(o.instance_noise, "instance_noise");
+    if (!(o.label_smoothing >= 0.0 && o.label_smoothing < 0.5))
+        throw InvalidArgument(std::string(who) + ": label_smoothing must lie in [0, 0.5), got " +
+                              std::to_string(o.label_smoothing));
+}
+
 }  // namespace detail
 
 /// The reward of each logit under `form`.
@@ -103,18 +120,7 @@ public:
           scaler_(obs_dim + act_dim) {
         if (obs_dim <= 0 || act_dim <= 0) throw InvalidArgument("Discriminator: dims must be positive");
         if (opt_.max_grad_norm < 0.0) throw InvalidArgument("DiscriminatorOptions: max_grad_norm must be >= 0");
-        if (!(opt_.grad_penalty >= 0.0) || !std::isfinite(opt_.grad_penalty))
-            throw InvalidArgument("DiscriminatorOptions: grad_penalty must be finite and >= 0, got " +
-                                  std::to_string(opt_.grad_penalty));
-        if (!(opt_.grad_penalty_target >= 0.0) || !std::isfinite(opt_.grad_penalty_target))
-            throw InvalidArgument("DiscriminatorOptions: grad_penalty_target must be finite and >= 0, got " +
-                                  std::to_string(opt_.grad_penalty_target));
-        if (!(opt_.label_smoothing >= 0.0 && opt_.label_smoothing < 0.5))
-            throw InvalidArgument("DiscriminatorOptions: label_smoothing must lie in [0, 0.5), got " +
-                                  std::to_string(opt_.label_smoothing));
-        if (!(opt_.instance_noise >= 0.0) || !std::isfinite(opt_.instance_noise))
-            throw InvalidArgument("DiscriminatorOptions: instance_noise must be finite and >= 0, got " +
-                                  std::to_string(opt_.instance_noise));
+        detail::check_regularisers(opt_, "DiscriminatorOptions");
         scaler_.freeze();
     }
 

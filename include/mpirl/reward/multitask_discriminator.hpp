@@ -106,18 +106,7 @@ public:
         if (!(opt_.policy_negative_fraction >= 0.0 && opt_.policy_negative_fraction <= 1.0))
             throw InvalidArgument("MultiTaskDiscriminatorOptions: policy_negative_fraction must lie in [0, 1]");
         if (opt_.max_grad_norm < 0.0) throw InvalidArgument("MultiTaskDiscriminatorOptions: max_grad_norm must be >= 0");
-        if (!(opt_.grad_penalty >= 0.0) || !std::isfinite(opt_.grad_penalty))
-            throw InvalidArgument("MultiTaskDiscriminatorOptions: grad_penalty must be finite and >= 0, got " +
-                                  std::to_string(opt_.grad_penalty));
-        if (!(opt_.grad_penalty_target >= 0.0) || !std::isfinite(opt_.grad_penalty_target))
-            throw InvalidArgument("MultiTaskDiscriminatorOptions: grad_penalty_target must be finite and >= 0, got " +
-                                  std::to_string(opt_.grad_penalty_target));
-        if (!(opt_.label_smoothing >= 0.0 && opt_.label_smoothing < 0.5))
-            throw InvalidArgument("MultiTaskDiscriminatorOptions: label_smoothing must lie in [0, 0.5), got " +
-                                  std::to_string(opt_.label_smoothing));
-        if (!(opt_.instance_noise >= 0.0) || !std::isfinite(opt_.instance_noise))
-            throw InvalidArgument("MultiTaskDiscriminatorOptions: instance_noise must be finite and >= 0, got " +
-                                  std::to_string(opt_.instance_noise));
+        detail::check_regularisers(opt_, "MultiTaskDiscriminatorOptions");
         scaler_.freeze();
     }
 
