@@ -83,6 +83,23 @@ data::MultiTaskDataset<float> synthetic_dataset(Index num_tasks, Index demos, In
     return d;
 }
 
+/// A small D(tau, s, a) (LSTM 16, head 2 x 64, every 4th demo step, 32
+/// positives per task) trained 250 offline steps on `data`; `last` gets the
+/// last step's stats.
+reward::MultiTaskDiscriminator<float> trained_multitask(reward::MultiTaskDiscriminatorOptions o,
+                                                        const data::MultiTaskDataset<float>& data, Rng& rng,
+                                                        reward::MultiTaskDiscriminatorStats& last) {
+    o.lstm_hidden = 16;
+    o.head_hidden = {64, 64};
+    o.demo_stride = 4;
+    o.positives_per_task = 32;
+    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    const auto all = data.task(0).all_pairs();
+    d.fit_input_scaler(all.obs, all.act);
+    for (int i = 0; i < 250; ++i) last = d.update_from(data, nullptr, nullptr, rng);
+    return d;
+}
+
 }  // namespace
 
 TEST_CASE("GAIL reward forms match their closed forms", "[reward][gail]") {
@@ -223,16 +240,8 @@ TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", 
     Rng rng(5);
     const Index K = 3;
     const auto data = synthetic_dataset(K, 6, 40, rng);
-    reward::MultiTaskDiscriminatorOptions o;
-    o.lstm_hidden = 16;
-    o.head_hidden = {64, 64};
-    o.demo_stride = 4;
-    o.positives_per_task = 32;
-    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
-    const auto all = data.task(0).all_pairs();
-    d.fit_input_scaler(all.obs, all.act);
     reward::MultiTaskDiscriminatorStats st;
-    for (int i = 0; i < 250; ++i) st = d.update_from(data, nullptr, nullptr, rng);
+    auto d = trained_multitask({}, data, rng, st);
     CHECK(st.expert_accuracy > 0.9);
     CHECK(st.other_accuracy > 0.9);
     // held-out demos: D(tau_i, pairs of task i) high, D(tau_i, pairs of task j) low
@@ -343,17 +352,10 @@ TEST_CASE("Multi-task discriminator: label smoothing bounds D's confidence; nois
     Rng rng(5);
     const auto data = synthetic_dataset(3, 6, 40, rng);
     reward::MultiTaskDiscriminatorOptions o;
-    o.lstm_hidden = 16;
-    o.head_hidden = {64, 64};
-    o.demo_stride = 4;
-    o.positives_per_task = 32;
     o.label_smoothing = 0.2;
     o.instance_noise = 0.1;
-    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
-    const auto all = data.task(0).all_pairs();
-    d.fit_input_scaler(all.obs, all.act);
     reward::MultiTaskDiscriminatorStats st;
-    for (int i = 0; i < 250; ++i) st = d.update_from(data, nullptr, nullptr, rng);
+    auto d = trained_multitask(o, data, rng, st);
     CHECK(st.expert_accuracy > 0.9);
     CHECK(st.other_accuracy > 0.9);
     Rng fresh(77);
