@@ -348,7 +348,7 @@ TEST_CASE("Multi-task discriminator: a penalised update reports its penalty and 
     CHECK_THROWS_WITH(pen.update(std::span<const MatrixF>(seqs), groups), Catch::Contains("needs an Rng"));
 }
 
-TEST_CASE("Multi-task discriminator: label smoothing bounds D's confidence; noise needs an Rng", "[reward][multitask]") {
+TEST_CASE("Multi-task discriminator: label smoothing bounds D's confidence, and noise needs an Rng", "[reward][multitask]") {
     Rng rng(5);
     const auto data = synthetic_dataset(3, 6, 40, rng);
     reward::MultiTaskDiscriminatorOptions o;
