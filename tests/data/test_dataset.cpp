@@ -1,10 +1,12 @@
 // TaskDataset and MultiTaskDataset: dims checks, seeded sampling, take/split,
-// multi-task construction and its errors.
+// multi-task construction and its errors; the pair FIFO.
 #include <catch2/catch.hpp>
 
 #include <mpirl/data/dataset.hpp>
+#include <mpirl/data/pair_buffer.hpp>
 
 #include <cmath>
+#include <filesystem>
 #include <map>
 
 #include "point_env.hpp"
@@ -226,4 +228,44 @@ TEST_CASE("MultiTaskDataset: errors name the task and the mismatch", "[data][dat
     REQUIRE_THROWS_WITH(m.add(data::TaskDataset<float>(5)), Catch::Contains("task 5") && Catch::Contains("empty"));
     REQUIRE_THROWS_AS(m.without(7), InvalidArgument);
     REQUIRE(m.num_tasks() == 1);
+}
+
+TEST_CASE("PairBuffer: a FIFO of pairs, or the latest batch only with replace()", "[data][pairs]") {
+    auto batch = [](Index n, double tag) {
+        MatrixD o = MatrixD::Constant(2, n, tag), a = MatrixD::Constant(1, n, -tag);
+        for (Index j = 0; j < n; ++j) o(1, j) = static_cast<double>(j);
+        return std::pair{o, a};
+    };
+    data::PairBuffer<double> b(2, 1, 5);
+    const auto [o1, a1] = batch(4, 1.0);
+    const auto [o2, a2] = batch(3, 2.0);
+    b.add(o1, a1);
+    b.add(o2, a2);
+    REQUIRE(b.size() == 5);  // the two oldest pairs of the first batch were dropped
+    REQUIRE((b.observations().row(0).array() == 1.0).count() == 2);
+    b.replace(o2, a2);
+    REQUIRE(b.size() == 3);
+    REQUIRE(b.observations() == o2);
+    REQUIRE(b.actions() == a2);
+    Rng rng(1);
+    MatrixD so, sa;
+    b.sample(50, rng, so, sa);
+    REQUIRE((so.row(0).array() == 2.0).all());
+    // a batch larger than the capacity grows it, and a checkpoint keeps it whole
+    const auto [o3, a3] = batch(8, 3.0);
+    b.replace(o3, a3);
+    REQUIRE(b.capacity() == 8);
+    REQUIRE(b.observations() == o3);
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_test_pairs.bin";
+    ArchiveWriter w;
+    b.save(w, "b");
+    w.save(path, "MPIRLTST", 1);
+    data::PairBuffer<double> back(2, 1, 5);
+    ArchiveReader r(path, "MPIRLTST", 1, 1);
+    back.load(r, "b");
+    REQUIRE(back.observations() == o3);
+    REQUIRE(back.actions() == a3);
+    std::filesystem::remove(path);
+    REQUIRE_THROWS_AS(b.replace(MatrixD::Zero(3, 2), MatrixD::Zero(1, 2)), ShapeError);
+    REQUIRE_THROWS_AS(b.replace(MatrixD::Zero(2, 2), MatrixD::Zero(1, 3)), ShapeError);
 }

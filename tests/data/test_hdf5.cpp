@@ -154,6 +154,7 @@ TEMPLATE_TEST_CASE("HDF5: round trip is bit-exact", "[data][hdf5]", float, doubl
     auto eps = sample_episodes<S>();
     eps[1].set_seed(std::numeric_limits<std::uint64_t>::max() - 3);
     eps[2].set_success(true);
+    eps[0].set_first_success(2);  // the first success step round-trips too (absent when not recorded)
     const auto written = data::save_demos(p, eps, sample_meta());
     REQUIRE(written.total_episodes == 3);
     REQUIRE(written.total_steps == 19);
@@ -433,6 +434,14 @@ TEST_CASE("HDF5: malformed episodes name the file, episode and field", "[data][h
                             {"episode_0/seed", "negative"});
         expect_format_error("success_value", [](hid_t f) { set_int_attr(f, "episode_0", "success", 3); },
                             {"episode_0/success", "0 or 1"});
+        expect_format_error("first_success_range", [](hid_t f) { set_int_attr(f, "episode_0", "first_success", 6); },
+                            {"episode_0/first_success", "is 6", "outside [-1, 6)"});
+        expect_format_error("first_success_unsuccessful",
+                            [](hid_t f) {
+                                set_int_attr(f, "episode_0", "success", 0);
+                                set_int_attr(f, "episode_0", "first_success", 2);
+                            },
+                            {"episode_0/first_success", "success is false"});
     }
 }
 
@@ -497,6 +506,7 @@ TEST_CASE("HDF5: integer flags and a signed seed, as other writers store them, l
         replace_dataset(f, "episode_0/terminations", {6}, H5T_NATIVE_INT64, flags.data());
         set_int_attr(f, "episode_0", "seed", 77);
         delete_attr(f, "episode_0", "success");
+        delete_attr(f, "episode_0", "first_success");
         delete_attr(f, "episode_0", "task_id");
     });
     const auto d = data::load_demos<float>(p);
@@ -504,6 +514,8 @@ TEST_CASE("HDF5: integer flags and a signed seed, as other writers store them, l
     REQUIRE(d.episodes[0].seed() == 77);
     REQUIRE(d.episodes[0].task_id() == 0);
     REQUIRE_FALSE(d.episodes[0].success());
+    REQUIRE(d.episodes[0].first_success() == -1);
+    REQUIRE(d.episodes[1].first_success() == 4);  // recorded by push and kept by the file
 }
 
 TEST_CASE("HDF5: a dataset declaring 1e8 steps in a small file is a FormatError naming the file", "[data][hdf5]") {

@@ -64,9 +64,27 @@ TEST_CASE("Trajectory: success latches once the condition held at any step", "[d
     r.success = false;
     tr.push(VectorF::Zero(1), r);
     REQUIRE(tr.success());
+    REQUIRE(tr.first_success() == 0);
+    r.success = true;
+    tr.push(VectorF::Zero(1), r);
+    REQUIRE(tr.first_success() == 0);  // the first one is kept
+    REQUIRE(tr.cast<double>().first_success() == 0);
     tr.begin(VectorF::Zero(2));
     REQUIRE_FALSE(tr.success());
+    REQUIRE(tr.first_success() == -1);
     REQUIRE(tr.length() == 0);
+    r.success = false;
+    for (int t = 0; t < 3; ++t) tr.push(VectorF::Zero(1), r);
+    r.success = true;
+    tr.push(VectorF::Zero(1), r);
+    REQUIRE(tr.first_success() == 3);
+    data::Trajectory<float> copy = tr;
+    copy.set_first_success(1);
+    REQUIRE_FALSE(copy == tr);
+    REQUIRE_THROWS_WITH(copy.set_first_success(4), Catch::Contains("outside [-1, 4)"));
+    REQUIRE_THROWS_AS(copy.set_first_success(-2), InvalidArgument);
+    copy.set_first_success(-1);
+    REQUIRE(copy.first_success() == -1);
 }
 
 TEST_CASE("Trajectory: push rejects bad steps with a clear error", "[data][trajectory]") {

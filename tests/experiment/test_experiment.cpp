@@ -10,6 +10,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -237,6 +238,80 @@ TEST_CASE("experiment: the proximity settings reach MPIRL's configuration, and b
     s.c_thresh = 1.0;  // inside the flag's range, refused by MPIRL's own check, which names the flag
     s.methods = {"mpirl"};
     CHECK_THROWS_WITH(ex::check_configs<PointFamily>(s), Catch::Contains("--c-thresh"));
+}
+
+TEST_CASE("experiment: the reward-strength settings reach GAIL's, MPIRL's and GoalPro's configurations") {
+    using M = irl::Mpirl<PointFamily::Env>;
+    using G = irl::Gail<PointFamily::Env>;
+    using P = irl::GoalPro<PointFamily::Env>;
+    ex::Settings s = ex::family_defaults<PointFamily>();
+    const irl::TrainOptions t;
+    {  // the defaults are the library's
+        const auto m = ex::method_config<M>(s, "mpirl", t, 100);
+        const auto g = ex::method_config<G>(s, "gail", t, 100);
+        const irl::MpirlConfig dm;
+        const irl::GailConfig dg;
+        CHECK(m.current_rollout_negatives == dm.current_rollout_negatives);
+        CHECK(m.policy_buffer == dm.policy_buffer);
+        CHECK(g.current_rollout_negatives == dg.current_rollout_negatives);
+        CHECK(g.policy_buffer == dg.policy_buffer);
+        CHECK(g.multitask_negative_fraction == dg.multitask_negative_fraction);
+        CHECK(m.reward.disc_term == dm.reward.disc_term);
+        CHECK(m.proximity_data.retest_flags == dm.proximity_data.retest_flags);
+        CHECK(m.target_cut_after_success == dm.target_cut_after_success);
+        CHECK(m.proximity_data.gamma == Approx(1.0 / 100));
+        CHECK(m.proximity_data.relabel_batch == dm.proximity_data.relabel_batch);
+        CHECK(m.proximity.ensemble == dm.proximity.ensemble);
+        CHECK(m.proximity.disagreement_penalty == dm.proximity.disagreement_penalty);
+    }
+    s.disc_negatives = "current-rollout";
+    s.disc_policy_buffer = 5000;
+    s.gail_pool_negatives = 0;
+    s.mpirl_disc_reward = "logit";
+    s.prox_flags = "retested";
+    s.prox_cut_after_success = 10;
+    s.prox_gamma = 0.002;
+    s.prox_anchors = 128;
+    s.prox_ensemble = 5;
+    s.prox_disagreement = 0.5;
+    ex::validate(s);
+    const auto m = ex::method_config<M>(s, "mpirl", t, 100);
+    const auto g = ex::method_config<G>(s, "gail", t, 100);
+    const auto p = ex::method_config<P>(s, "goalpro", t, 100);
+    CHECK(m.current_rollout_negatives);
+    CHECK(g.current_rollout_negatives);
+    CHECK(m.policy_buffer == 5000);
+    CHECK(g.policy_buffer == 5000);
+    CHECK(g.multitask_negative_fraction == 0);
+    CHECK(m.reward.disc_term == reward::DiscriminatorTerm::Logit);
+    s.mpirl_disc_reward = "neg-log-one-minus-d";
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).reward.disc_term == reward::DiscriminatorTerm::NegLogOneMinusD);
+    CHECK(m.proximity_data.retest_flags);
+    CHECK(m.target_cut_after_success == 10);
+    CHECK(m.proximity_data.gamma == 0.002);
+    CHECK(m.proximity_data.relabel_batch == 128);
+    for (const auto& o : {m.proximity, p.proximity}) {
+        CHECK(o.ensemble == 5);
+        CHECK(o.disagreement_penalty == 0.5);
+    }
+    CHECK(ex::settings_json(s).at("prox_flags") == "retested");
+    const std::vector<std::pair<std::function<void(ex::Settings&)>, std::string>> bad = {
+        {[](ex::Settings& x) { x.disc_negatives = "all"; }, "--disc-negatives"},
+        {[](ex::Settings& x) { x.disc_policy_buffer = 0; }, "--disc-policy-buffer"},
+        {[](ex::Settings& x) { x.gail_pool_negatives = 1.5; }, "--gail-pool-negatives"},
+        {[](ex::Settings& x) { x.mpirl_disc_reward = "log-d"; }, "--mpirl-disc-reward"},
+        {[](ex::Settings& x) { x.prox_flags = "sometimes"; }, "--prox-flags"},
+        {[](ex::Settings& x) { x.prox_cut_after_success = -2; }, "--prox-cut-after-success"},
+        {[](ex::Settings& x) { x.prox_gamma = 2; }, "--prox-gamma"},
+        {[](ex::Settings& x) { x.prox_anchors = 0; }, "--prox-anchors"},
+        {[](ex::Settings& x) { x.prox_ensemble = 0; }, "--prox-ensemble"},
+        {[](ex::Settings& x) { x.prox_disagreement = -1; }, "--prox-disagreement"},
+    };
+    for (const auto& [edit, flag] : bad) {
+        ex::Settings x = ex::family_defaults<PointFamily>();
+        edit(x);
+        CHECK_THROWS_WITH(ex::validate(x), Catch::Contains(flag));
+    }
 }
 
 TEST_CASE("experiment: tasks resolve by index or name, and bad ones are named") {

@@ -469,6 +469,39 @@ TEST_CASE("MPIRL: pretrained P rises towards the target goal along a corridor", 
     REQUIRE(prox(6) < -0.7f);
 }
 
+TEST_CASE("MPIRL: P's target states end after the first success, D's negatives are the last rollout's",
+          "[irl][mpirl][proximity]") {
+    const Env env = small_maze();
+    const auto demos = small_demos(env);
+    Index whole = 0, cut = 0;
+    for (const auto& d : demos.task(0).demos()) {
+        REQUIRE(d.first_success() >= 0);  // the expert reaches the goal, and collection records when
+        REQUIRE(d.first_success() + 7 < d.length());  // and stays there, so the cut drops states
+        whole += d.length();
+        cut += d.first_success() + 2 + 5;
+    }
+    irl::MpirlConfig cfg = small_config();
+    cfg.train.total_steps = 0;
+    Method full(env, demos, 0, cfg, small_ppo(), 1);
+    full.train();
+    REQUIRE(full.proximity_data().num_target_states() == whole);
+    cfg.target_cut_after_success = 5;
+    Method trimmed(env, demos, 0, cfg, small_ppo(), 1);
+    trimmed.train();
+    REQUIRE(trimmed.proximity_data().num_target_states() == cut);
+    cfg.target_cut_after_success = -2;
+    REQUIRE_THROWS_WITH(Method(env, demos, 0, cfg, small_ppo(), 1), Catch::Contains("target_cut_after_success"));
+
+    cfg = small_config();  // two iterations of 400 steps
+    Method fifo(env, demos, 0, cfg, small_ppo(), 1);
+    fifo.train();
+    REQUIRE(fifo.policy_pairs().size() == 800);
+    cfg.current_rollout_negatives = true;
+    Method latest(env, demos, 0, cfg, small_ppo(), 1);
+    latest.train();
+    REQUIRE(latest.policy_pairs().size() == 400);
+}
+
 TEST_CASE("MPIRL: bad demos and bad config values raise clear errors", "[irl][mpirl][errors]") {
     const Env env = small_maze();
     const data::MultiTaskDataset<float> demos = small_demos(env);

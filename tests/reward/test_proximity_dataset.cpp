@@ -5,6 +5,7 @@
 
 #include <mpirl/reward/proximity_dataset.hpp>
 
+#include <cmath>
 #include <filesystem>
 
 using namespace mpirl;
@@ -131,6 +132,46 @@ TEST_CASE("Proximity: target demos are never relabelled", "[reward][proximity]")
     // relabel() draws only non-target trajectories: with none, nothing happens
     REQUIRE(d.relabel([](const MatrixD& s) { return VectorD::Constant(s.cols(), -1.0); }, rng) == 0);
     REQUIRE(d.trajectory(0).labels.isZero());
+}
+
+TEST_CASE("Proximity: retested flags are dropped when D no longer calls the anchor expert", "[reward][proximity]") {
+    Dataset d(1, 1, opts(0.25));
+    d.add_multitask(corridor(6), zeros_act(6));
+    d.relabel_from(0, 3, true, -0.9, /*retest*/ true);
+    const auto& tr = d.trajectory(0);
+    REQUIRE(tr.expert[3] == 1);
+    d.relabel_from(0, 3, true, -0.9, true);  // still expert: kept
+    REQUIRE(tr.expert[3] == 1);
+    REQUIRE(tr.labels(3) == 0.0);
+    d.relabel_from(0, 3, false, -0.6, true);  // D says no: unflagged, anchored at P's prediction
+    REQUIRE(tr.expert[3] == 0);
+    REQUIRE(tr.labels(3) == Approx(-0.6));
+    REQUIRE(tr.labels(2) == Approx(-0.85));
+    REQUIRE(tr.labels(0) == -1.0);
+    REQUIRE(d.num_flagged() == 0);
+    d.relabel_from(0, 3, true, -0.5, true);
+    REQUIRE_THROWS_AS(d.relabel_from(0, 3, false, std::nan(""), true), NumericError);
+
+    // through relabel(): with retest_flags a pass whose D flags nothing clears
+    // the flags it draws; without, and in relabelling without D, flags stay
+    for (bool retest : {false, true}) {
+        reward::ProximityOptions o = opts(0.25);
+        o.relabel_batch = 64;
+        o.retest_flags = retest;
+        Dataset e(1, 1, o);
+        e.add_multitask(corridor(4), zeros_act(4));
+        Rng rng(5);
+        auto p = [](const MatrixD& s) { return VectorD::Constant(s.cols(), -0.5); };
+        auto all = [](const MatrixD& s, const MatrixD&) { return std::vector<std::uint8_t>(static_cast<std::size_t>(s.cols()), 1); };
+        auto none = [](const MatrixD& s, const MatrixD&) { return std::vector<std::uint8_t>(static_cast<std::size_t>(s.cols()), 0); };
+        REQUIRE(e.relabel(p, all, rng) == 4);
+        REQUIRE(e.num_flagged() == 4);
+        e.relabel(p, rng);  // no D: the flags are not tested
+        REQUIRE(e.num_flagged() == 4);
+        REQUIRE(e.relabel(p, none, rng) == 0);
+        REQUIRE(e.num_flagged() == (retest ? 0 : 4));
+        if (retest) REQUIRE(e.trajectory(0).labels(3) == Approx(-0.5));
+    }
 }
 
 TEST_CASE("Proximity: relabel() anchors at a drawn state using batched predictions", "[reward][proximity]") {

@@ -542,6 +542,129 @@ TEST_CASE("MPIRL reward combines D and P, with shaping and ablations", "[reward]
     REQUIRE_THROWS_AS(reward::MpirlReward<float>(dr, p, ro), InvalidArgument);
 }
 
+TEST_CASE("MPIRL reward: D's term as probability, -log(1 - D) or logit", "[reward][mpirl]") {
+    Rng rng(5);
+    const auto data = synthetic_dataset(2, 3, 20, rng);
+    reward::MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 8;
+    o.head_hidden = {16};
+    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
+    reward::ProximityModelOptions mo;
+    mo.hidden = {16};
+    reward::ProximityModel<float> p(2, mo, rng);
+    TransitionBatch<float> b;
+    b.obs = MatrixF::Random(2, 16) * 3.0f;
+    b.act = MatrixF::Random(2, 16) * 3.0f;
+    for (auto cond : {reward::DemoConditioning::SampleOne, reward::DemoConditioning::MeanOfAll}) {
+        reward::TargetDiscriminatorReward<float> dr(d, data, 0, cond);
+        Rng r0(3), r1(3);
+        const VectorF prob = dr.probability(b.obs, b.act, r0);
+        const VectorF z = dr.logits(b.obs, b.act, r1);  // the same demo drawn under SampleOne
+        for (Index i = 0; i < z.size(); ++i) REQUIRE(1.0 / (1.0 + std::exp(-double(z(i)))) == Approx(prob(i)).epsilon(1e-4));
+        auto term = [&](reward::DiscriminatorTerm form) {
+            reward::MpirlRewardOptions ro;
+            ro.disc_term = form;
+            reward::MpirlReward<float> r(dr, p, ro);
+            Rng g(3);
+            return VectorF(r.terms(b, g).discriminator);
+        };
+        REQUIRE(term(reward::DiscriminatorTerm::Probability).isApprox(prob));
+        REQUIRE(term(reward::DiscriminatorTerm::Logit).isApprox(z, 1e-4f));
+        const VectorF nl = term(reward::DiscriminatorTerm::NegLogOneMinusD);
+        for (Index i = 0; i < nl.size(); ++i) {
+            REQUIRE(nl(i) == Approx(-std::log(1.0 - double(prob(i)))).epsilon(1e-3));
+            REQUIRE(nl(i) > 0.0f);
+        }
+    }
+}
+
+TEST_CASE("Proximity ensemble: P is the members' mean and the reward subtracts their disagreement",
+          "[reward][proximity]") {
+    reward::ProximityModelOptions mo;
+    mo.hidden = {16};
+    MatrixF s = MatrixF::Random(3, 40);
+    {  // one member: score() is predict(), and the first network is drawn as before
+        Rng a(9), b(9);
+        reward::ProximityModel<float> one(3, mo, a);
+        mo.ensemble = 3;
+        mo.disagreement_penalty = 2.0;
+        reward::ProximityModel<float> three(3, mo, b);
+        REQUIRE(one.score(s) == one.predict(s));
+        REQUIRE(three.ensemble_size() == 3);
+        REQUIRE(three.members(s).col(0) == one.predict(s));
+        const MatrixF m = three.members(s);
+        const VectorF mean = m.rowwise().mean();
+        REQUIRE(three.predict(s).isApprox(mean));
+        for (Index i = 0; i < s.cols(); ++i) {
+            double var = 0.0;
+            for (Index k = 0; k < 3; ++k) var += std::pow(double(m(i, k)) - double(mean(i)), 2) / 3.0;
+            REQUIRE(three.score(s)(i) == Approx(double(mean(i)) - 2.0 * std::sqrt(var)).margin(1e-5));
+        }
+        // different initial weights: the members disagree before training
+        REQUIRE((m.col(0) - m.col(1)).cwiseAbs().maxCoeff() > 1e-3f);
+    }
+    // training pulls every member to the labels, and their disagreement shrinks where data is
+    Rng rng(10);
+    reward::ProximityOptions po;
+    po.relabel_batch = 8;
+    reward::ProximityDataset<float> data(3, 1, po);
+    MatrixF target = MatrixF::Random(3, 30);
+    target.row(0).array() += 3.0f;
+    data.add_target(target, MatrixF::Zero(1, 30));
+    MatrixF other = MatrixF::Random(3, 60);
+    other.row(0).array() -= 3.0f;
+    data.add_multitask(other, MatrixF::Zero(1, 60));
+    mo.ensemble = 4;
+    mo.disagreement_penalty = 1.0;
+    mo.batch_size = 64;
+    reward::ProximityModel<float> ens(3, mo, rng);
+    const double sd_before = (ens.predict(target) - ens.score(target)).mean();
+    const double loss0 = ens.train(data, 1, rng);
+    ens.train(data, 300, rng);
+    const double loss = ens.train(data, 20, rng);
+    REQUIRE(loss < 0.1 * loss0);
+    const MatrixF mt = ens.members(target), mn = ens.members(other);
+    INFO("members on target states: min " << mt.minCoeff() << ", mean " << mt.mean() << "; on the others: max "
+                                          << mn.maxCoeff());
+    // (measured: target states min -0.30, mean -0.15; the others at most -0.87)
+    REQUIRE(mt.mean() > -0.25f);
+    REQUIRE((mt.array() > -0.45f).all());
+    REQUIRE((mn.array() < -0.75f).all());
+    REQUIRE((ens.predict(target) - ens.score(target)).mean() < sd_before);
+    // checkpoints hold every member
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_prox_ensemble.bin";
+    {
+        ArchiveWriter w;
+        ens.save(w, "p");
+        w.save(path, "MPIRLTST", 1);
+    }
+    Rng other_rng(77);
+    reward::ProximityModel<float> back(3, mo, other_rng);
+    {
+        ArchiveReader r(path, "MPIRLTST", 1, 1);
+        back.load(r, "p");
+    }
+    REQUIRE(back.members(target) == ens.members(target));
+    mo.ensemble = 2;
+    reward::ProximityModel<float> smaller(3, mo, other_rng);
+    {
+        ArchiveReader r(path, "MPIRLTST", 1, 1);
+        smaller.load(r, "p");  // extra members in the file are not read
+    }
+    mo.ensemble = 5;
+    reward::ProximityModel<float> larger(3, mo, other_rng);
+    {
+        ArchiveReader r(path, "MPIRLTST", 1, 1);
+        REQUIRE_THROWS_AS(larger.load(r, "p"), FormatError);
+    }
+    std::filesystem::remove(path);
+    mo.ensemble = 0;
+    REQUIRE_THROWS_WITH(reward::ProximityModel<float>(3, mo, rng), Catch::Contains("ensemble"));
+    mo.ensemble = 2;
+    mo.disagreement_penalty = -1.0;
+    REQUIRE_THROWS_WITH(reward::ProximityModel<float>(3, mo, rng), Catch::Contains("disagreement_penalty"));
+}
+
 // ---- AIRL's discriminator ----
 
 namespace {

@@ -9,7 +9,8 @@
 //   /                       attributes: dataset_id, total_episodes, total_steps,
 //                           minari_version, algorithm_name, env_name,
 //                           obs_dim, act_dim, task_names, mpirl_format_version
-//   /episode_<i>/           attributes: id, total_steps, seed, task_id, success
+//   /episode_<i>/           attributes: id, total_steps, seed, task_id, success,
+//                           first_success (only when recorded)
 //       observations        (T+1, obs_dim) float32|float64
 //       actions             (T, act_dim)   float32|float64
 //       rewards             (T,)           float32|float64

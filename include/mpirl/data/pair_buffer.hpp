@@ -35,6 +35,19 @@ public:
             size_ = std::min(size_ + 1, capacity());
         }
     }
+    /// Drops every stored pair and keeps exactly these (the current rollout
+    /// only, as robot-learning's GAIL trains on); the capacity grows if they
+    /// do not fit.
+    void replace(const Eigen::Ref<const Matrix<S>>& obs, const Eigen::Ref<const Matrix<S>>& act) {
+        check_shape(obs, obs_.rows(), -1, "PairBuffer observations");
+        check_shape(act, act_.rows(), obs.cols(), "PairBuffer actions");
+        if (obs.cols() > capacity()) {
+            obs_.resize(Eigen::NoChange, obs.cols());
+            act_.resize(Eigen::NoChange, obs.cols());
+        }
+        size_ = next_ = 0;
+        add(obs, act);
+    }
     /// The stored pairs (obs_dim x size, act_dim x size), in storage order.
     Matrix<S> observations() const { return obs_.leftCols(size_); }
     Matrix<S> actions() const { return act_.leftCols(size_); }
@@ -60,8 +73,14 @@ public:
     void load(ArchiveReader& r, std::string_view prefix) {
         const std::string p(prefix);
         const Index size = r.read_i64(p + ".size"), next = r.read_i64(p + ".next");
-        if (size < 0 || size > capacity() || next < 0 || next >= capacity())
+        // A buffer that replace() grew beyond its capacity was saved full (next 0).
+        const bool grown = size > capacity() && next == 0;
+        if (size < 0 || (size > capacity() && !grown) || next < 0 || next >= std::max<Index>(capacity(), 1))
             r.fail(p + ".size", "does not fit a buffer of capacity " + std::to_string(capacity()));
+        if (grown) {
+            obs_.resize(Eigen::NoChange, size);
+            act_.resize(Eigen::NoChange, size);
+        }
         const Matrix<S> o = r.read_array<S>(p + ".obs", obs_.rows(), size);
         const Matrix<S> a = r.read_array<S>(p + ".act", act_.rows(), size);
         obs_.leftCols(size) = o;

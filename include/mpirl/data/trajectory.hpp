@@ -25,7 +25,8 @@ namespace mpirl::data {
 /// The rewards are the environment's true rewards. They are kept so that a
 /// file round-trips to Minari and for logging; no IRL method reads them.
 /// `success` is latched: true if the task's success condition held after any
-/// step. `task_id` is the environment task the episode was recorded in, and
+/// step; `first_success` is the first step t whose result reported it (the
+/// success holds in observation t + 1), -1 if none or not recorded. `task_id` is the environment task the episode was recorded in, and
 /// `seed` the seed of the Rng the episode was reset (and, for collected
 /// demos, acted) with, so `Rng(seed)` replays it.
 ///
@@ -89,6 +90,7 @@ public:
         trunc_.clear();
         steps_ = 0;
         success_ = false;
+        first_success_ = -1;
     }
 
     /// Appends one step: the action taken in the last observation and what
@@ -122,6 +124,7 @@ public:
         rew_(steps_) = result.reward;
         term_.push_back(result.terminated);
         trunc_.push_back(result.truncated);
+        if (result.success && first_success_ < 0) first_success_ = steps_;
         success_ = success_ || result.success;
         ++steps_;
     }
@@ -180,10 +183,21 @@ public:
     /// True once the last recorded step terminated or was truncated.
     bool ended() const { return steps_ > 0 && (term_.back() || trunc_.back()); }
     bool success() const { return success_; }
+    /// The first step whose result reported success, or -1 (none, or an
+    /// episode built from arrays or read from a file without the field).
+    Index first_success() const { return first_success_; }
     Index task_id() const { return task_id_; }
     std::uint64_t seed() const { return seed_; }
 
     void set_success(bool s) { success_ = s; }
+    /// Sets first_success(): -1, or a step in [0, length()) (then success() too).
+    void set_first_success(Index t) {
+        if (t < -1 || t >= steps_)
+            throw InvalidArgument("Trajectory::set_first_success: step " + std::to_string(t) + " outside [-1, " +
+                                  std::to_string(steps_) + ")");
+        first_success_ = t;
+        if (t >= 0) success_ = true;
+    }
     void set_task_id(Index task) {
         if (task < 0) throw InvalidArgument("Trajectory::set_task_id: task id must be >= 0, got " + std::to_string(task));
         task_id_ = task;
@@ -193,8 +207,10 @@ public:
     /// The same episode with another scalar type (e.g. double env, float file).
     template <class T>
     Trajectory<T> cast() const {
-        return Trajectory<T>(observations().template cast<T>(), actions().template cast<T>(),
-                             rewards().template cast<T>(), term_, trunc_, success_, task_id_, seed_);
+        Trajectory<T> out(observations().template cast<T>(), actions().template cast<T>(),
+                          rewards().template cast<T>(), term_, trunc_, success_, task_id_, seed_);
+        out.set_first_success(first_success_);
+        return out;
     }
 
     /// Checks shapes and values; `where` names the episode in messages
@@ -216,7 +232,7 @@ public:
         return a.steps_ == b.steps_ && a.obs_dim() == b.obs_dim() && a.act_dim() == b.act_dim() &&
                a.observations() == b.observations() && a.actions() == b.actions() && a.rewards() == b.rewards() &&
                a.term_ == b.term_ && a.trunc_ == b.trunc_ && a.success_ == b.success_ &&
-               a.task_id_ == b.task_id_ && a.seed_ == b.seed_;
+               a.first_success_ == b.first_success_ && a.task_id_ == b.task_id_ && a.seed_ == b.seed_;
     }
 
 private:
@@ -250,6 +266,7 @@ private:
     Index steps_ = 0;
     Index act_dim_ = -1;
     bool success_ = false;
+    Index first_success_ = -1;
     Index task_id_ = 0;
     std::uint64_t seed_ = 0;
 };

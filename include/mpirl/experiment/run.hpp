@@ -100,6 +100,17 @@ typename M::config_type method_config(const Settings& s, const std::string& name
         c.discriminator.grad_penalty = s.mpirl_grad_penalty;
         c.discriminator.label_smoothing = s.disc_label_smoothing;
         c.discriminator.instance_noise = s.disc_instance_noise;
+        c.current_rollout_negatives = s.disc_negatives == "current-rollout";
+        c.policy_buffer = s.disc_policy_buffer;
+        c.reward.disc_term = s.mpirl_disc_reward == "logit"                 ? reward::DiscriminatorTerm::Logit
+                             : s.mpirl_disc_reward == "neg-log-one-minus-d" ? reward::DiscriminatorTerm::NegLogOneMinusD
+                                                                            : reward::DiscriminatorTerm::Probability;
+        c.proximity_data.retest_flags = s.prox_flags == "retested";
+        c.target_cut_after_success = s.prox_cut_after_success;
+        if (s.prox_gamma > 0.0) c.proximity_data.gamma = s.prox_gamma;
+        c.proximity_data.relabel_batch = s.prox_anchors;
+        c.proximity.ensemble = s.prox_ensemble;
+        c.proximity.disagreement_penalty = s.prox_disagreement;
     } else if constexpr (M::name == "gail" || M::name == "airl") {
         c.disc_updates = s.disc_updates;
         c.discriminator.lr = s.disc_lr;
@@ -107,9 +118,14 @@ typename M::config_type method_config(const Settings& s, const std::string& name
             c.discriminator.grad_penalty = s.gail_grad_penalty;
             c.discriminator.label_smoothing = s.disc_label_smoothing;
             c.discriminator.instance_noise = s.disc_instance_noise;
+            c.current_rollout_negatives = s.disc_negatives == "current-rollout";
+            c.policy_buffer = s.disc_policy_buffer;
+            c.multitask_negative_fraction = s.gail_pool_negatives;
         }
     } else if constexpr (M::name == "goalpro") {
         c.delta = std::exp(-1.0 / horizon);
+        c.proximity.ensemble = s.prox_ensemble;
+        c.proximity.disagreement_penalty = s.prox_disagreement;
     }
     return c;
 }

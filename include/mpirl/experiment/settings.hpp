@@ -134,6 +134,16 @@ struct Settings {
     double mpirl_grad_penalty = 0.0;               // MPIRL: D(tau, s, a)'s gradient-penalty weight (MultiTaskDiscriminatorOptions)
     double disc_label_smoothing = 0.0;             // MPIRL and GAIL: D's BCE targets 1 - eps and eps
     double disc_instance_noise = 0.0;              // MPIRL and GAIL: std of noise on D's standardised training inputs
+    std::string disc_negatives = "fifo";           // MPIRL and GAIL: D's policy negatives, fifo or current-rollout
+    Index disc_policy_buffer = 20000;              // MPIRL and GAIL: the FIFO's size in pairs (policy_buffer)
+    double gail_pool_negatives = 0.5;              // GAIL: share of D's negatives from the pool (multitask_negative_fraction)
+    std::string mpirl_disc_reward = "probability"; // MPIRL: D's reward term, probability, neg-log-one-minus-d or logit
+    std::string prox_flags = "permanent";          // MPIRL: relabelling's expert flags, permanent or retested
+    Index prox_cut_after_success = -1;             // MPIRL: P's target states end this many after the first success (-1: whole demos)
+    double prox_gamma = 0.0;                       // MPIRL: P's label decrement per step (0: 1 / horizon)
+    Index prox_anchors = 64;                       // MPIRL: anchors per relabelling pass (relabel_batch)
+    Index prox_ensemble = 1;                       // MPIRL and GoalPro: proximity networks in the ensemble
+    double prox_disagreement = 0.0;                // MPIRL and GoalPro: reward penalty per unit of the ensemble's std
     int jobs = 0;                      // runs in parallel; 0: one per core
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -338,6 +348,37 @@ inline const std::vector<Option>& options() {
         {"--mpirl-grad-penalty", "mpirl_grad_penalty", &S::mpirl_grad_penalty,
          "MPIRL: weight of a gradient penalty on D(tau, s, a)'s (s, a) inputs at expert-negative interpolates (0: none)",
          C::non_negative(), {"grad_penalty"}},
+        {"--disc-negatives", "disc_negatives", &S::disc_negatives,
+         "MPIRL and GAIL: the discriminator's policy negatives, fifo (the last --disc-policy-buffer pairs) or "
+         "current-rollout (this iteration's pairs only, robot-learning's)",
+         C::one_of({"fifo", "current-rollout"})},
+        {"--disc-policy-buffer", "disc_policy_buffer", &S::disc_policy_buffer,
+         "MPIRL and GAIL: policy pairs kept as the discriminator's negatives (with --disc-negatives fifo)",
+         C::positive(), {"policy_buffer"}},
+        {"--gail-pool-negatives", "gail_pool_negatives", &S::gail_pool_negatives,
+         "GAIL: share of the discriminator's negatives drawn from the pool's demos (0: policy pairs only, "
+         "robot-learning's)",
+         C::range(0, 1), {"multitask_negative_fraction"}},
+        {"--mpirl-disc-reward", "mpirl_disc_reward", &S::mpirl_disc_reward,
+         "MPIRL: the discriminator's reward term, probability (D, the paper), neg-log-one-minus-d (-log(1 - D)) or "
+         "logit (log D - log(1 - D))",
+         C::one_of({"probability", "neg-log-one-minus-d", "logit"})},
+        {"--prox-flags", "prox_flags", &S::prox_flags,
+         "MPIRL: states the discriminator flags expert in relabelling stay flagged, permanent (the paper), or "
+         "retested (unflagged when a later pass finds D below --c-thresh)",
+         C::one_of({"permanent", "retested"})},
+        {"--prox-cut-after-success", "prox_cut_after_success", &S::prox_cut_after_success,
+         "MPIRL: P's expert states of a target demo end this many steps after its first success (-1: whole demos)",
+         C::range(-1, 1e9), {"target_cut_after_success"}},
+        {"--prox-gamma", "prox_gamma", &S::prox_gamma,
+         "MPIRL: the proximity label's decrement per step (0: 1 / horizon, the default)", C::range(0, 1)},
+        {"--prox-anchors", "prox_anchors", &S::prox_anchors, "MPIRL: anchors per proximity relabelling pass",
+         C::positive(), {"relabel_batch"}},
+        {"--prox-ensemble", "prox_ensemble", &S::prox_ensemble,
+         "MPIRL and GoalPro: proximity networks in an ensemble (P is their mean)", C::range(1, 64), {"ensemble"}},
+        {"--prox-disagreement", "prox_disagreement", &S::prox_disagreement,
+         "MPIRL and GoalPro: the reward's proximity is lowered by this times the ensemble members' std",
+         C::non_negative(), {"disagreement_penalty"}},
         {"--jobs", "", &S::jobs, "runs in parallel, at most 256 (default 0: the number of cores)", C::range(0, kMaxJobs),
          {}, false},
         {"--out", "", &S::out, "output folder (one runner at a time: <out>/.lock)", C::none()},

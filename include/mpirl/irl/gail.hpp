@@ -38,6 +38,9 @@ struct GailConfig {
     Index disc_updates = 5;     ///< D gradient steps per iteration
     Index disc_batch = 128;     ///< positives per D step, and as many negatives
     Index policy_buffer = 20000;  ///< recent policy pairs kept as D's negatives
+    /// Ours as an option (robot-learning's GAIL): D's policy negatives are the
+    /// current rollout's pairs only, not a FIFO of the last policy_buffer.
+    bool current_rollout_negatives = false;
     /// Share of D's negatives drawn from D_multi (uniform over its tasks);
     /// the rest are policy pairs. Ignored (all policy) without a pool.
     double multitask_negative_fraction = 0.5;
@@ -102,7 +105,12 @@ private:
         for (Index k = 0; k < this->cfg_.disc_pretrain_steps; ++k) disc_step(true);
     }
 
-    void store(const rl::Rollout<S>& rollout) { policy_.add(rollout.obs, rollout.env_actions); }
+    void store(const rl::Rollout<S>& rollout) {
+        if (this->cfg_.current_rollout_negatives)
+            policy_.replace(rollout.obs, rollout.env_actions);
+        else
+            policy_.add(rollout.obs, rollout.env_actions);
+    }
 
     void reward_diagnostics(const rl::Rollout<S>& rollout, IterationInfo& info) {
         info.diagnostics["reward/D"] = static_cast<double>(disc_.probability(rollout.obs, rollout.env_actions).mean());

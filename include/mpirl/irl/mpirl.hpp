@@ -32,6 +32,12 @@ struct MpirlConfig {
     reward::ProximityModelOptions proximity;               ///< 2 x 256 tanh, lr 1e-3
     reward::ProximityOptions proximity_data;               ///< gamma (default 1/1500, Maze2D's horizon), relabel batch, mode
     double c_thresh = 0.5;                         ///< D above this marks an expert state in relabelling
+    /// Ours as an option (goal_prox_il cuts its demos at the goal): P's
+    /// expert states are each target demo's states up to the first one in
+    /// which success holds, plus this many more; -1 (the default) keeps the
+    /// whole demo. D always sees whole demos; demos without a recorded
+    /// success step (data::Trajectory::first_success) are kept whole.
+    Index target_cut_after_success = -1;
 
     // stage 1
     Stage1Options stage1;               ///< BC of the actor (paper Eq. 5), normaliser, critic warm-up
@@ -44,10 +50,15 @@ struct MpirlConfig {
     Index prox_iterations = 50;     ///< P gradient steps per iteration (one epoch)
     Index relabel_passes = 1;       ///< relabelling passes (of proximity_data.relabel_batch anchors) per iteration
     Index policy_buffer = 20000;    ///< recent policy pairs kept as D's negatives
+    /// Ours as an option (robot-learning's GAIL): D's policy negatives are the
+    /// current rollout's pairs only, not a FIFO of the last policy_buffer.
+    bool current_rollout_negatives = false;
 
     void validate() const {
         ConfigCheck("MpirlConfig")
             .require(c_thresh > 0.0 && c_thresh < 1.0, "c_thresh must lie in (0, 1)", c_thresh)
+            .require(target_cut_after_success >= -1, "target_cut_after_success must be >= -1 (-1: no cut)",
+                     static_cast<double>(target_cut_after_success))
             .at_least(0, {{"prox_pretrain_epochs", prox_pretrain_epochs}, {"disc_pretrain_steps", disc_pretrain_steps},
                           {"disc_updates", disc_updates}, {"prox_iterations", prox_iterations},
                           {"relabel_passes", relabel_passes}})
@@ -74,6 +85,7 @@ public:
     reward::ProximityModel<S>& proximity() { return prox_; }
     reward::ProximityDataset<S>& proximity_data() { return dprox_; }
     Reward& reward() { return reward_; }
+    const data::PairBuffer<S>& policy_pairs() const { return policy_; }
 
 private:
     /// One relabelling pass of P's data, with D's expert flags (D > c_thresh).
@@ -89,6 +101,13 @@ private:
                               this->rng_);
     }
 
+    /// How many of a target demo's states P's data takes as expert states.
+    Index prox_states_of(const data::Trajectory<S>& d) const {
+        const Index cut = this->cfg_.target_cut_after_success;
+        if (cut < 0 || d.first_success() < 0) return d.length();
+        return std::min(d.length(), d.first_success() + 2 + cut);  // observation first_success + 1 is the first success
+    }
+
     // ---- the trainer's hooks ----
     /// P's data (target and pool demos), D's offline pretraining, then P's
     /// pretraining epochs, each followed by a relabelling pass (with D's
@@ -97,8 +116,10 @@ private:
         const MpirlConfig& c = this->cfg_;
         disc_.fit_input_scaler(all_obs, all_act);
         prox_.fit_input_scaler(all_obs);
-        for (const auto& d : this->demos_.task(this->target_).demos())
-            dprox_.add_target(d.observations().leftCols(d.length()), d.actions());
+        for (const auto& d : this->demos_.task(this->target_).demos()) {
+            const Index n = prox_states_of(d);
+            dprox_.add_target(d.observations().leftCols(n), d.actions().leftCols(n));
+        }
         for (Index t : this->pool_)
             for (const auto& d : this->demos_.task(t).demos())
                 dprox_.add_multitask(d.observations().leftCols(d.length()), d.actions());
@@ -117,7 +138,10 @@ private:
 
     /// Policy pairs for D's negatives; policy episodes for P's data, at P's prediction (or -1).
     void store(const rl::Rollout<S>& rollout) {
-        policy_.add(rollout.obs, rollout.env_actions);
+        if (this->cfg_.current_rollout_negatives)
+            policy_.replace(rollout.obs, rollout.env_actions);
+        else
+            policy_.add(rollout.obs, rollout.env_actions);
         const bool predicted = this->cfg_.proximity_data.policy_label == reward::PolicyLabel::Prediction;
         for (const auto& ep : rollout.episodes) {
             const Index T = ep.length();

@@ -1,9 +1,11 @@
 // mpirl/reward/mpirl_reward.hpp
 // MPIRL's combined reward (paper Eq. 4): R(s, a) = D(s, a) + lambda * P(s),
 // or with potential-based shaping R = D(s, a) + lambda * (P(s') - P(s)), and
-// the paper's ablations (discriminator only, proximity only).
+// the paper's ablations (discriminator only, proximity only). D's term may be
+// taken as -log(1 - D) or as D's logit instead (ours, off by default).
 #pragma once
 
+#include <cmath>
 #include <string>
 
 #include "mpirl/core/error.hpp"
@@ -19,11 +21,19 @@ enum class ProximityShaping {
     PotentialDifference,  ///< lambda * (P(s') - P(s)) (potential-based shaping)
 };
 
+/// How D enters MPIRL's reward (z the target-conditioned logit, D = sigmoid z).
+enum class DiscriminatorTerm {
+    Probability,      ///< D itself, in (0, 1): the paper's Eq. 4
+    NegLogOneMinusD,  ///< -log(1 - D) = softplus(z) >= 0 (ours as an option; robot-learning's GAIL reward)
+    Logit,            ///< z = log D - log(1 - D) (ours as an option; AIRL's form)
+};
+
 struct MpirlRewardOptions {
     double lambda_prox = 1.0;  ///< weight of the proximity term (paper's lambda_prox)
     ProximityShaping shaping = ProximityShaping::Additive;
     bool use_discriminator = true;  ///< false: the "proximity only" ablation
     bool use_proximity = true;      ///< false: the "discriminator only" ablation (lambda = 0)
+    DiscriminatorTerm disc_term = DiscriminatorTerm::Probability;
 };
 
 /// A RewardModel over references to the target-task discriminator reward and
@@ -41,8 +51,9 @@ public:
 
     const MpirlRewardOptions& options() const { return opt_; }
 
-    /// The two terms separately (for logging and heat maps): D(s, a) and the
-    /// proximity term as it enters the reward (before lambda).
+    /// The two terms separately (for logging and heat maps): D's term as
+    /// disc_term makes it (D(s, a) by default) and the proximity term as it
+    /// enters the reward (before lambda).
     struct Terms {
         Vector<Scalar> discriminator, proximity;
     };
@@ -50,14 +61,21 @@ public:
     Terms terms(const TransitionBatch<Scalar>& b, Rng& rng) {
         Terms t;
         const Index n = b.size();
-        t.discriminator = opt_.use_discriminator ? disc_->probability(b.obs, b.act, rng) : Vector<Scalar>::Zero(n);
+        if (!opt_.use_discriminator)
+            t.discriminator = Vector<Scalar>::Zero(n);
+        else if (opt_.disc_term == DiscriminatorTerm::Probability)
+            t.discriminator = disc_->probability(b.obs, b.act, rng);
+        else if (opt_.disc_term == DiscriminatorTerm::Logit)
+            t.discriminator = disc_->logits(b.obs, b.act, rng);
+        else
+            t.discriminator = gail_reward(disc_->logits(b.obs, b.act, rng), GailRewardForm::NegLogOneMinusD);
         if (!opt_.use_proximity) {
             t.proximity = Vector<Scalar>::Zero(n);
         } else if (opt_.shaping == ProximityShaping::Additive) {
-            t.proximity = prox_->predict(b.obs);
+            t.proximity = prox_->score(b.obs);
         } else {
             check_shape(b.next_obs, b.obs.rows(), n, "MpirlReward: next observations");
-            t.proximity = prox_->predict(b.next_obs) - prox_->predict(b.obs);
+            t.proximity = prox_->score(b.next_obs) - prox_->score(b.obs);
         }
         return t;
     }

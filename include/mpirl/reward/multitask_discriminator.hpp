@@ -170,11 +170,17 @@ public:
         return head_.forward(head_in_).row(0).transpose();
     }
 
-    /// D(tau, s, a) for one encoder input tau and a batch of pairs.
+    /// D's logit z(tau, s, a) for one encoder input tau and a batch of pairs.
+    Vector<Scalar> logits(const Matrix<Scalar>& seq, const Eigen::Ref<const Matrix<Scalar>>& obs,
+                          const Eigen::Ref<const Matrix<Scalar>>& act) {
+        const Matrix<Scalar> e = embed(std::span<const Matrix<Scalar>>(&seq, 1));
+        return logits_given(e.col(0), obs, act);
+    }
+
+    /// D(tau, s, a) = sigmoid(z) for one encoder input tau and a batch of pairs.
     Vector<Scalar> probability(const Matrix<Scalar>& seq, const Eigen::Ref<const Matrix<Scalar>>& obs,
                                const Eigen::Ref<const Matrix<Scalar>>& act) {
-        const Matrix<Scalar> e = embed(std::span<const Matrix<Scalar>>(&seq, 1));
-        Vector<Scalar> z = logits_given(e.col(0), obs, act);
+        Vector<Scalar> z = logits(seq, obs, act);
         for (Index i = 0; i < z.size(); ++i) z(i) = nn::sigmoid(z(i));
         return z;
     }
@@ -467,6 +473,22 @@ public:
         Vector<Scalar> sum = Vector<Scalar>::Zero(obs.cols());
         for (Index i = 0; i < td.size(); ++i) sum += disc_->probability(disc_->sequence(*demos_, target_, i), obs, act);
         return sum / static_cast<Scalar>(td.size());
+    }
+
+    /// D's logit for a batch of pairs: exact under SampleOne (the same draw
+    /// as probability()), the logit of the mean probability under MeanOfAll.
+    Vector<Scalar> logits(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
+                          Rng& rng) {
+        const auto& td = demos_->task(target_);
+        if (conditioning_ == DemoConditioning::SampleOne)
+            return disc_->logits(disc_->sequence(*demos_, target_, td.sample_demo_index(rng)), obs, act);
+        Vector<Scalar> z = probability(obs, act, rng);
+        constexpr double eps = 1e-7;
+        for (Index i = 0; i < z.size(); ++i) {
+            const double p = std::clamp(static_cast<double>(z(i)), eps, 1.0 - eps);
+            z(i) = static_cast<Scalar>(std::log(p) - std::log1p(-p));
+        }
+        return z;
     }
 
     Vector<Scalar> label(const TransitionBatch<Scalar>& batch, Rng& rng) { return probability(batch.obs, batch.act, rng); }

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <deque>
 #include <string>
@@ -61,6 +62,11 @@ struct ProximityOptions {
     /// the minimum -1 (ours), which relabelling then raises only from an
     /// anchor D flags expert or P ranks higher.
     PolicyLabel policy_label = PolicyLabel::Prediction;
+    /// Ours as an option: an anchor already flagged expert is tested again
+    /// by D each time it is drawn, and loses its flag (and its label 0, for
+    /// P's prediction) when D no longer calls it expert. Off: flags are for
+    /// good, as the paper's relabelling reads.
+    bool retest_flags = false;
 };
 
 template <class Scalar = float>
@@ -124,9 +130,16 @@ public:
     /// c_thresh; returns a vector of 0/1 flags) and `predict(states)` (P(s)).
     /// Anchor label y = 0 for expert states (which are then flagged and never
     /// relabelled again), else P(s_t); then label(s_{t-k}) = max(-1, y - gamma k).
-    /// Returns the number of anchors newly flagged expert.
+    /// Returns the number of anchors newly flagged expert. With retest_flags
+    /// a flagged anchor that D no longer calls expert is unflagged first.
     template <class Predict, class IsExpert>
     Index relabel(Predict&& predict, IsExpert&& is_expert, Rng& rng) {
+        return relabel_impl(std::forward<Predict>(predict), std::forward<IsExpert>(is_expert), rng, opt_.retest_flags);
+    }
+
+private:
+    template <class Predict, class IsExpert>
+    Index relabel_impl(Predict&& predict, IsExpert&& is_expert, Rng& rng, bool retest) {
         std::vector<std::size_t> candidates;
         candidates.reserve(trajectories_.size());
         for (std::size_t i = 0; i < trajectories_.size(); ++i)
@@ -159,18 +172,20 @@ public:
             const bool was_expert = trajectories_[static_cast<std::size_t>(tr)].expert[static_cast<std::size_t>(t)];
             const bool flag = flags[static_cast<std::size_t>(j)] != 0;
             if (flag && !was_expert) ++newly_expert;
-            relabel_from(tr, t, flag, static_cast<double>(pred(j)));
+            relabel_from(tr, t, flag, static_cast<double>(pred(j)), retest);
         }
         return newly_expert;
     }
 
+public:
     /// One backward relabelling from state t of trajectory `traj`. The anchor
     /// is y = 0 if the state is (or is now found to be) expert, in which case
-    /// it is flagged for good; else y = clamp(prediction, -1, 0). Earlier
-    /// states get max(-1, y - gamma k), combined with their old label by the
-    /// relabel mode; flagged states keep 0 (and restart the count when
+    /// it is flagged (for good unless `retest`: then a flagged anchor that is
+    /// not found expert now is unflagged); else y = clamp(prediction, -1, 0).
+    /// Earlier states get max(-1, y - gamma k), combined with their old label
+    /// by the relabel mode; flagged states keep 0 (and restart the count when
     /// `restart_at_expert`). Target trajectories are never changed.
-    void relabel_from(Index traj, Index t, bool anchor_is_expert, double prediction) {
+    void relabel_from(Index traj, Index t, bool anchor_is_expert, double prediction, bool retest = false) {
         if (traj < 0 || traj >= num_trajectories())
             throw InvalidArgument("ProximityDataset::relabel_from: no trajectory " + std::to_string(traj));
         Trajectory& tr = trajectories_[static_cast<std::size_t>(traj)];
@@ -179,7 +194,14 @@ public:
                                   " outside a trajectory of length " + std::to_string(tr.length()));
         if (tr.source == ProximitySource::Target) return;
         double y;
-        if (tr.expert[static_cast<std::size_t>(t)]) {
+        const bool unflag = retest && !anchor_is_expert && tr.expert[static_cast<std::size_t>(t)];
+        if (unflag) {
+            if (!std::isfinite(prediction))
+                throw NumericError("ProximityDataset::relabel_from: non-finite prediction");
+            tr.expert[static_cast<std::size_t>(t)] = 0;
+            y = std::clamp(prediction, -1.0, 0.0);
+            tr.labels(t) = static_cast<Scalar>(y);
+        } else if (tr.expert[static_cast<std::size_t>(t)]) {
             y = 0.0;
         } else if (anchor_is_expert) {
             tr.expert[static_cast<std::size_t>(t)] = 1;
@@ -195,14 +217,14 @@ public:
     }
 
     /// Relabelling without a discriminator (pretraining): only states already
-    /// flagged expert anchor at 0.
+    /// flagged expert anchor at 0 (and keep their flags).
     template <class Predict>
     Index relabel(Predict&& predict, Rng& rng) {
-        return relabel(std::forward<Predict>(predict),
+        return relabel_impl(std::forward<Predict>(predict),
                        [](const Matrix<Scalar>& s, const Matrix<Scalar>&) {
                            return std::vector<std::uint8_t>(static_cast<std::size_t>(s.cols()), 0);
                        },
-                       rng);
+                       rng, false);
     }
 
     /// A training batch for P: states (obs_dim x n) and their labels (n).

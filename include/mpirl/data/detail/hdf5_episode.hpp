@@ -36,6 +36,8 @@ void write_episode(const Writer& w, hid_t file, std::size_t index, const Traject
     w.attr_u64(g.get(), "seed", tr.seed(), where);
     w.attr_i64(g.get(), "task_id", static_cast<std::int64_t>(tr.task_id()), where);
     w.attr_bool(g.get(), "success", tr.success(), where);
+    if (tr.first_success() >= 0)
+        w.attr_i64(g.get(), "first_success", static_cast<std::int64_t>(tr.first_success()), where);
 
     // Views may carry an outer stride; copy to plain matrices for the writes.
     const Matrix<S> obs = tr.observations();
@@ -114,8 +116,16 @@ Trajectory<S> read_episode(const Reader& r, hid_t file, Index index, Index& obs_
     if (!rew.allFinite()) r.fail(where + "rewards", "contains NaN or inf");
     auto term = r.read_flags(term_d.get(), static_cast<std::size_t>(T), where + "terminations");
     auto trunc = r.read_flags(trunc_d.get(), static_cast<std::size_t>(T), where + "truncations");
-    return Trajectory<S>(std::move(obs), std::move(act), std::move(rew), std::move(term), std::move(trunc), success,
-                         static_cast<Index>(task_id), seed);
+    Trajectory<S> tr(std::move(obs), std::move(act), std::move(rew), std::move(term), std::move(trunc), success,
+                     static_cast<Index>(task_id), seed);
+    if (r.has_attr(g.get(), "first_success")) {
+        const std::int64_t first = r.attr_int(g.get(), "first_success", where);
+        if (first < -1 || first >= T)
+            r.fail(where + "first_success", "is " + std::to_string(first) + ", outside [-1, " + std::to_string(T) + ")");
+        if (first >= 0 && !success) r.fail(where + "first_success", "is set but success is false");
+        tr.set_first_success(static_cast<Index>(first));
+    }
+    return tr;
 }
 
 inline bool starts_with(const char* s, const char* prefix) { return std::strncmp(s, prefix, std::strlen(prefix)) == 0; }
