@@ -8,6 +8,7 @@
 #include <mpirl/envs/sanity.hpp>
 #include <mpirl/experiment/experiment.hpp>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -394,6 +395,39 @@ TEST_CASE("experiment: a mean curve's hold is its start against its lowest point
     CHECK_THROWS_AS(ex::curve_hold(st, 0, 10), mpirl::InvalidArgument);
     CHECK_THROWS_WITH(ex::curve_hold(st, 500, 0), Catch::Contains("episodes must be > 0"));
     CHECK_THROWS_WITH(ex::curve_hold(st, 500, 10, 1.0), Catch::Contains("after must be in [0, 1)"));
+}
+
+TEST_CASE("experiment: the normalised score puts the expert at 1 and a random policy at 0") {
+    ex::Settings s = ex::family_defaults<PointFamily>();
+    const ex::ReferenceReturns ref = ex::reference_returns<PointFamily>(s, 20);
+    CHECK(ref.episodes == 20);
+    CHECK(ref.expert > ref.random + 5.0);  // dense reward -distance: the expert closes in at once
+    CHECK(ref.normalised(ref.expert) == Approx(1.0));
+    CHECK(ref.normalised(ref.random) == Approx(0.0));
+    CHECK(ref.usable());
+    const ex::ReferenceReturns again = ex::reference_returns<PointFamily>(s, 20);
+    CHECK(again.random == ref.random);  // fixed seeds of their own
+    CHECK(again.expert == ref.expert);
+    CHECK_FALSE(ex::ReferenceReturns{}.usable());
+    CHECK_THROWS_WITH(ex::reference_returns<PointFamily>(s, 0), Catch::Contains("episodes must be > 0"));
+
+    const fs::path root = fs::temp_directory_path() / "mpirl_test_experiment_reference";
+    fs::remove_all(root);
+    ex::Settings sweep = tiny_sweep(root, 2);
+    sweep.reference_episodes = 20;
+    REQUIRE(ex::run_sweep<PointFamily>(sweep) == 0);
+    const std::string md = read_text(root / "summary.md");
+    CHECK_THAT(md, Catch::Contains("Normalised score") && Catch::Contains("| bc |"));
+    const ex::Json j = ex::Json::parse(read_text(root / "reference.json"));
+    CHECK(j.at("episodes") == 20);
+    CHECK(j.at("random_return").get<double>() == ref.random);
+    CHECK(j.at("expert_return").get<double>() == ref.expert);
+    // a run's score is its final deterministic return, normalised
+    const ex::Json run = ex::Json::parse(read_text(root / "bc" / "seed0" / "summary.json"));
+    char cell[32];
+    std::snprintf(cell, sizeof cell, "%.2f", ref.normalised(run.at("final_eval").at("deterministic_return").get<double>()));
+    CHECK_THAT(md, Catch::Contains(cell));
+    fs::remove_all(root);
 }
 
 TEST_CASE("experiment: a sweep over a user's family writes every output, resumes, and does not depend on --jobs") {

@@ -279,6 +279,8 @@ inline bool read_run_summary(RunState& r) {
             f.episodes = static_cast<Index>(episodes);
             f.deterministic.success_rate = j.at(key).at("deterministic_success").get<double>();
             f.stochastic.success_rate = j.at(key).at("stochastic_success").get<double>();
+            f.deterministic.mean_return = j.at(key).value("deterministic_return", 0.0);
+            f.stochastic.mean_return = j.at(key).value("stochastic_return", 0.0);
             return f;
         };
         r.start_eval = read_eval("stage1_eval");

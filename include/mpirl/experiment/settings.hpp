@@ -144,6 +144,7 @@ struct Settings {
     Index prox_anchors = 64;                       // MPIRL: anchors per relabelling pass (relabel_batch)
     Index prox_ensemble = 1;                       // MPIRL and GoalPro: proximity networks in the ensemble
     double prox_disagreement = 0.0;                // MPIRL and GoalPro: reward penalty per unit of the ensemble's std
+    Index reference_episodes = 0;      // episodes of the random policy and the expert behind summary.md's normalised score
     int jobs = 0;                      // runs in parallel; 0: one per core
     std::string out = "experiment_out";
     Index kill_after_steps = 0;  // testing aid: exit abruptly once a run passes this many steps
@@ -379,6 +380,11 @@ inline const std::vector<Option>& options() {
         {"--prox-disagreement", "prox_disagreement", &S::prox_disagreement,
          "MPIRL and GoalPro: the reward's proximity is lowered by this times the ensemble members' std",
          C::non_negative(), {"disagreement_penalty"}},
+        {"--reference-episodes", "", &S::reference_episodes,
+         "episodes of a uniform-random policy and of the family's expert on the target task; with N > 0 summary.md "
+         "adds the normalised score (return - random) / (expert - random) of each method's final deterministic "
+         "policy (the returns are kept in <out>/reference.json; 0: none)",
+         C::non_negative()},
         {"--jobs", "", &S::jobs, "runs in parallel, at most 256 (default 0: the number of cores)", C::range(0, kMaxJobs),
          {}, false},
         {"--out", "", &S::out, "output folder (one runner at a time: <out>/.lock)", C::none()},

@@ -16,7 +16,8 @@
 // summary.json, config.json. Per sweep (<out>/): config.json, summary.md
 // (mean +- std of the final success per method, the 100-episode final
 // evaluations, how each mean curve holds its start, MPIRL minus the next
-// best method), curves.svg (success
+// best method, and with Settings::reference_episodes the normalised score
+// against a random policy and the expert), curves.svg (success
 // curves with std bands, as the paper's Figure 4), final.svg, and .png
 // versions when gnuplot is on PATH.
 #pragma once
@@ -65,7 +66,69 @@ struct MethodStats {
         std::string per_seed;
     };
     Pair final_det, final_sto, start_det, start_sto;
+    Pair final_return;  // the final deterministic policy's mean return (per_seed unused)
 };
+
+/// The returns that set a sweep's normalised score, (return - random) /
+/// (expert - random): the mean episode return of a uniform-random policy
+/// (actions uniform in [-1, 1]^act_dim, the box every family's actions are
+/// clipped to) and of the family's expert (EnvFamily::demos), each over
+/// `episodes` episodes of the target task from fixed seeds of their own.
+struct ReferenceReturns {
+    Index episodes = 0;
+    double random = 0, expert = 0;
+    bool usable() const { return episodes > 0 && std::abs(expert - random) > 1e-9; }
+    double normalised(double ret) const { return (ret - random) / (expert - random); }
+};
+
+template <EnvFamily F>
+ReferenceReturns reference_returns(const Settings& s, Index episodes) {
+    if (episodes <= 0) throw InvalidArgument("reference_returns: episodes must be > 0, got " + std::to_string(episodes));
+    using Env = typename F::Env;
+    using S = typename Env::Scalar;
+    Env env = F::make(s);
+    const Tasks tasks = resolve_tasks<F>(s, env);
+    auto mean_return = [](const auto& episodes_of) {
+        double sum = 0;
+        for (const auto& d : episodes_of) sum += static_cast<double>(d.rewards().sum());
+        return sum / static_cast<double>(episodes_of.size());
+    };
+    ReferenceReturns ref;
+    ref.episodes = episodes;
+    Rng expert_rng(0x4e0b'a5e1'0001ULL), random_rng(0x4e0b'a5e1'0002ULL);
+    ref.expert = mean_return(F::demos(env, tasks.target, episodes, expert_rng).demos());
+    if constexpr (MultiTaskEnvironment<Env>) env.set_task(tasks.target);
+    auto uniform = [](const Env& e, const Vector<S>&, Rng& r) {
+        Vector<S> a(e.act_dim());
+        r.fill_uniform(a, -1, 1);
+        return a;
+    };
+    ref.random = mean_return(data::collect(env, uniform, episodes, random_rng).demos);
+    return ref;
+}
+
+/// reference_returns(), kept in <out>/reference.json and reused while the
+/// episode count is the same.
+template <EnvFamily F>
+ReferenceReturns cached_reference_returns(const Settings& s) {
+    const std::filesystem::path p = std::filesystem::path(s.out) / "reference.json";
+    if (std::filesystem::exists(p)) {
+        try {
+            std::ifstream in(p);
+            const Json j = Json::parse(in);
+            if (j.at("episodes").get<Index>() == s.reference_episodes)
+                return {s.reference_episodes, j.at("random_return").get<double>(), j.at("expert_return").get<double>()};
+        } catch (const std::exception&) {
+        }  // unreadable: computed again
+    }
+    const ReferenceReturns ref = reference_returns<F>(s, s.reference_episodes);
+    Json j;
+    j["episodes"] = ref.episodes;
+    j["random_return"] = ref.random;
+    j["expert_return"] = ref.expert;
+    write_file_atomic(p, j.dump(2) + "\n");
+    return ref;
+}
 
 inline MethodStats stats_of(const std::vector<const RunState*>& runs) {
     MethodStats st;
@@ -108,6 +171,7 @@ inline MethodStats stats_of(const std::vector<const RunState*>& runs) {
     st.final_sto = pair_of([](const RunState& r) { return r.final_eval ? OptD(r.final_eval->stochastic.success_rate) : OptD(); });
     st.start_det = pair_of([](const RunState& r) { return r.start_eval ? OptD(r.start_eval->deterministic.success_rate) : OptD(); });
     st.start_sto = pair_of([](const RunState& r) { return r.start_eval ? OptD(r.start_eval->stochastic.success_rate) : OptD(); });
+    st.final_return = pair_of([](const RunState& r) { return r.final_eval ? OptD(r.final_eval->deterministic.mean_return) : OptD(); });
     return st;
 }
 
@@ -187,7 +251,8 @@ inline std::vector<std::string> gnuplot_pngs(const std::filesystem::path& out, c
 }
 
 inline std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s, const std::string& family_title, const std::vector<std::unique_ptr<RunState>>& runs,
-                                                      double sweep_wall, std::vector<std::string>& pngs) {
+                                                      double sweep_wall, std::vector<std::string>& pngs,
+                                                      const ReferenceReturns& ref = {}) {
     const std::filesystem::path out(s.out);
     std::map<std::string, MethodStats> stats;
     std::map<std::string, CurveHold> holds;  // of the measured points, before any flat continuation
@@ -257,6 +322,36 @@ inline std::map<std::string, MethodStats> write_sweep_outputs(const Settings& s,
             char buf[200];
             std::snprintf(buf, sizeof buf, "| %s | %.1f%% | %.1f%% (%.0f) | %.1f | %.1f |\n", m.c_str(), 100 * h.start,
                           100 * h.lowest, h.lowest_at, 100 * std::max(0.0, h.start - h.lowest), 100 * h.point_se);
+            md << buf;
+        }
+    }
+    if (ref.usable() && any_final) {
+        char head[320];
+        std::snprintf(head, sizeof head,
+                      "\nNormalised score of the final deterministic policy, (return - random) / (expert - random), "
+                      "with the mean returns of a uniform-random policy (%.2f) and of the expert (%.2f) over %ld "
+                      "episodes each (reference.json):\n\n",
+                      ref.random, ref.expert, static_cast<long>(ref.episodes));
+        md << head << "| method | final return, deterministic | normalised score | per seed |\n|---|---:|---:|---|\n";
+        for (const auto& m : s.methods) {
+            if (!stats.count(m)) continue;
+            std::vector<double> scores;
+            for (const auto& r : runs)
+                if (r->method == m && r->status == 2 && r->final_eval)
+                    scores.push_back(ref.normalised(r->final_eval->deterministic.mean_return));
+            if (scores.empty()) continue;
+            double mean = 0, var = 0;
+            for (double x : scores) mean += x / double(scores.size());
+            for (double x : scores) var += (x - mean) * (x - mean) / double(scores.size());
+            std::string per_seed;
+            for (double x : scores) {
+                char b[24];
+                std::snprintf(b, sizeof b, "%s%.2f", per_seed.empty() ? "" : " / ", x);
+                per_seed += b;
+            }
+            char buf[200];
+            std::snprintf(buf, sizeof buf, "| %s | %.2f | %.2f +- %.2f | %s |\n", m.c_str(), stats.at(m).final_return.mean,
+                          mean, std::sqrt(var), per_seed.c_str());
             md << buf;
         }
     }
@@ -498,7 +593,8 @@ int run_sweep(const Settings& given, std::map<std::string, MethodStats>* stats_o
             std::fprintf(stderr, "run %s failed: %s\n", r->name.c_str(), r->error.c_str());
         }
     std::vector<std::string> pngs;
-    const auto stats = write_sweep_outputs(s, sweep_title<F>(s), runs, wall, pngs);
+    const ReferenceReturns ref = s.reference_episodes > 0 ? cached_reference_returns<F>(s) : ReferenceReturns{};
+    const auto stats = write_sweep_outputs(s, sweep_title<F>(s), runs, wall, pngs, ref);
     if (stats_out) *stats_out = stats;
     std::printf("%s", [&] {
         std::ifstream in(out / "summary.md");
