@@ -21,8 +21,10 @@
 //   run_experiment --config sweep.ini       (CLI11 config file with the same keys)
 //
 // Environments: maze2d (LARGE by default; tasks 0-3 are the goal balls),
-// block-stacking (tasks by index or name, e.g. purple_on_blue) and, in builds
-// with Box2D, tabletop (tasks by index or name, e.g. button-press-wall).
+// block-stacking (tasks by index or name, e.g. purple_on_blue), in builds
+// with Box2D tabletop (tasks by index or name, e.g. button-press-wall), and
+// the pool-free sanity families point-goal, key-door and reacher
+// (docs/environments/sanity.md).
 //
 // Built with MPIRL_WITH_MPI, `mpirun -np N run_experiment <the same flags>`
 // spreads the runs over N ranks that share the --out folder (docs/cluster.md).
@@ -55,9 +57,11 @@
 namespace ex = mpirl::experiment;
 
 #if MPIRL_EXAMPLE_HAS_BOX2D
-using Families = ex::FamilyList<ex::Maze2DFamily, ex::BlockStackingFamily, ex::TabletopFamily>;
+using Families = ex::FamilyList<ex::Maze2DFamily, ex::BlockStackingFamily, ex::TabletopFamily, ex::PointGoalFamily,
+                                ex::KeyDoorFamily, ex::ReacherFamily>;
 #else
-using Families = ex::FamilyList<ex::Maze2DFamily, ex::BlockStackingFamily>;
+using Families = ex::FamilyList<ex::Maze2DFamily, ex::BlockStackingFamily, ex::PointGoalFamily, ex::KeyDoorFamily,
+                                ex::ReacherFamily>;
 #endif
 
 namespace {
@@ -134,7 +138,10 @@ std::optional<int> parse_command_line(int argc, const char* const* argv, Command
     CLI::App app{"Run a sweep of IRL methods x seeds on one environment (paper section 6)"};
     app.set_config("--config", "", "read options from a config file (INI/TOML, keys as the long flags)");
     for (const auto& o : ex::options()) add_option(app, o, s, lists);
-    app.get_option("--env")->check(CLI::IsMember({"maze2d", "block-stacking", "tabletop"}));
+    // Every family this runner knows, tabletop too in a build without Box2D (refused below with the reason).
+    std::vector<std::string> envs = Families::names();
+    if (!Families::contains("tabletop")) envs.insert(envs.begin() + 2, "tabletop");
+    app.get_option("--env")->check(CLI::IsMember(envs));
     app.add_option("--vary", cl.vary_text,
                    "one sweep per value, then a table and a bar chart (Figure 5; Figure 4 over several targets). "
                    "KEY=V1,V2,... with KEY target, target-demos, pool-count, lambda, or pool-tasks (task lists "

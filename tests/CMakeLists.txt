@@ -219,6 +219,21 @@ if(MPIRL_BUILD_EXAMPLES)
     set_tests_properties("runner: ${env} sweeps default to the fine-tuning PPO preset" PROPERTIES
                          FIXTURES_REQUIRED runner_${env} LABELS runner)
   endforeach()
+  # The pool-free sanity families (docs/environments/sanity.md) on their target alone;
+  # reacher first trains its SAC expert (about 11 s).
+  foreach(env IN ITEMS point-goal key-door reacher)
+    set(dir ${CMAKE_CURRENT_BINARY_DIR}/runner_${env})
+    add_test(NAME "runner: ${env} sweep" COMMAND ${CMAKE_COMMAND} -E rm -rf ${dir})
+    add_test(NAME "runner: ${env} sweep runs" COMMAND ${runner} --env ${env} --no-pool --target-demos 2
+             --eval-episodes 2 --final-eval-episodes 10 --jobs 2 --methods bc,gail --seeds 1 --steps 2000
+             --eval-interval 1000 --checkpoint-interval 1000 --out ${dir})
+    add_test(NAME "runner: ${env} sweep wrote every output" COMMAND ${CMAKE_COMMAND} -DOUT=${dir} "-DMETHODS=bc;gail"
+             "-DSEEDS=0" -DPNG=${want_png} -P ${CMAKE_CURRENT_SOURCE_DIR}/runner/check_sweep.cmake)
+    set_tests_properties("runner: ${env} sweep" PROPERTIES FIXTURES_SETUP runner_${env}_clean LABELS runner)
+    set_tests_properties("runner: ${env} sweep runs" PROPERTIES FIXTURES_REQUIRED runner_${env}_clean
+                         FIXTURES_SETUP runner_${env} PASS_REGULAR_EXPRESSION "\\(2 demos\\), pool: none" LABELS runner)
+    set_tests_properties("runner: ${env} sweep wrote every output" PROPERTIES FIXTURES_REQUIRED runner_${env} LABELS runner)
+  endforeach()
   # An analysis (--vary): one sweep per value, then the table and bar chart.
   set(vary_dir ${CMAKE_CURRENT_BINARY_DIR}/runner_vary)
   add_test(NAME "runner: analysis" COMMAND ${CMAKE_COMMAND} -E rm -rf ${vary_dir})

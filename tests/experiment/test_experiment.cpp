@@ -7,6 +7,7 @@
 
 #include <mpirl/envs/sanity.hpp>
 #include <mpirl/experiment/experiment.hpp>
+#include <mpirl/experiment/families/sanity.hpp>
 
 #include <cstdio>
 #include <filesystem>
@@ -265,6 +266,15 @@ TEST_CASE("experiment: the reward-strength settings reach GAIL's, MPIRL's and Go
         CHECK(m.proximity.ensemble == dm.proximity.ensemble);
         CHECK(m.proximity.disagreement_penalty == dm.proximity.disagreement_penalty);
     }
+    CHECK(ex::method_config<G>(s, "gail", t, 100).discriminator.sees_action);
+    CHECK(ex::method_config<G>(s, "gail", t, 100).reward_form == irl::GailConfig{}.reward_form);
+    s.gail_reward = "logit";
+    CHECK(ex::method_config<G>(s, "gail", t, 100).reward_form == reward::GailRewardForm::Logit);
+    s.gail_reward = "log-d";
+    CHECK(ex::method_config<G>(s, "gail", t, 100).reward_form == reward::GailRewardForm::LogD);
+    s.gail_disc_input = "state";
+    CHECK_FALSE(ex::method_config<G>(s, "gail", t, 100).discriminator.sees_action);
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).discriminator.head_sees_action);  // each method its own
     s.disc_negatives = "current-rollout";
     s.disc_policy_buffer = 5000;
     s.gail_pool_negatives = 0;
@@ -300,6 +310,8 @@ TEST_CASE("experiment: the reward-strength settings reach GAIL's, MPIRL's and Go
         {[](ex::Settings& x) { x.disc_negatives = "all"; }, "--disc-negatives"},
         {[](ex::Settings& x) { x.disc_policy_buffer = 0; }, "--disc-policy-buffer"},
         {[](ex::Settings& x) { x.gail_pool_negatives = 1.5; }, "--gail-pool-negatives"},
+        {[](ex::Settings& x) { x.gail_disc_input = "action"; }, "--gail-disc-input"},
+        {[](ex::Settings& x) { x.gail_reward = "probability"; }, "--gail-reward"},
         {[](ex::Settings& x) { x.mpirl_disc_reward = "log-d"; }, "--mpirl-disc-reward"},
         {[](ex::Settings& x) { x.prox_flags = "sometimes"; }, "--prox-flags"},
         {[](ex::Settings& x) { x.prox_cut_after_success = -2; }, "--prox-cut-after-success"},
@@ -460,4 +472,92 @@ TEST_CASE("experiment: a sweep over a user's family writes every output, resumes
             CHECK(curve_without_wall(root / "one" / m / k / "curve.csv") ==
                   curve_without_wall(root / "two" / m / k / "curve.csv"));
     fs::remove_all(root);
+}
+
+// ---- the pool-free sanity families (experiment/families/sanity.hpp) ----
+
+static_assert(ex::EnvFamily<ex::PointGoalFamily>);
+static_assert(ex::EnvFamily<ex::KeyDoorFamily>);
+static_assert(ex::EnvFamily<ex::ReacherFamily>);
+
+TEST_CASE("experiment: the sanity families resolve their tasks, single-task ones have task 0 alone") {
+    ex::Settings s;
+    const auto point = ex::PointGoalFamily::make(s);
+    const ex::Tasks pt = ex::resolve_tasks<ex::PointGoalFamily>(s, point);
+    CHECK(pt.target == 0);
+    CHECK(pt.target_demos == 5);
+    CHECK(pt.pool == std::vector<Index>{1, 2, 3});
+    ex::Settings none = s;
+    none.no_pool = true;
+    CHECK(ex::resolve_tasks<ex::PointGoalFamily>(none, point).pool.empty());
+    s.horizon = 30;
+    CHECK(ex::PointGoalFamily::horizon(ex::PointGoalFamily::make(s)) == 30);
+    CHECK(ex::KeyDoorFamily::horizon(ex::KeyDoorFamily::make(s)) == 30);
+    CHECK(ex::ReacherFamily::horizon(ex::ReacherFamily::make(s)) == 30);
+    s.horizon = 0;
+    CHECK(ex::PointGoalFamily::horizon(ex::PointGoalFamily::make(s)) == 50);
+    CHECK(ex::KeyDoorFamily::horizon(ex::KeyDoorFamily::make(s)) == 80);
+    CHECK(ex::ReacherFamily::horizon(ex::ReacherFamily::make(s)) == 50);
+
+    const auto key_door = ex::KeyDoorFamily::make(s);
+    CHECK(ex::task_count(key_door) == 1);
+    CHECK(ex::task_count(point) == 4);
+    const ex::Tasks kt = ex::resolve_tasks<ex::KeyDoorFamily>(s, key_door);
+    CHECK(kt.target == 0);
+    CHECK(kt.target_demos == 5);
+    CHECK(kt.pool.empty());
+    CHECK_THAT(kt.describe, Catch::Contains("key-door (5 demos), pool: none"));
+    ex::Settings named = s;
+    named.target = "reacher";
+    CHECK(ex::resolve_tasks<ex::ReacherFamily>(named, ex::ReacherFamily::make(s)).target == 0);
+    named.target = "1";
+    CHECK_THROWS_WITH(ex::resolve_tasks<ex::KeyDoorFamily>(named, key_door), Catch::Contains("outside [0, 1)"));
+    named.target = "door";
+    CHECK_THROWS_WITH(ex::resolve_tasks<ex::KeyDoorFamily>(named, key_door), Catch::Contains("tasks: key-door"));
+}
+
+TEST_CASE("experiment: the sanity families' demos have the count and dims asked for, the scripted experts succeed") {
+    const ex::Settings s;
+    Rng rng(5);
+    const auto point = ex::PointGoalFamily::make(s);
+    for (Index task : {Index(0), Index(2)}) {
+        const auto d = ex::PointGoalFamily::demos(point, task, 6, rng);
+        REQUIRE(d.size() == 6);
+        for (const auto& t : d.demos()) {
+            CHECK(t.task_id() == task);
+            CHECK(t.obs_dim() == 4);
+            CHECK(t.act_dim() == 2);
+            CHECK(t.length() == 50);
+            CHECK(t.success());
+        }
+    }
+    const auto kd = ex::KeyDoorFamily::demos(ex::KeyDoorFamily::make(s), 0, 5, rng);
+    REQUIRE(kd.size() == 5);
+    for (const auto& t : kd.demos()) {
+        CHECK(t.task_id() == 0);
+        CHECK(t.obs_dim() == 7);
+        CHECK(t.act_dim() == 2);
+        CHECK(t.length() == 80);
+        CHECK(t.success());
+    }
+    // Reacher's demos come from a SAC expert; a tiny one here (the family's
+    // own trains for about 10 s: run_experiment --env reacher uses it).
+    ex::ReacherSacExpertOptions tiny;
+    tiny.steps = 600;
+    tiny.hidden = {16};
+    tiny.learning_starts = 200;
+    ex::ReacherSacExpert expert(tiny);
+    Rng train_rng(1);
+    expert.train(train_rng);
+    ex::Settings shorter;
+    shorter.horizon = 20;
+    const auto rd = ex::ReacherFamily::demos_of(expert, ex::ReacherFamily::make(shorter), 3, rng);
+    REQUIRE(rd.size() == 3);
+    for (const auto& t : rd.demos()) {
+        CHECK(t.task_id() == 0);
+        CHECK(t.obs_dim() == 10);
+        CHECK(t.act_dim() == 2);
+        CHECK(t.length() == 20);
+        CHECK(t.actions().cwiseAbs().maxCoeff() <= 1.0f);
+    }
 }

@@ -236,6 +236,31 @@ TEST_CASE("Discriminator: label smoothing bounds D's confidence, instance noise 
     CHECK_THROWS_WITH(noisy.update(eo, ea, oo, oa), Catch::Contains("instance noise needs an Rng"));
 }
 
+TEST_CASE("Discriminator without the action scores a state alike for every action", "[reward][discriminator]") {
+    reward::DiscriminatorOptions o;
+    o.sees_action = false;
+    o.grad_penalty = 10.0;
+    o.instance_noise = 0.2;
+    Rng step(21);
+    reward::DiscriminatorStats last;
+    reward::Discriminator<float> d = train_on_clusters(o, step, &last);
+    REQUIRE(last.penalised);
+    // the clusters differ in the state too, so D(s) still separates them
+    Rng data(30);
+    MatrixF eo, ea, oo, oa;
+    draw_cluster(data, 1.0, 200, eo, ea);
+    draw_cluster(data, -1.0, 200, oo, oa);
+    REQUIRE(d.probability(eo, ea).mean() > 0.8f);
+    REQUIRE(d.probability(oo, oa).mean() < 0.2f);
+    // and any action gives the same score
+    const MatrixF other_actions = MatrixF::Constant(1, 200, -3.0f);
+    REQUIRE(d.logits(eo, other_actions) == d.logits(eo, ea));
+    // with the action seen, swapping the expert's action for the others' changes D
+    Rng step2(21);
+    reward::Discriminator<float> full = train_on_clusters({}, step2);
+    REQUIRE((full.logits(eo, other_actions) - full.logits(eo, ea)).cwiseAbs().maxCoeff() > 0.1f);
+}
+
 TEST_CASE("Multi-task discriminator separates same-task from other-task pairs", "[reward][multitask]") {
     Rng rng(5);
     const Index K = 3;

@@ -12,6 +12,7 @@
 #include "mpirl/experiment/diagnostics_log.hpp"
 #include "mpirl/experiment/families/block_stacking.hpp"
 #include "mpirl/experiment/families/maze2d.hpp"
+#include "mpirl/experiment/families/sanity.hpp"
 #include "mpirl/experiment/family.hpp"
 #include "mpirl/experiment/folder_lock.hpp"
 #include "mpirl/experiment/gnuplot.hpp"

@@ -4,7 +4,7 @@
 // by implementing EnvFamily (examples/custom_sweep.cpp does, in a page):
 //
 //   struct MyFamily {
-//       using Env = MyEnv;                                   // a core::Environment over float
+//       using Env = MyEnv;                                   // an Environment over float (single-task: task 0)
 //       static constexpr std::string_view name = "my-env";   // Settings::env, folder titles
 //       static Env make(const Settings&);                    // the environment of a run
 //       static Index default_target(const Env&);             // the target task when none is given
@@ -87,6 +87,16 @@ Index resolve_task(const std::string& text, Index num_tasks, NameOf name_of, con
     throw InvalidArgument(std::string(what) + ": unknown task '" + text + "' (tasks: " + names + ")");
 }
 
+/// The tasks of a family's environment: num_tasks() of a
+/// MultiTaskEnvironment; a single-task Environment has one, task 0.
+template <Environment Env>
+Index task_count(const Env& env) {
+    if constexpr (MultiTaskEnvironment<Env>)
+        return env.num_tasks();
+    else
+        return 1;
+}
+
 /// The sweep's tasks resolved against the environment.
 struct Tasks {
     Index target = 0;
@@ -101,10 +111,10 @@ template <EnvFamily F>
 Tasks resolve_tasks(const Settings& s, const typename F::Env& env) {
     auto name_of = [&env](Index t) { return std::string(F::task_name(env, t)); };
     Tasks k;
-    k.target = s.target.empty() ? F::default_target(env) : resolve_task(s.target, env.num_tasks(), name_of, "--target");
+    k.target = s.target.empty() ? F::default_target(env) : resolve_task(s.target, task_count(env), name_of, "--target");
     k.target_demos = s.target_demos > 0 ? s.target_demos : F::default_target_demos(env, k.target);
     for (const auto& p : s.pool_tasks) {
-        const Index t = resolve_task(p, env.num_tasks(), name_of, "--pool-tasks");
+        const Index t = resolve_task(p, task_count(env), name_of, "--pool-tasks");
         if (std::find(k.pool.begin(), k.pool.end(), t) != k.pool.end())
             throw InvalidArgument("--pool-tasks: task " + name_of(t) + " is listed twice");
         k.pool.push_back(t);

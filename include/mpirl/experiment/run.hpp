@@ -121,6 +121,10 @@ typename M::config_type method_config(const Settings& s, const std::string& name
             c.current_rollout_negatives = s.disc_negatives == "current-rollout";
             c.policy_buffer = s.disc_policy_buffer;
             c.multitask_negative_fraction = s.gail_pool_negatives;
+            c.discriminator.sees_action = s.gail_disc_input != "state";
+            c.reward_form = s.gail_reward == "logit"   ? reward::GailRewardForm::Logit
+                            : s.gail_reward == "log-d" ? reward::GailRewardForm::LogD
+                                                       : reward::GailRewardForm::NegLogOneMinusD;
         }
     } else if constexpr (M::name == "goalpro") {
         c.delta = std::exp(-1.0 / horizon);

@@ -136,6 +136,8 @@ struct Settings {
     double disc_instance_noise = 0.0;              // MPIRL and GAIL: std of noise on D's standardised training inputs
     std::string disc_negatives = "fifo";           // MPIRL and GAIL: D's policy negatives, fifo or current-rollout
     Index disc_policy_buffer = 20000;              // MPIRL and GAIL: the FIFO's size in pairs (policy_buffer)
+    std::string gail_disc_input = "state-action";  // GAIL: D sees state-action (the usual) or state (D(s))
+    std::string gail_reward = "neg-log-one-minus-d";  // GAIL: reward form, neg-log-one-minus-d, log-d or logit
     double gail_pool_negatives = 0.5;              // GAIL: share of D's negatives from the pool (multitask_negative_fraction)
     std::string mpirl_disc_reward = "probability"; // MPIRL: D's reward term, probability, neg-log-one-minus-d or logit
     std::string prox_flags = "permanent";          // MPIRL: relabelling's expert flags, permanent or retested
@@ -201,7 +203,10 @@ inline const std::vector<Option>& options() {
     using S = Settings;
     using C = Check;
     static const std::vector<Option> table = {
-        {"--env", "env", &S::env, "environment family: maze2d, block-stacking or tabletop (builds with Box2D)", C::none()},
+        {"--env", "env", &S::env,
+         "environment family: maze2d, block-stacking, tabletop (builds with Box2D), or the pool-free point-goal, "
+         "key-door and reacher (docs/environments/sanity.md)",
+         C::none()},
         {"--layout", "layout", &S::layout, "Maze2D layout: umaze, medium or large", C::one_of({"umaze", "medium", "large"})},
         {"--horizon", "horizon", &S::horizon,
          "episode length (default: the environment's, Maze2D 1500, Block Stacking 500)", C::positive(true), {},
@@ -356,6 +361,12 @@ inline const std::vector<Option>& options() {
         {"--disc-policy-buffer", "disc_policy_buffer", &S::disc_policy_buffer,
          "MPIRL and GAIL: policy pairs kept as the discriminator's negatives (with --disc-negatives fifo)",
          C::positive(), {"policy_buffer"}},
+        {"--gail-disc-input", "gail_disc_input", &S::gail_disc_input,
+         "GAIL: the discriminator sees state-action (the usual) or state (D(s): the action inputs held at 0)",
+         C::one_of({"state-action", "state"})},
+        {"--gail-reward", "gail_reward", &S::gail_reward,
+         "GAIL: the reward from D's logit, neg-log-one-minus-d (-log(1 - D), the default), log-d or logit",
+         C::one_of({"neg-log-one-minus-d", "log-d", "logit"})},
         {"--gail-pool-negatives", "gail_pool_negatives", &S::gail_pool_negatives,
          "GAIL: share of the discriminator's negatives drawn from the pool's demos (0: policy pairs only, "
          "robot-learning's)",

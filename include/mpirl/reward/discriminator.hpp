@@ -97,6 +97,11 @@ struct DiscriminatorOptions {
     /// to the standardised training inputs of each update (instance noise;
     /// scoring and the penalty's interpolates see clean inputs).
     double instance_noise = 0.0;
+    /// Ours as an option: false holds the action inputs at 0 after scaling,
+    /// so D scores the state alone (D(s), GAIL from observations) and cannot
+    /// tell the policy's sampled actions from the expert's by the action;
+    /// the gradient penalty's norm then covers the state inputs only.
+    bool sees_action = true;
 };
 
 /// What one discriminator update saw.
@@ -137,7 +142,7 @@ public:
 
     /// Logits z (D = sigmoid z) of a batch.
     Vector<Scalar> logits(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act) {
-        return net_.forward(scaler_.normalize(stack(obs, act, "Discriminator::logits"))).row(0).transpose();
+        return net_.forward(standardised(stack(obs, act, "Discriminator::logits"))).row(0).transpose();
     }
 
     /// D(s, a) in (0, 1).
@@ -175,11 +180,12 @@ public:
         // Mean reduction divides by np + nn: weights restore a 50/50 split.
         w.leftCols(np).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(np)));
         w.rightCols(nn_).setConstant(static_cast<Scalar>(0.5 * double(np + nn_) / double(nn_)));
-        const Matrix<Scalar> xn = scaler_.normalize(x);
+        const Matrix<Scalar> xn = standardised(x);
         if (opt_.instance_noise > 0.0) {
             Matrix<Scalar> noisy = xn;
+            const Index noisy_rows = opt_.sees_action ? noisy.rows() : obs_dim_;
             for (Index j = 0; j < noisy.cols(); ++j)
-                for (Index i = 0; i < noisy.rows(); ++i)
+                for (Index i = 0; i < noisy_rows; ++i)
                     noisy(i, j) += static_cast<Scalar>(opt_.instance_noise * rng->normal());
             net_.forward(noisy);
         } else {
@@ -197,7 +203,12 @@ public:
             const Matrix<Scalar> mix =
                 nn::random_interpolates<Scalar>(xn.leftCols(m), xn.middleCols(np, m), *rng);
             st.gradient_penalty = static_cast<double>(nn::input_gradient_penalty<Scalar>(
-                net_, mix, {.coef = opt_.grad_penalty, .target = opt_.grad_penalty_target}, nullptr, &gp_ws_));
+                net_, mix,
+                {.coef = opt_.grad_penalty,
+                 .target = opt_.grad_penalty_target,
+                 .row_begin = 0,
+                 .row_count = opt_.sees_action ? obs_dim_ + act_dim_ : obs_dim_},
+                nullptr, &gp_ws_));
             st.penalised = true;
         }
         if (opt_.max_grad_norm > 0.0) nn::clip_grad_norm(net_.gradients(), static_cast<Scalar>(opt_.max_grad_norm));
@@ -219,6 +230,13 @@ public:
     }
 
 private:
+    /// Standardised inputs, the action rows at 0 unless D sees the action.
+    Matrix<Scalar> standardised(const Matrix<Scalar>& x) const {
+        Matrix<Scalar> xn = scaler_.normalize(x);
+        if (!opt_.sees_action) xn.bottomRows(act_dim_).setZero();
+        return xn;
+    }
+
     Matrix<Scalar> stack(const Eigen::Ref<const Matrix<Scalar>>& obs, const Eigen::Ref<const Matrix<Scalar>>& act,
                          const char* what) const {
         return detail::stack_pairs<Scalar>(obs, act, obs_dim_, act_dim_, what);
