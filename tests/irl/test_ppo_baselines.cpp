@@ -342,6 +342,20 @@ TEST_CASE("GAIL, DVD and GoalPro: short runs with SAC as the agent", "[irl][sac]
     }
 }
 
+TEST_CASE("GAIL: D's negatives from the current rollout only, also across a resume", "[irl][gail][checkpoint]") {
+    // a FIFO smaller than a rollout: replacing it with a rollout grows it, and a checkpoint keeps that
+    auto current = [](Index steps) {
+        irl::GailConfig c = gail_config(steps);
+        c.current_rollout_negatives = true;
+        c.policy_buffer = 100;
+        return c;
+    };
+    irl::Gail<Env> m(small_env(), make_demos(2, 3), kTarget, current(1200), small_ppo(), 1);
+    run_and_check(m);
+    CHECK(m.policy_pairs().size() == 400);
+    check_resume<irl::Gail<Env>>(current, make_demos(2, 3), "gail_current_rollout");
+}
+
 TEST_CASE("GAIL: resuming from a checkpoint is bit-identical to an uninterrupted run", "[irl][gail][checkpoint]") {
     check_resume<irl::Gail<Env>>(gail_config, make_demos(2, 3), "gail");
 }
