@@ -33,6 +33,14 @@ enum class GailRewardForm {
 
 namespace detail {
 
+/// Instance noise: adds N(0, sigma^2) from `rng` to every entry of `x`,
+/// column by column (the order both discriminators draw in).
+template <class S>
+void add_instance_noise(Eigen::Ref<Matrix<S>> x, double sigma, Rng& rng) {
+    for (Index j = 0; j < x.cols(); ++j)
+        for (Index i = 0; i < x.rows(); ++i) x(i, j) += static_cast<S>(sigma * rng.normal());
+}
+
 /// [obs; act] stacked row-wise, with shape checks naming `what`.
 template <class S>
 Matrix<S> stack_pairs(const Eigen::Ref<const Matrix<S>>& obs, const Eigen::Ref<const Matrix<S>>& act, Index obs_dim,
@@ -183,10 +191,8 @@ public:
         const Matrix<Scalar> xn = standardised(x);
         if (opt_.instance_noise > 0.0) {
             Matrix<Scalar> noisy = xn;
-            const Index noisy_rows = opt_.sees_action ? noisy.rows() : obs_dim_;
-            for (Index j = 0; j < noisy.cols(); ++j)
-                for (Index i = 0; i < noisy_rows; ++i)
-                    noisy(i, j) += static_cast<Scalar>(opt_.instance_noise * rng->normal());
+            detail::add_instance_noise<Scalar>(noisy.topRows(opt_.sees_action ? noisy.rows() : obs_dim_),
+                                               opt_.instance_noise, *rng);
             net_.forward(noisy);
         } else {
             net_.forward(xn);

@@ -227,11 +227,10 @@ public:
             }
             c += m;
         }
-        const Index noisy_end = opt_.lstm_hidden + obs_dim_ + (opt_.head_sees_action ? act_dim_ : 0);
-        if (opt_.instance_noise > 0.0)
-            for (Index j = 0; j < n; ++j)
-                for (Index i = opt_.lstm_hidden; i < noisy_end; ++i)
-                    head_in_(i, j) += static_cast<Scalar>(opt_.instance_noise * rng->normal());
+        if (opt_.instance_noise > 0.0)  // on the (s, a) rows (s alone for the state-only head), not the embedding
+            detail::add_instance_noise<Scalar>(
+                head_in_.middleRows(opt_.lstm_hidden, obs_dim_ + (opt_.head_sees_action ? act_dim_ : 0)).leftCols(n),
+                opt_.instance_noise, *rng);
         const Matrix<Scalar>& z = head_.forward(head_in_);
         MultiTaskDiscriminatorStats st;
         st.samples = n;
