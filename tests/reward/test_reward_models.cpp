@@ -100,6 +100,20 @@ reward::MultiTaskDiscriminator<float> trained_multitask(reward::MultiTaskDiscrim
     return d;
 }
 
+/// An untrained D(tau, s, a) (LSTM 8, head 16) and P (16) over 2-D states and actions.
+struct TinyRewardModels {
+    reward::MultiTaskDiscriminator<float> d;
+    reward::ProximityModel<float> p;
+};
+TinyRewardModels tiny_reward_models(Rng& rng) {
+    reward::MultiTaskDiscriminatorOptions o;
+    o.lstm_hidden = 8;
+    o.head_hidden = {16};
+    reward::ProximityModelOptions mo;
+    mo.hidden = {16};
+    return {reward::MultiTaskDiscriminator<float>(2, 2, o, rng), reward::ProximityModel<float>(2, mo, rng)};
+}
+
 }  // namespace
 
 TEST_CASE("GAIL reward forms match their closed forms", "[reward][gail]") {
@@ -532,13 +546,7 @@ TEST_CASE("Proximity pretraining with relabelling orders corridor states by dist
 TEST_CASE("MPIRL reward combines D and P, with shaping and ablations", "[reward][mpirl]") {
     Rng rng(4);
     const auto data = synthetic_dataset(2, 2, 20, rng);
-    reward::MultiTaskDiscriminatorOptions o;
-    o.lstm_hidden = 8;
-    o.head_hidden = {16};
-    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
-    reward::ProximityModelOptions mo;
-    mo.hidden = {16};
-    reward::ProximityModel<float> p(2, mo, rng);
+    auto [d, p] = tiny_reward_models(rng);
     reward::TargetDiscriminatorReward<float> dr(d, data, 0);
     TransitionBatch<float> b;
     b.obs = MatrixF::Random(2, 8);
@@ -570,13 +578,7 @@ TEST_CASE("MPIRL reward combines D and P, with shaping and ablations", "[reward]
 TEST_CASE("MPIRL reward: D's term as probability, -log(1 - D) or logit", "[reward][mpirl]") {
     Rng rng(5);
     const auto data = synthetic_dataset(2, 3, 20, rng);
-    reward::MultiTaskDiscriminatorOptions o;
-    o.lstm_hidden = 8;
-    o.head_hidden = {16};
-    reward::MultiTaskDiscriminator<float> d(2, 2, o, rng);
-    reward::ProximityModelOptions mo;
-    mo.hidden = {16};
-    reward::ProximityModel<float> p(2, mo, rng);
+    auto [d, p] = tiny_reward_models(rng);
     TransitionBatch<float> b;
     b.obs = MatrixF::Random(2, 16) * 3.0f;
     b.act = MatrixF::Random(2, 16) * 3.0f;
