@@ -51,6 +51,7 @@ struct Args {
     mpirl::Index relabel_passes = 1;
     double disc_lr = 1e-3;
     std::string disc_input = "state-action";
+    std::string disc_negatives = mpirl::irl::MpirlConfig{}.current_rollout_negatives ? "current-rollout" : "fifo";
     // PPO's Maze2D configuration, the fine-tuning preset with wide exploration
     // (the runner's default on Maze2D too, docs/algorithms.md); flags set some fields
     mpirl::rl::PpoConfig ppo = mpirl::rl::exploring_fine_tuning_ppo_config();
@@ -140,6 +141,11 @@ int main(int argc, char** argv) try {
     app.add_option("--disc-input", a.disc_input, "the discriminator head's input: state-action (the paper) or state")
         ->capture_default_str()
         ->check(CLI::IsMember({"state-action", "state"}));
+    app.add_option("--disc-negatives", a.disc_negatives,
+                   "the discriminator's policy negatives: fifo (the last 20000 pairs) or current-rollout (this "
+                   "iteration's only)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"fifo", "current-rollout"}));
     app.add_option("--init-log-std", a.ppo.init_log_std, "PPO's initial log standard deviation (after BC)")
         ->capture_default_str();
     app.add_option("--log-std-max", a.ppo.log_std_max, "upper bound of PPO's state-dependent log-std")
@@ -203,6 +209,7 @@ int main(int argc, char** argv) try {
     cfg.relabel_passes = a.relabel_passes;
     cfg.discriminator.lr = a.disc_lr;
     cfg.discriminator.head_sees_action = a.disc_input != "state";
+    cfg.current_rollout_negatives = a.disc_negatives == "current-rollout";
     mpirl::rl::PpoConfig ppo = a.ppo;
     if (a.anneal) ppo.lr_anneal_steps = a.steps;
     if (a.sigma_anneal > 0) {
