@@ -97,6 +97,15 @@ Index task_count(const Env& env) {
         return 1;
 }
 
+/// Every task of a multi-task environment but `target`: the usual default pool.
+template <MultiTaskEnvironment Env>
+std::vector<Index> all_tasks_but(const Env& env, Index target) {
+    std::vector<Index> p;
+    for (Index t = 0; t < env.num_tasks(); ++t)
+        if (t != target) p.push_back(t);
+    return p;
+}
+
 /// The sweep's tasks resolved against the environment.
 struct Tasks {
     Index target = 0;

@@ -42,12 +42,7 @@ struct PointGoalFamily {
     }
     static Index default_target(const Env&) { return 0; }
     static std::string task_name(const Env&, Index t) { return std::to_string(t); }
-    static std::vector<Index> default_pool(const Env& env, Index target) {
-        std::vector<Index> p;
-        for (Index t = 0; t < env.num_tasks(); ++t)
-            if (t != target) p.push_back(t);
-        return p;
-    }
+    static std::vector<Index> default_pool(const Env& env, Index target) { return all_tasks_but(env, target); }
     static Index default_target_demos(const Env&, Index) { return kSanityTargetDemos; }
     static Index horizon(const Env& env) { return env.horizon(); }
     static data::TaskDataset<float> demos(Env env, Index task, Index n, Rng& rng) {
