@@ -15,6 +15,7 @@
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/envs/maze2d.hpp"
 #include "mpirl/envs/maze2d_expert.hpp"
+#include "mpirl/experiment/family.hpp"
 #include "mpirl/experiment/settings.hpp"
 #include "mpirl/rl/ppo.hpp"
 
