@@ -164,6 +164,11 @@ int main(int argc, char** argv) try {
     app.add_option("--ent", a.ppo.ent_coef, "PPO's entropy coefficient")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
+    app.add_option("--deterministic-average", a.ppo.deterministic_average,
+                   "evaluate the mean action of a Polyak average of the actor's weights with this decay per update, "
+                   "in [0, 1) (0: the current weights)")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 0.999999));
     app.add_option("--final-episodes", a.final_episodes,
                    "episodes of the final evaluation (deterministic and stochastic policy, fresh starts)")
         ->capture_default_str()

@@ -620,6 +620,67 @@ TEST_CASE("PPO: sigma annealing shrinks the sampling sigma on schedule, and the 
     }
 }
 
+TEST_CASE("PPO: the averaged actor gives the deterministic action, a Polyak average of the weights",
+          "[rl][ppo][policy][checkpoint]") {
+    PpoConfig c = point_config();
+    c.action_mode = rl::ActionMode::TanhGaussian;
+    c.learning_rate = 3e-3;
+    c.deterministic_average = 0.5;
+    c.critic_warmup_updates = 1;  // the warm-up update trains no actor, so it does not start the average
+    PpoConfig off = c;
+    off.deterministic_average = 0.0;  // the default
+    PointGoal<float> env;
+    Rng rng(8), rng_off(8);
+    Ppo<float> ppo(env.obs_dim(), env.act_dim(), c, rng);
+    Ppo<float> plain(env.obs_dim(), env.act_dim(), off, rng_off);
+    VecEnv<PointGoal<float>> vec(env, 4), vec_off(env, 4);
+    Rng obs_rng(9);
+    const MatrixF obs = random_matrix(env.obs_dim(), 40, obs_rng).cast<float>();
+    auto params = [](Ppo<float>& p) {
+        return std::vector<float>(p.policy_net().parameters().begin(), p.policy_net().parameters().end());
+    };
+    auto current_mean_action = [&](Ppo<float>& p) { return MatrixF(p.distribution(obs).first.array().tanh()); };
+    REQUIRE((ppo.act_deterministic(obs) - current_mean_action(ppo)).cwiseAbs().maxCoeff() == 0.0f);
+    auto step_both = [&] {
+        auto r = labelled_rollout(ppo, vec, rng);
+        auto r_off = labelled_rollout(plain, vec_off, rng_off);
+        const bool trained = ppo.update(r, rng).actor_updated;
+        plain.update(r_off, rng_off);
+        return trained;
+    };
+    REQUIRE_FALSE(step_both());  // the critic alone
+    REQUIRE_FALSE(ppo.has_averaged_actor());
+    std::vector<float> expected = params(ppo);
+    for (int k = 0; k < 2; ++k) {
+        REQUIRE(step_both());
+        const std::vector<float> theta = params(ppo);
+        for (std::size_t i = 0; i < expected.size(); ++i) expected[i] = 0.5f * expected[i] + 0.5f * theta[i];
+    }
+    REQUIRE(ppo.has_averaged_actor());
+    // training, sampling and the current weights are those of the agent without the average
+    REQUIRE(params(ppo) == params(plain));
+    Rng a1(3), a2(3);
+    REQUIRE((ppo.act(obs, a1) - plain.act(obs, a2)).cwiseAbs().maxCoeff() == 0.0f);
+    // off, the deterministic action is the current actor's; on, the average's
+    REQUIRE_FALSE(plain.has_averaged_actor());
+    REQUIRE((plain.act_deterministic(obs) - current_mean_action(plain)).cwiseAbs().maxCoeff() == 0.0f);
+    const MatrixF averaged = ppo.act_deterministic(obs);
+    REQUIRE((averaged - current_mean_action(ppo)).cwiseAbs().maxCoeff() > 1e-4f);
+    // the averaged actor is the network with the Polyak-averaged weights
+    std::copy(expected.begin(), expected.end(), plain.policy_net().parameters().begin());
+    const MatrixF by_hand = current_mean_action(plain);
+    for (Index k = 0; k < averaged.size(); ++k) REQUIRE(averaged.data()[k] == Approx(by_hand.data()[k]).margin(1e-5));
+    // a checkpoint keeps the average
+    const auto path = std::filesystem::temp_directory_path() / "mpirl_test_ppo_average_ckpt.bin";
+    ppo.save(path);
+    Rng other(77);
+    Ppo<float> loaded(env.obs_dim(), env.act_dim(), c, other);
+    loaded.load(path);
+    std::filesystem::remove(path);
+    REQUIRE(loaded.has_averaged_actor());
+    REQUIRE((loaded.act_deterministic(obs) - averaged).cwiseAbs().maxCoeff() == 0.0f);
+}
+
 TEST_CASE("PPO: bad fine-tuning options and a missing demonstration set are refused", "[rl][ppo][policy]") {
     Rng rng(4);
     auto make = [&](auto edit) {
@@ -641,6 +702,9 @@ TEST_CASE("PPO: bad fine-tuning options and a missing demonstration set are refu
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.log_std_min = 3; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.lr_step_fraction = 0; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.critic_warmup_updates = -1; }), InvalidArgument);
+    REQUIRE_THROWS_WITH(make([](PpoConfig& c) { c.deterministic_average = 1.0; }),
+                        Catch::Contains("deterministic_average"));
+    REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.deterministic_average = -0.1; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.bc_batch_size = 0; }), InvalidArgument);
     REQUIRE_THROWS_AS(make([](PpoConfig& c) { c.sigma_anneal_steps = -1; }), InvalidArgument);
     REQUIRE_THROWS_WITH(make([](PpoConfig& c) { c.sigma_final_scale = 0; }), Catch::Contains("sigma_final_scale"));

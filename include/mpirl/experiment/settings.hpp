@@ -116,6 +116,7 @@ struct Settings {
     double ppo_ref_kl = fine_tuning().ref_kl_coef;
     double ppo_ref_kl_decay = fine_tuning().ref_kl_decay;
     Index ppo_critic_warmup = fine_tuning().critic_warmup_updates;
+    double ppo_deterministic_average = fine_tuning().deterministic_average;
     double ppo_gamma = fine_tuning().gamma;
     double ppo_gae_lambda = fine_tuning().gae_lambda;
     bool ppo_truncation_terminal = !fine_tuning().bootstrap_truncation;
@@ -305,6 +306,10 @@ inline const std::vector<Option>& options() {
          "the KL weight is multiplied by this after every update", C::range(0, 1), {"ref_kl_decay"}},
         {"--ppo-critic-warmup", "ppo_critic_warmup", &S::ppo_critic_warmup,
          "the first this many PPO updates train the critic only", C::non_negative(), {"critic_warmup_updates"}},
+        {"--ppo-deterministic-average", "ppo_deterministic_average", &S::ppo_deterministic_average,
+         "the mean action (every evaluation) is read from a Polyak average of the actor's weights with this decay "
+         "per update, in [0, 1) (0: the current weights)",
+         C::range(0, 1), {"deterministic_average"}},
         {"--ppo-gamma", "ppo_gamma", &S::ppo_gamma, "PPO's discount per step", C::range(0, 1), {"gamma"}},
         {"--ppo-gae-lambda", "ppo_gae_lambda", &S::ppo_gae_lambda, "PPO's GAE lambda", C::range(0, 1), {"gae_lambda"}},
         {"--ppo-truncation-terminal,!--ppo-truncation-bootstrap", "ppo_truncation_terminal",
@@ -517,6 +522,7 @@ inline rl::PpoConfig ppo_config(const Settings& s, Index steps) {
     c.ref_kl_coef = s.ppo_ref_kl;
     c.ref_kl_decay = s.ppo_ref_kl_decay;
     c.critic_warmup_updates = s.ppo_critic_warmup;
+    c.deterministic_average = s.ppo_deterministic_average;
     c.gamma = s.ppo_gamma;
     c.gae_lambda = s.ppo_gae_lambda;
     c.bootstrap_truncation = !s.ppo_truncation_terminal;
@@ -543,6 +549,7 @@ inline void set_ppo(Settings& s, const rl::PpoConfig& c) {
     s.ppo_ref_kl = c.ref_kl_coef;
     s.ppo_ref_kl_decay = c.ref_kl_decay;
     s.ppo_critic_warmup = c.critic_warmup_updates;
+    s.ppo_deterministic_average = c.deterministic_average;
     s.ppo_gamma = c.gamma;
     s.ppo_gae_lambda = c.gae_lambda;
     s.ppo_truncation_terminal = !c.bootstrap_truncation;

@@ -143,6 +143,14 @@ struct PpoConfig {
     double ref_kl_coef = 0.0;    ///< weight of KL(pi || pi_ref) on the minibatch's states
     double ref_kl_decay = 1.0;   ///< the KL weight is multiplied by this after every update
     Index critic_warmup_updates = 0;  ///< the first this many update() calls train the critic only
+    /// > 0: an averaged actor for the deterministic action (ours; off by
+    /// default). After every update that trains the actor, a Polyak average
+    /// of its weights moves as avg <- d * avg + (1 - d) * theta, starting from
+    /// the weights before the first such update (the BC start for the IRL
+    /// methods); act_deterministic, and so every evaluation of the mean
+    /// action, reads the average. Sampling, log-probabilities and training
+    /// read the current weights. d in [0, 1); 0: off (the current weights)
+    double deterministic_average = 0.0;
 
     NormalizerOptions normalizer;  ///< observation normaliser (clip 10, on by default)
     int threads = 1;  ///< 1 or 2: with 2, policy and value nets are updated on two threads (same result)
@@ -367,12 +375,20 @@ public:
         return to_env(u);
     }
 
-    /// The deterministic action: the mean, bounded as the acting path bounds it.
+    /// The deterministic action: the mean, bounded as the acting path bounds
+    /// it; with deterministic_average > 0, the mean of the averaged actor once
+    /// an update has trained the actor.
     Matrix<S> act_deterministic(const Matrix<S>& obs) {
         Matrix<S> mean, log_std;
-        distribution_of(normalizer_.normalize(checked_obs(obs, "Ppo::act_deterministic")), mean, log_std);
+        const Matrix<S> x = normalizer_.normalize(checked_obs(obs, "Ppo::act_deterministic"));
+        if (avg_policy_)
+            split_output(avg_policy_->forward(x), mean, log_std);
+        else
+            distribution_of(x, mean, log_std);
         return to_env(mean);
     }
+    /// True once the averaged actor (deterministic_average > 0) exists.
+    bool has_averaged_actor() const { return avg_policy_.has_value(); }
 
     /// log pi(a | s) of executed actions (env action space, act_dim x n, one
     /// per column of obs) under the current policy, as a row (1 x n).
@@ -513,6 +529,7 @@ public:
         }
         value_opt_.set_lr(st.learning_rate);
         set_actor_lr(st.learning_rate);
+        if (train_actor && cfg_.deterministic_average > 0 && !avg_policy_) start_average();
 
         const Index n = rollout.size();
         std::vector<Index> idx(static_cast<std::size_t>(n));
@@ -592,6 +609,9 @@ public:
             st.entropy = static_cast<double>(head_.entropy());
             st.log_std_mean = static_cast<double>(head_.log_std().mean());
         }
+        if (train_actor && avg_policy_)
+            nn::soft_update(avg_policy_->parameters(), std::span<const S>(policy_.parameters()),
+                            1.0 - cfg_.deterministic_average);
         if (train_actor) ++reg_updates_;
         ++updates_;
         return st;
@@ -794,6 +814,10 @@ public:
             detail::save_any_network(w, *ref_policy_, b + ".ref_policy");
             w.write_array(b + ".ref_log_std", ref_log_std_);
         }
+        if (cfg_.deterministic_average > 0) {  // only then: checkpoints without the option are unchanged
+            w.write_bool(b + ".has_average", avg_policy_.has_value());
+            if (avg_policy_) detail::save_any_network(w, *avg_policy_, b + ".average_policy");
+        }
     }
 
     void load(ArchiveReader& r, std::string_view prefix) {
@@ -832,6 +856,15 @@ public:
             }
             ref_log_std = r.read_array<S>(b + ".ref_log_std", act_dim_, 1);
         }
+        std::optional<PolicyNet> avg;
+        if (cfg_.deterministic_average > 0 && r.read_bool(b + ".has_average")) {
+            if constexpr (std::copy_constructible<PolicyNet>) {
+                avg.emplace(policy_);
+                detail::load_any_network(r, *avg, b + ".average_policy");
+            } else {
+                r.fail(b + ".has_average", "needs a copyable policy network type");
+            }
+        }
         reward_stats_ = reward_stats;
         return_state_ = std::move(return_state);
         total_steps_ = static_cast<Index>(total);
@@ -843,6 +876,7 @@ public:
         has_ref_ = has_ref;
         ref_policy_ = std::move(ref);
         ref_log_std_ = std::move(ref_log_std);
+        avg_policy_ = std::move(avg);
     }
 
     /// The agent alone in its own file (magic "MPIRLPPO").
@@ -917,6 +951,8 @@ private:
             bad("bc_coef_decay and ref_kl_decay must lie in (0, 1]");
         if (cfg_.bc_batch_size < 1) bad("bc_batch_size must be >= 1");
         if (cfg_.critic_warmup_updates < 0) bad("critic_warmup_updates must be >= 0");
+        if (!(cfg_.deterministic_average >= 0 && cfg_.deterministic_average < 1))
+            bad("deterministic_average must lie in [0, 1)");
         if (!(cfg_.target_kl >= 0)) bad("target_kl must be >= 0");
         if (cfg_.sigma_anneal_steps < 0) bad("sigma_anneal_steps must be >= 0");
         if (!(std::isfinite(cfg_.sigma_final_scale) && cfg_.sigma_final_scale > 0))
@@ -962,6 +998,13 @@ private:
     bool annealing() const { return cfg_.sigma_anneal_steps > 0; }
     // The policies whose log-std is handled column by column (the head's own
     // sampler and log-probability serve only a plain state-independent Gaussian).
+    // The averaged actor starts as a copy of the actor before its first trained update.
+    void start_average() {
+        if constexpr (std::copy_constructible<PolicyNet>)
+            avg_policy_.emplace(policy_);
+        else
+            throw StateError("Ppo: deterministic_average needs a copyable policy network type");
+    }
     bool generic_policy_path() const {
         return state_dependent() || cfg_.action_mode == ActionMode::TanhGaussian || annealing();
     }
@@ -1220,6 +1263,7 @@ private:
     double log_std_offset_ = 0.0;   // sigma annealing: log of the factor in force (0 when off)
     Matrix<S> demo_obs_, demo_act_; // demonstrations of the BC term (raw observations)
     std::optional<PolicyNet> ref_policy_;  // the frozen reference of the KL term
+    std::optional<PolicyNet> avg_policy_;  // the averaged actor of act_deterministic (deterministic_average > 0)
     Vector<S> ref_log_std_;
     bool has_ref_ = false;
     Matrix<S> ref_mean_all_, ref_ls_all_;
