@@ -327,6 +327,37 @@ TEST_CASE("experiment: the reward-strength settings reach GAIL's, MPIRL's and Go
     }
 }
 
+TEST_CASE("experiment: the averaged actor and the stage-1 options reach every PPO-based method") {
+    using M = irl::Mpirl<PointFamily::Env>;
+    using G = irl::Gail<PointFamily::Env>;
+    using O = irl::Oracle<PointFamily::Env>;
+    using B = irl::Bc<PointFamily::Env>;
+    ex::Settings s = ex::family_defaults<PointFamily>();
+    const irl::TrainOptions t;
+    CHECK(ex::ppo_config(s, 1000).deterministic_average == rl::fine_tuning_ppo_config().deterministic_average);
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.bc.epochs == irl::Stage1Options{}.bc.epochs);
+    CHECK_FALSE(ex::method_config<M>(s, "mpirl", t, 100).stage1.normalizer_on_target_demos);
+    s.ppo_deterministic_average = 0.9;
+    s.stage1_bc_epochs = 300;
+    s.stage1_normalizer = "target-demos";
+    ex::validate(s);
+    CHECK(ex::method_config<G>(s, "gail", t, 100).stage1.normalizer_on_target_demos);
+    CHECK(ex::ppo_config(s, 1000).deterministic_average == 0.9);
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.bc.epochs == 300);
+    CHECK(ex::method_config<G>(s, "gail", t, 100).stage1.bc.epochs == 300);
+    CHECK(ex::method_config<O>(s, "oracle", t, 100).stage1.bc.epochs == 300);
+    CHECK(ex::method_config<B>(s, "bc", t, 100).bc.epochs == irl::BcConfig{}.bc.epochs);  // BC keeps its own
+    CHECK(ex::settings_json(s).at("stage1_bc_epochs") == 300);
+    s.ppo_deterministic_average = 1.5;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--ppo-deterministic-average"));
+    s.ppo_deterministic_average = 0;
+    s.stage1_bc_epochs = 0;
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--stage1-bc-epochs"));
+    s.stage1_bc_epochs = 100;
+    s.stage1_normalizer = "pool";
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--stage1-normalizer"));
+}
+
 TEST_CASE("experiment: tasks resolve by index or name, and bad ones are named") {
     const auto env = ex::BlockStackingFamily::make(ex::Settings{});
     ex::Settings s;

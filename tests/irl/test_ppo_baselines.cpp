@@ -498,6 +498,25 @@ TEST_CASE("PPO baselines: the reward models ignore the environment's reward", "[
     CHECK(dvd.reward().label(demo_batch(demos, 64, 0.f), r1) == dvd.reward().label(demo_batch(demos, 64, 7.f), r2));
 }
 
+TEST_CASE("Stage 1: the normaliser is fitted on every demo state, or on the target demos alone", "[irl][oracle]") {
+    const auto demos = make_demos(2, 3);
+    auto stats_after_stage1 = [&](bool target_only) {
+        auto cfg = oracle_config(400);  // the normaliser stays frozen through the RL steps
+        cfg.stage1.normalizer_on_target_demos = target_only;
+        irl::Oracle<Env> m(small_env(), demos, kTarget, cfg, small_ppo(), 1);
+        m.train();
+        REQUIRE(m.agent().normalizer().frozen());
+        return Eigen::VectorXd(m.agent().normalizer().stats().mean());
+    };
+    const auto [t_obs, t_act] = data::stack_pairs_of(demos, {kTarget});
+    const auto [all_obs, all_act] = data::stack_pairs_of(demos, demos.task_ids());
+    const Eigen::VectorXd mu_target = t_obs.cast<double>().rowwise().mean();
+    const Eigen::VectorXd mu_all = all_obs.cast<double>().rowwise().mean();
+    REQUIRE((mu_target - mu_all).cwiseAbs().maxCoeff() > 1e-2);  // the two differ, so the check can fail
+    CHECK((stats_after_stage1(false) - mu_all).cwiseAbs().maxCoeff() < 1e-5);
+    CHECK((stats_after_stage1(true) - mu_target).cwiseAbs().maxCoeff() < 1e-5);
+}
+
 TEST_CASE("Oracle: RL on the environment's own reward from the IRL methods' stage 1", "[irl][oracle]") {
     irl::Oracle<Env> m(small_env(), make_demos(2, 3), kTarget, oracle_config(1200), small_ppo(), 1);
     const auto seen = run_and_check(m);

@@ -83,6 +83,10 @@ typename M::config_type method_config(const Settings& s, const std::string& name
                                       double horizon) {
     typename M::config_type c;
     c.train = t;
+    if constexpr (requires { c.stage1.bc.epochs; }) {
+        c.stage1.bc.epochs = s.stage1_bc_epochs;
+        c.stage1.normalizer_on_target_demos = s.stage1_normalizer == "target-demos";
+    }
     if constexpr (M::name == "mpirl") {
         c.reward.lambda_prox = s.lambda;
         c.reward.use_proximity = name != "mpirl-disc-only";

@@ -131,6 +131,8 @@ struct Settings {
     double c_thresh = 0.5;                         // MPIRL: D above this flags an expert state (MpirlConfig)
     Index relabel_passes = 1;                      // MPIRL: relabelling passes per iteration (MpirlConfig)
     Index mpirl_disc_pretrain = 200;               // MPIRL: offline D steps before stage 2 (MpirlConfig)
+    std::string stage1_normalizer = "all-demos";  // all-demos (D U D_multi) or target-demos (D)
+    Index stage1_bc_epochs = rl::BcOptions{}.epochs;  // the PPO-based methods' stage-1 cloning (Stage1Options::bc)
     double gail_grad_penalty = 0.0;                // GAIL: D's gradient-penalty weight (DiscriminatorOptions; robot-learning: 10)
     double mpirl_grad_penalty = 0.0;               // MPIRL: D(tau, s, a)'s gradient-penalty weight (MultiTaskDiscriminatorOptions)
     double disc_label_smoothing = 0.0;             // MPIRL and GAIL: D's BCE targets 1 - eps and eps
@@ -344,6 +346,13 @@ inline const std::vector<Option>& options() {
         {"--relabel-passes", "relabel_passes", &S::relabel_passes,
          "MPIRL: proximity relabelling passes (of 64 anchors each) per iteration", C::non_negative(),
          {"relabel_passes"}},
+        {"--stage1-normalizer", "stage1_normalizer", &S::stage1_normalizer,
+         "the PPO-based methods' observation normaliser is fitted on every demo state (all-demos) or on the target "
+         "demos alone (target-demos, as BC's), then frozen",
+         C::one_of({"all-demos", "target-demos"}), {"stage1.normalizer_on_target_demos"}},
+        {"--stage1-bc-epochs", "stage1_bc_epochs", &S::stage1_bc_epochs,
+         "epochs of the PPO-based methods' stage-1 cloning on the target demos (the BC baseline: 300)",
+         C::positive(), {"stage1.bc.epochs"}},
         {"--mpirl-disc-pretrain", "mpirl_disc_pretrain", &S::mpirl_disc_pretrain,
          "MPIRL: offline discriminator steps on the target and pool demos before stage 2", C::non_negative(),
          {"disc_pretrain_steps"}},

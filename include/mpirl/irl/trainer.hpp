@@ -66,6 +66,10 @@ struct Stage1Options {
     /// first rollouts that the cloned policy falls apart (measured on Maze2D:
     /// 90% -> 10% deterministic success within 10k steps).
     bool freeze_normalizer_on_demos = true;
+    /// With freeze_normalizer_on_demos: fit the normaliser on the target
+    /// demos' states alone (D, as the BC baseline does) instead of on every
+    /// demo state (ours; off by default).
+    bool normalizer_on_target_demos = false;
     rl::BcOptions bc;                ///< epochs, minibatch, lr of BC
     Index value_warmup_epochs = 10;  ///< on-policy agents: fit the critic on the first rollout before its first update
 
@@ -366,7 +370,7 @@ protected:
         if constexpr (rl::OnPolicyAgent<Agent, Env>) {
             const Stage1Options& s1 = cfg_.stage1;
             if (s1.freeze_normalizer_on_demos) {
-                agent_.normalizer().update(all_obs);
+                agent_.normalizer().update(s1.normalizer_on_target_demos ? t_obs : all_obs);
                 agent_.normalizer().freeze();
             }
             Rng bc_rng = stage1_rng();
