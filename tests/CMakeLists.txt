@@ -326,7 +326,9 @@ if(MPIRL_BUILD_EXAMPLES)
     target_link_libraries(mpirl_thread_limit PRIVATE ${CMAKE_DL_LIBS})
     set(limited "env|LD_PRELOAD=$<TARGET_FILE:mpirl_thread_limit>")
     set(r2 "${runner}|--layout|umaze|--horizon|100|--pool-demos|5|--eval-episodes|2|--final-eval-episodes|2|--methods|bc|--seeds|2|--steps|2000|--eval-interval|1000|--jobs|2")
-    mpirl_expect_error("runner: no worker thread is a clean error" "${limited}|MPIRL_THREAD_LIMIT=0|${r2}|--out|${flags_out}"
+    # its own --out: the flag tests beside it check that theirs is never created
+    mpirl_expect_error("runner: no worker thread is a clean error"
+                       "${limited}|MPIRL_THREAD_LIMIT=0|${r2}|--out|${CMAKE_CURRENT_BINARY_DIR}/runner_no_thread"
                        "cannot start a worker thread .*no run was started")
     add_test(NAME "runner: fewer worker threads: clean" COMMAND ${CMAKE_COMMAND} -E rm -rf ${CMAKE_CURRENT_BINARY_DIR}/runner_threads)
     add_test(NAME "runner: fewer worker threads than --jobs still run the sweep"
