@@ -996,8 +996,6 @@ private:
         if (log_std_offset_ != 0) log_std.array() += static_cast<S>(log_std_offset_);
     }
     bool annealing() const { return cfg_.sigma_anneal_steps > 0; }
-    // The policies whose log-std is handled column by column (the head's own
-    // sampler and log-probability serve only a plain state-independent Gaussian).
     // The averaged actor starts as a copy of the actor before its first trained update.
     void start_average() {
         if constexpr (std::copy_constructible<PolicyNet>)
@@ -1005,6 +1003,8 @@ private:
         else
             throw StateError("Ppo: deterministic_average needs a copyable policy network type");
     }
+    // The policies whose log-std is handled column by column (the head's own
+    // sampler and log-probability serve only a plain state-independent Gaussian).
     bool generic_policy_path() const {
         return state_dependent() || cfg_.action_mode == ActionMode::TanhGaussian || annealing();
     }
