@@ -83,6 +83,23 @@ CLI::Validator number_at_least(double lo, bool strict) {
         strict ? "> " + std::to_string(static_cast<long>(lo)) : ">= " + std::to_string(static_cast<long>(lo)));
 }
 
+/// A number in [lo, hi): CLI11's Range includes its upper end.
+CLI::Validator number_below(double lo, double hi) {
+    return CLI::Validator(
+        [lo, hi](std::string& in) -> std::string {
+            try {
+                std::size_t used = 0;
+                const double v = std::stod(in, &used);
+                if (used == in.size() && std::isfinite(v) && v >= lo && v < hi) return {};
+            } catch (const std::exception&) {
+            }
+            char buf[96];
+            std::snprintf(buf, sizeof buf, "must be a number in [%g, %g), got '", lo, hi);
+            return buf + in + "'";
+        },
+        "[" + ex::detail::num(lo) + ", " + ex::detail::num(hi) + ")");
+}
+
 /// One row of the settings table as a CLI11 option (a list setting reads
 /// its text into `lists`, split once parsing is done).
 void add_option(CLI::App& app, const ex::Option& o, ex::Settings& s, std::map<std::string, std::string>& lists) {
@@ -105,7 +122,9 @@ void add_option(CLI::App& app, const ex::Option& o, ex::Settings& s, std::map<st
         case K::Positive: opt->check(number_at_least(0, true)); break;
         case K::NonNegative: opt->check(number_at_least(0, false)); break;
         case K::Range:
-            if (std::holds_alternative<double ex::Settings::*>(o.field))
+            if (o.check.hi_open)
+                opt->check(number_below(o.check.lo, o.check.hi));
+            else if (std::holds_alternative<double ex::Settings::*>(o.field))
                 opt->check(CLI::Range(o.check.lo, o.check.hi));
             else  // an integer's range reads as one: "0 to 256"
                 opt->check(CLI::Range(static_cast<long>(o.check.lo), static_cast<long>(o.check.hi)));

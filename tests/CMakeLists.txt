@@ -294,6 +294,8 @@ if(MPIRL_BUILD_EXAMPLES)
   mpirl_expect_error("runner: --ppo-init-log-std outside the state bounds is refused" "${r}|--ppo-init-log-std|5"
                      "--ppo-init-log-std: with --ppo-log-std-mode state it must lie strictly inside \\(-10, 2\\)"
                      -DNOT_CREATED=${flags_out})
+  mpirl_expect_error("runner: --ppo-deterministic-average 1 is refused at the flag" "${r}|--ppo-deterministic-average|1"
+                     "--ppo-deterministic-average: must be a number in \\[0, 1\\), got '1'" -DNOT_CREATED=${flags_out})
   mpirl_expect_error("runner: a PPO value the library rejects names its flag" "${r}|--ppo-bc-decay|0"
                      "--ppo-bc-decay.*bc_coef_decay.*before any run started" -DNOT_CREATED=${flags_out})
   mpirl_expect_error("runner: --fresh-run of an unknown run is refused" "${r}|--methods|bc|--fresh-run|bc/seed7"

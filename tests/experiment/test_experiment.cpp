@@ -336,12 +336,18 @@ TEST_CASE("experiment: the averaged actor and the stage-1 options reach every PP
     const irl::TrainOptions t;
     CHECK(ex::ppo_config(s, 1000).deterministic_average == rl::fine_tuning_ppo_config().deterministic_average);
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.bc.epochs == irl::Stage1Options{}.bc.epochs);
-    CHECK_FALSE(ex::method_config<M>(s, "mpirl", t, 100).stage1.normalizer_on_target_demos);
+    using N = irl::Stage1Options::Normalizer;
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.normalizer == N::AllDemos);
     s.ppo_deterministic_average = 0.9;
     s.stage1_bc_epochs = 300;
     s.stage1_normalizer = "target-demos";
     ex::validate(s);
-    CHECK(ex::method_config<G>(s, "gail", t, 100).stage1.normalizer_on_target_demos);
+    CHECK(ex::method_config<G>(s, "gail", t, 100).stage1.normalizer == N::TargetDemos);
+    s.stage1_normalizer = "balanced";
+    ex::validate(s);
+    CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.normalizer == N::Balanced);
+    CHECK(ex::method_config<O>(s, "oracle", t, 100).stage1.normalizer == N::Balanced);
+    s.stage1_normalizer = "target-demos";
     CHECK(ex::ppo_config(s, 1000).deterministic_average == 0.9);
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.bc.epochs == 300);
     CHECK(ex::method_config<G>(s, "gail", t, 100).stage1.bc.epochs == 300);
@@ -350,6 +356,10 @@ TEST_CASE("experiment: the averaged actor and the stage-1 options reach every PP
     CHECK(ex::settings_json(s).at("stage1_bc_epochs") == 300);
     s.ppo_deterministic_average = 1.5;
     CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--ppo-deterministic-average"));
+    s.ppo_deterministic_average = 1.0;  // the row's range is half-open: an average that never moves is refused
+    CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--ppo-deterministic-average: must be in [0, 1), got 1"));
+    s.ppo_deterministic_average = 0.999;
+    ex::validate(s);
     s.ppo_deterministic_average = 0;
     s.stage1_bc_epochs = 0;
     CHECK_THROWS_WITH(ex::validate(s), Catch::Contains("--stage1-bc-epochs"));

@@ -498,23 +498,47 @@ TEST_CASE("PPO baselines: the reward models ignore the environment's reward", "[
     CHECK(dvd.reward().label(demo_batch(demos, 64, 0.f), r1) == dvd.reward().label(demo_batch(demos, 64, 7.f), r2));
 }
 
-TEST_CASE("Stage 1: the normaliser is fitted on every demo state, or on the target demos alone", "[irl][oracle]") {
-    const auto demos = make_demos(2, 3);
-    auto stats_after_stage1 = [&](bool target_only) {
+TEST_CASE("Stage 1: the normaliser is fitted on every demo state, on the target demos alone, or on both half each",
+          "[irl][oracle]") {
+    using N = irl::Stage1Options::Normalizer;
+    auto stats_after_stage1 = [](N which, const data::MultiTaskDataset<float>& demos) {
         auto cfg = oracle_config(400);  // the normaliser stays frozen through the RL steps
-        cfg.stage1.normalizer_on_target_demos = target_only;
+        cfg.stage1.normalizer = which;
         irl::Oracle<Env> m(small_env(), demos, kTarget, cfg, small_ppo(), 1);
         m.train();
         REQUIRE(m.agent().normalizer().frozen());
-        return Eigen::VectorXd(m.agent().normalizer().stats().mean());
+        return m.agent().normalizer().stats();
     };
-    const auto [t_obs, t_act] = data::stack_pairs_of(demos, {kTarget});
-    const auto [all_obs, all_act] = data::stack_pairs_of(demos, demos.task_ids());
-    const Eigen::VectorXd mu_target = t_obs.cast<double>().rowwise().mean();
-    const Eigen::VectorXd mu_all = all_obs.cast<double>().rowwise().mean();
-    REQUIRE((mu_target - mu_all).cwiseAbs().maxCoeff() > 1e-2);  // the two differ, so the check can fail
-    CHECK((stats_after_stage1(false) - mu_all).cwiseAbs().maxCoeff() < 1e-5);
-    CHECK((stats_after_stage1(true) - mu_target).cwiseAbs().maxCoeff() < 1e-5);
+    const auto demos = make_demos(2, 3);
+    std::vector<Index> pool;
+    for (Index id : demos.task_ids())
+        if (id != kTarget) pool.push_back(id);
+    const Eigen::MatrixXd t = data::stack_pairs_of(demos, {kTarget}).first.cast<double>();
+    const Eigen::MatrixXd p = data::stack_pairs_of(demos, pool).first.cast<double>();
+    const Eigen::MatrixXd all = data::stack_pairs_of(demos, demos.task_ids()).first.cast<double>();
+    const Eigen::VectorXd mu_target = t.rowwise().mean();
+    const Eigen::VectorXd mu_pool = p.rowwise().mean();
+    const Eigen::VectorXd mu_all = all.rowwise().mean();
+    REQUIRE((mu_target - mu_all).cwiseAbs().maxCoeff() > 1e-2);  // the fits differ, so the checks can fail
+    REQUIRE(p.cols() != t.cols());                                // and half each is not the counts' weighting
+    CHECK((stats_after_stage1(N::AllDemos, demos).mean() - mu_all).cwiseAbs().maxCoeff() < 1e-5);
+    CHECK((stats_after_stage1(N::TargetDemos, demos).mean() - mu_target).cwiseAbs().maxCoeff() < 1e-5);
+    // Balanced, by hand: the half-and-half mixture's mean and (population) variance.
+    const Eigen::VectorXd var_t = (t.colwise() - mu_target).array().square().rowwise().mean();
+    const Eigen::VectorXd var_p = (p.colwise() - mu_pool).array().square().rowwise().mean();
+    const Eigen::VectorXd mu_half = 0.5 * (mu_target + mu_pool);
+    const Eigen::VectorXd var_half = 0.5 * (var_t + var_p) + 0.25 * (mu_target - mu_pool).array().square().matrix();
+    REQUIRE((mu_half - mu_all).cwiseAbs().maxCoeff() > 1e-3);
+    const auto half = stats_after_stage1(N::Balanced, demos);
+    CHECK((half.mean() - mu_half).cwiseAbs().maxCoeff() < 1e-5);
+    // (The statistics' prior, a pseudo-count 1e-4 of variance 1, moves a constant feature's variance by ~1e-5.)
+    const Eigen::VectorXd var_all = (all.colwise() - mu_all).array().square().rowwise().mean();
+    REQUIRE((var_half - var_all).cwiseAbs().maxCoeff() > 1e-2);
+    CHECK((half.var() - var_half).cwiseAbs().maxCoeff() < 1e-4);
+    // Without a pool it is the target demos' fit.
+    const auto alone = make_demos(2, 0);
+    const Eigen::VectorXd mu_alone = data::stack_pairs_of(alone, {kTarget}).first.cast<double>().rowwise().mean();
+    CHECK((stats_after_stage1(N::Balanced, alone).mean() - mu_alone).cwiseAbs().maxCoeff() < 1e-5);
 }
 
 TEST_CASE("Oracle: RL on the environment's own reward from the IRL methods' stage 1", "[irl][oracle]") {

@@ -43,6 +43,52 @@ TEST_CASE("RunningMeanStd: batched updates equal the statistics of all data", "[
     REQUIRE(s.count() == Approx(500.0));  // unchanged by the failed update
 }
 
+TEST_CASE("RunningMeanStd: a weighted mixture equals the statistics of the streams repeated to its weights",
+          "[rl][normalizer]") {
+    Rng rng(5);
+    MatrixD a(2, 3), b(2, 6);
+    rng.fill_normal(a);
+    rng.fill_normal(b);
+    a.row(1).array() += 3.0;  // the two streams differ in mean, so the cross term counts
+    RunningMeanStd sa(2, 1e-12), sb(2, 1e-12);
+    sa.update(a);
+    sb.update(b);
+    // Half and half: a's three samples twice against b's six once.
+    RunningMeanStd repeated(2, 1e-12);
+    repeated.update(a);
+    repeated.update(a);
+    repeated.update(b);
+    const RunningMeanStd half = RunningMeanStd::mixture(sa, sb, 0.5);
+    CHECK((half.mean() - repeated.mean()).norm() < 1e-9);
+    CHECK((half.var() - repeated.var()).norm() < 1e-9);
+    CHECK(half.count() == Approx(9.0));
+    // The weights of the counts: both streams together.
+    RunningMeanStd both(2, 1e-12);
+    both.update(a);
+    both.update(b);
+    const RunningMeanStd by_count = RunningMeanStd::mixture(sa, sb, 3.0 / 9.0);
+    CHECK((by_count.mean() - both.mean()).norm() < 1e-9);
+    CHECK((by_count.var() - both.var()).norm() < 1e-9);
+    CHECK((RunningMeanStd::mixture(sa, sb, 1.0).var() - sa.var()).norm() < 1e-12);
+    CHECK_THROWS_AS(RunningMeanStd::mixture(sa, RunningMeanStd(3), 0.5), ShapeError);
+    CHECK_THROWS_WITH(RunningMeanStd::mixture(sa, sb, 1.5), Catch::Contains("weight_a must lie in [0, 1]"));
+    CHECK_THROWS_AS(RunningMeanStd::mixture(sa, sb, std::numeric_limits<double>::quiet_NaN()), InvalidArgument);
+
+    // A normaliser takes such statistics even when frozen, and refuses a wrong dimension.
+    ObservationNormalizer<double> norm(2);
+    norm.freeze();
+    norm.force_set(half);
+    CHECK((norm.stats().mean() - half.mean()).norm() == 0.0);
+    const MatrixD at_mean = half.mean();
+    CHECK(norm.normalize(at_mean).cwiseAbs().maxCoeff() < 1e-12);
+    CHECK_THROWS_AS(norm.force_set(RunningMeanStd(3)), ShapeError);
+    rl::NormalizerOptions disabled;
+    disabled.enabled = false;
+    ObservationNormalizer<double> off(2, disabled);
+    off.force_set(half);  // disabled: a no-op
+    CHECK(off.stats().mean().norm() == 0.0);
+}
+
 TEST_CASE("ObservationNormalizer: standardises, clips at 10, freezes, saves", "[rl][normalizer]") {
     ObservationNormalizer<float> norm(2);
     MatrixF data(2, 4);

@@ -85,7 +85,10 @@ typename M::config_type method_config(const Settings& s, const std::string& name
     c.train = t;
     if constexpr (requires { c.stage1.bc.epochs; }) {
         c.stage1.bc.epochs = s.stage1_bc_epochs;
-        c.stage1.normalizer_on_target_demos = s.stage1_normalizer == "target-demos";
+        using N = irl::Stage1Options::Normalizer;
+        c.stage1.normalizer = s.stage1_normalizer == "target-demos" ? N::TargetDemos
+                              : s.stage1_normalizer == "balanced"   ? N::Balanced
+                                                                    : N::AllDemos;
     }
     if constexpr (M::name == "mpirl") {
         c.reward.lambda_prox = s.lambda;

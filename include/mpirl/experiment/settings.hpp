@@ -131,7 +131,7 @@ struct Settings {
     double c_thresh = 0.5;                         // MPIRL: D above this flags an expert state (MpirlConfig)
     Index relabel_passes = 1;                      // MPIRL: relabelling passes per iteration (MpirlConfig)
     Index mpirl_disc_pretrain = 200;               // MPIRL: offline D steps before stage 2 (MpirlConfig)
-    std::string stage1_normalizer = "all-demos";  // all-demos (D U D_multi) or target-demos (D)
+    std::string stage1_normalizer = "all-demos";  // all-demos (D U D_multi), target-demos (D) or balanced
     Index stage1_bc_epochs = rl::BcOptions{}.epochs;  // the PPO-based methods' stage-1 cloning (Stage1Options::bc)
     double gail_grad_penalty = 0.0;                // GAIL: D's gradient-penalty weight (DiscriminatorOptions; robot-learning: 10)
     double mpirl_grad_penalty = 0.0;               // MPIRL: D(tau, s, a)'s gradient-penalty weight (MultiTaskDiscriminatorOptions)
@@ -168,16 +168,19 @@ inline Index steps_of(const Settings& s, const std::string& method) {
 /// How a value is checked (on the command line and by validate()).
 struct Check {
     enum class Kind { None, Positive, NonNegative, Range, OneOf } kind = Kind::None;
-    double lo = 0, hi = 0;             // Range: [lo, hi]
+    double lo = 0, hi = 0;             // Range: [lo, hi], or [lo, hi) when hi_open
     std::vector<std::string> choices;  // OneOf
     /// The field's default means "unset" (the family's or the library's
     /// choice) and is accepted even where the check would refuse it.
     bool default_means_unset = false;
+    bool hi_open = false;
 
     static Check none() { return {}; }
     static Check positive(bool unset = false) { return {Kind::Positive, 0, 0, {}, unset}; }
     static Check non_negative() { return {Kind::NonNegative, 0, 0, {}, false}; }
     static Check range(double lo, double hi) { return {Kind::Range, lo, hi, {}, false}; }
+    /// [lo, hi): the upper end refused (a decay that must stay below 1).
+    static Check range_below(double lo, double hi) { return {Kind::Range, lo, hi, {}, false, true}; }
     static Check one_of(std::vector<std::string> c) { return {Kind::OneOf, 0, 0, std::move(c), false}; }
 };
 
@@ -311,7 +314,7 @@ inline const std::vector<Option>& options() {
         {"--ppo-deterministic-average", "ppo_deterministic_average", &S::ppo_deterministic_average,
          "the mean action (every evaluation) is read from a Polyak average of the actor's weights with this decay "
          "per update, in [0, 1) (0: the current weights)",
-         C::range(0, 1), {"deterministic_average"}},
+         C::range_below(0, 1), {"deterministic_average"}},
         {"--ppo-gamma", "ppo_gamma", &S::ppo_gamma, "PPO's discount per step", C::range(0, 1), {"gamma"}},
         {"--ppo-gae-lambda", "ppo_gae_lambda", &S::ppo_gae_lambda, "PPO's GAE lambda", C::range(0, 1), {"gae_lambda"}},
         {"--ppo-truncation-terminal,!--ppo-truncation-bootstrap", "ppo_truncation_terminal",
@@ -347,9 +350,10 @@ inline const std::vector<Option>& options() {
          "MPIRL: proximity relabelling passes (of 64 anchors each) per iteration", C::non_negative(),
          {"relabel_passes"}},
         {"--stage1-normalizer", "stage1_normalizer", &S::stage1_normalizer,
-         "the PPO-based methods' observation normaliser is fitted on every demo state (all-demos) or on the target "
-         "demos alone (target-demos, as BC's), then frozen",
-         C::one_of({"all-demos", "target-demos"}), {"stage1.normalizer_on_target_demos"}},
+         "the PPO-based methods' observation normaliser is fitted on every demo state (all-demos), on the target "
+         "demos alone (target-demos, as BC's) or on the target demos and the pool weighted half each (balanced), "
+         "then frozen",
+         C::one_of({"all-demos", "target-demos", "balanced"}), {"stage1.normalizer"}},
         {"--stage1-bc-epochs", "stage1_bc_epochs", &S::stage1_bc_epochs,
          "epochs of the PPO-based methods' stage-1 cloning on the target demos (the BC baseline: 300)",
          C::positive(), {"stage1.bc.epochs"}},
@@ -584,13 +588,13 @@ inline void check_value(const Settings& s, const Option& o) {
     const double v = j.get<double>();
     const bool ok = o.check.kind == Check::Kind::Positive      ? v > 0
                     : o.check.kind == Check::Kind::NonNegative ? v >= 0
-                                                               : v >= o.check.lo && v <= o.check.hi;
+                                                               : v >= o.check.lo && (o.check.hi_open ? v < o.check.hi : v <= o.check.hi);
     if (ok && std::isfinite(v)) return;
     throw InvalidArgument(o.name() + ": must be " +
                           (o.check.kind == Check::Kind::Positive      ? std::string("a number > 0")
                            : o.check.kind == Check::Kind::NonNegative ? std::string("a number >= 0")
                                                                       : "in [" + detail::num(o.check.lo) + ", " +
-                                                                            detail::num(o.check.hi) + "]") +
+                                                                            detail::num(o.check.hi) + (o.check.hi_open ? ")" : "]")) +
                           ", got " + detail::num(v));
 }
 

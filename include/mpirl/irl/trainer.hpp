@@ -48,6 +48,7 @@
 #include "mpirl/data/dataset.hpp"
 #include "mpirl/eval/evaluate.hpp"
 #include "mpirl/irl/common.hpp"
+#include "mpirl/nn/normalizer.hpp"
 #include "mpirl/rl/algorithm.hpp"
 #include "mpirl/rl/bc_options.hpp"
 #include "mpirl/rl/rollout.hpp"
@@ -66,10 +67,18 @@ struct Stage1Options {
     /// first rollouts that the cloned policy falls apart (measured on Maze2D:
     /// 90% -> 10% deterministic success within 10k steps).
     bool freeze_normalizer_on_demos = true;
-    /// With freeze_normalizer_on_demos: fit the normaliser on the target
-    /// demos' states alone (D, as the BC baseline does) instead of on every
-    /// demo state (ours; off by default).
-    bool normalizer_on_target_demos = false;
+    /// With freeze_normalizer_on_demos, the states the normaliser is fitted
+    /// on (ours; the default AllDemos):
+    /// - AllDemos: every demo state, D U D_multi, each state counting once
+    ///   (so the pool, with its hundreds of demos per task, dominates);
+    /// - TargetDemos: the target demos' states alone (D, as the BC baseline);
+    /// - Balanced: a half-and-half mixture of the target demos' states and
+    ///   the pool's (RunningMeanStd::mixture). A feature that only the target
+    ///   task moves keeps a scale of its own size, where AllDemos gives it the
+    ///   pool's near-zero one and clips it; the pool still widens the scale of
+    ///   the rest. Without a pool it is TargetDemos.
+    enum class Normalizer { AllDemos, TargetDemos, Balanced };
+    Normalizer normalizer = Normalizer::AllDemos;
     rl::BcOptions bc;                ///< epochs, minibatch, lr of BC
     Index value_warmup_epochs = 10;  ///< on-policy agents: fit the critic on the first rollout before its first update
 
@@ -370,7 +379,7 @@ protected:
         if constexpr (rl::OnPolicyAgent<Agent, Env>) {
             const Stage1Options& s1 = cfg_.stage1;
             if (s1.freeze_normalizer_on_demos) {
-                agent_.normalizer().update(s1.normalizer_on_target_demos ? t_obs : all_obs);
+                fit_stage1_normalizer(t_obs, all_obs);
                 agent_.normalizer().freeze();
             }
             Rng bc_rng = stage1_rng();
@@ -378,6 +387,32 @@ protected:
             agent_.set_demonstrations(t_obs, t_act);
         }
         self().pretrain_reward(all_obs, all_act);
+    }
+
+    /// The agent's normaliser fitted per Stage1Options::normalizer.
+    template <class Obs>
+    void fit_stage1_normalizer(const Obs& t_obs, const Obs& all_obs) {
+        using N = Stage1Options::Normalizer;
+        auto& norm = agent_.normalizer();
+        switch (cfg_.stage1.normalizer) {
+            case N::AllDemos: norm.update(all_obs); return;
+            case N::TargetDemos: norm.update(t_obs); return;
+            case N::Balanced: {
+                std::vector<Index> pool;
+                for (Index id : demos_.task_ids())
+                    if (id != target_) pool.push_back(id);
+                const auto [p_obs, p_act] = data::stack_pairs_of(demos_, pool);
+                if (p_obs.cols() == 0) {
+                    norm.update(t_obs);
+                    return;
+                }
+                nn::RunningMeanStd target_stats(t_obs.rows()), pool_stats(p_obs.rows());
+                target_stats.update(t_obs);
+                pool_stats.update(p_obs);
+                norm.force_set(nn::RunningMeanStd::mixture(target_stats, pool_stats, 0.5));
+                return;
+            }
+        }
     }
 
     // ---- stage 2 ----

@@ -55,6 +55,27 @@ public:
         count_ = total;
     }
 
+    /// The statistics of a mixture that draws from `a` with probability
+    /// `weight_a` and from `b` otherwise, whatever their counts (their
+    /// counts add): mean w m_a + (1 - w) m_b, variance w v_a + (1 - w) v_b
+    /// + w (1 - w) (m_a - m_b)^2. With the weights of the counts it is the
+    /// statistics of both streams together.
+    static RunningMeanStd mixture(const RunningMeanStd& a, const RunningMeanStd& b, double weight_a) {
+        if (a.dim() != b.dim())
+            throw ShapeError("RunningMeanStd::mixture: dimensions differ (" + std::to_string(a.dim()) + " and " +
+                             std::to_string(b.dim()) + ")");
+        if (!(weight_a >= 0.0 && weight_a <= 1.0))
+            throw InvalidArgument("RunningMeanStd::mixture: weight_a must lie in [0, 1] (got " +
+                                  std::to_string(weight_a) + ")");
+        RunningMeanStd m(a.dim());
+        const double wb = 1.0 - weight_a;
+        const Eigen::VectorXd delta = a.mean_ - b.mean_;
+        m.mean_ = weight_a * a.mean_ + wb * b.mean_;
+        m.var_ = weight_a * a.var_ + wb * b.var_ + (weight_a * wb) * delta.array().square().matrix();
+        m.count_ = a.count_ + b.count_;
+        return m;
+    }
+
     void save(ArchiveWriter& w, std::string_view prefix) const {
         const std::string b(prefix);
         w.write_array(b + ".mean", mean_);
@@ -124,6 +145,18 @@ public:
     void force_update(const Eigen::MatrixBase<Derived>& raw) {
         if (!opt_.enabled) return;
         stats_.update(raw);
+        refresh();
+    }
+
+    /// Replaces the statistics, even when frozen (a fit computed elsewhere,
+    /// e.g. a weighted mixture of demo sets); a no-op when disabled.
+    /// ShapeError on a wrong dimension.
+    void force_set(const RunningMeanStd& stats) {
+        if (!opt_.enabled) return;
+        if (stats.dim() != dim())
+            throw ShapeError("ObservationNormalizer::force_set: statistics of dimension " +
+                             std::to_string(stats.dim()) + ", expected " + std::to_string(dim()));
+        stats_ = stats;
         refresh();
     }
 
