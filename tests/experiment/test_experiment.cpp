@@ -347,6 +347,9 @@ TEST_CASE("experiment: the averaged actor and the stage-1 options reach every PP
     ex::validate(s);
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.normalizer == N::Balanced);
     CHECK(ex::method_config<O>(s, "oracle", t, 100).stage1.normalizer == N::Balanced);
+    s.stage1_normalizer = "covering";
+    ex::validate(s);
+    CHECK(ex::method_config<G>(s, "gail", t, 100).stage1.normalizer == N::Covering);
     s.stage1_normalizer = "target-demos";
     CHECK(ex::ppo_config(s, 1000).deterministic_average == 0.9);
     CHECK(ex::method_config<M>(s, "mpirl", t, 100).stage1.bc.epochs == 300);

@@ -498,7 +498,8 @@ TEST_CASE("PPO baselines: the reward models ignore the environment's reward", "[
     CHECK(dvd.reward().label(demo_batch(demos, 64, 0.f), r1) == dvd.reward().label(demo_batch(demos, 64, 7.f), r2));
 }
 
-TEST_CASE("Stage 1: the normaliser is fitted on every demo state, on the target demos alone, or on both half each",
+TEST_CASE("Stage 1: the normaliser is fitted on every demo state, on the target demos, on both half each, "
+          "or to cover them",
           "[irl][oracle]") {
     using N = irl::Stage1Options::Normalizer;
     auto stats_after_stage1 = [](N which, const data::MultiTaskDataset<float>& demos) {
@@ -535,10 +536,19 @@ TEST_CASE("Stage 1: the normaliser is fitted on every demo state, on the target 
     const Eigen::VectorXd var_all = (all.colwise() - mu_all).array().square().rowwise().mean();
     REQUIRE((var_half - var_all).cwiseAbs().maxCoeff() > 1e-2);
     CHECK((half.var() - var_half).cwiseAbs().maxCoeff() < 1e-4);
+    // Covering, by hand: every demo state's centre, each variance raised to the target demos' mean square
+    // about it where that is larger.
+    const Eigen::VectorXd var_cover =
+        var_all.cwiseMax((t.colwise() - mu_all).array().square().rowwise().mean().matrix());
+    REQUIRE((var_cover - var_all).cwiseAbs().maxCoeff() > 1e-2);
+    const auto cover = stats_after_stage1(N::Covering, demos);
+    CHECK((cover.mean() - mu_all).cwiseAbs().maxCoeff() < 1e-5);
+    CHECK((cover.var() - var_cover).cwiseAbs().maxCoeff() < 1e-4);
     // Without a pool it is the target demos' fit.
     const auto alone = make_demos(2, 0);
     const Eigen::VectorXd mu_alone = data::stack_pairs_of(alone, {kTarget}).first.cast<double>().rowwise().mean();
     CHECK((stats_after_stage1(N::Balanced, alone).mean() - mu_alone).cwiseAbs().maxCoeff() < 1e-5);
+    CHECK((stats_after_stage1(N::Covering, alone).mean() - mu_alone).cwiseAbs().maxCoeff() < 1e-5);
 }
 
 TEST_CASE("Oracle: RL on the environment's own reward from the IRL methods' stage 1", "[irl][oracle]") {

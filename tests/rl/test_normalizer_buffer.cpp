@@ -89,6 +89,25 @@ TEST_CASE("RunningMeanStd: a weighted mixture equals the statistics of the strea
     CHECK(off.stats().mean().norm() == 0.0);
 }
 
+TEST_CASE("RunningMeanStd: widened to cover another stream, each feature's variance rises only where needed",
+          "[rl][normalizer]") {
+    // Feature 0: the other stream sits inside base's spread (unchanged). Feature 1: far off base's centre (the
+    // offset counts). Feature 2: constant in base, spread in the other (the other's variance counts).
+    MatrixD base(3, 4), other(3, 2);
+    base << -1, 1, -1, 1, 0, 0, 2, 2, 5, 5, 5, 5;
+    other << 0.5, -0.5, 11, 13, 4, 6;
+    RunningMeanStd sb(3, 1e-12), so(3, 1e-12);
+    sb.update(base);
+    so.update(other);
+    const RunningMeanStd w = RunningMeanStd::widened_to_cover(sb, so);
+    CHECK((w.mean() - sb.mean()).norm() == 0.0);  // base's centre
+    CHECK(w.var()(0) == Approx(1.0));             // base's: 0.25 < 1
+    CHECK(w.var()(1) == Approx(1.0 + 11.0 * 11.0));  // other's variance 1 plus (12 - 1)^2
+    CHECK(w.var()(2) == Approx(1.0));                // other's variance 1 about base's mean 5, against base's ~0
+    CHECK(w.count() == Approx(6.0));
+    CHECK_THROWS_AS(RunningMeanStd::widened_to_cover(sb, RunningMeanStd(2)), ShapeError);
+}
+
 TEST_CASE("ObservationNormalizer: standardises, clips at 10, freezes, saves", "[rl][normalizer]") {
     ObservationNormalizer<float> norm(2);
     MatrixF data(2, 4);

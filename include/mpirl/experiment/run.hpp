@@ -88,6 +88,7 @@ typename M::config_type method_config(const Settings& s, const std::string& name
         using N = irl::Stage1Options::Normalizer;
         c.stage1.normalizer = s.stage1_normalizer == "target-demos" ? N::TargetDemos
                               : s.stage1_normalizer == "balanced"   ? N::Balanced
+                              : s.stage1_normalizer == "covering"   ? N::Covering
                                                                     : N::AllDemos;
     }
     if constexpr (M::name == "mpirl") {

@@ -131,7 +131,7 @@ struct Settings {
     double c_thresh = 0.5;                         // MPIRL: D above this flags an expert state (MpirlConfig)
     Index relabel_passes = 1;                      // MPIRL: relabelling passes per iteration (MpirlConfig)
     Index mpirl_disc_pretrain = 200;               // MPIRL: offline D steps before stage 2 (MpirlConfig)
-    std::string stage1_normalizer = "all-demos";  // all-demos (D U D_multi), target-demos (D) or balanced
+    std::string stage1_normalizer = "all-demos";  // all-demos (D U D_multi), target-demos (D), balanced, covering
     Index stage1_bc_epochs = rl::BcOptions{}.epochs;  // the PPO-based methods' stage-1 cloning (Stage1Options::bc)
     double gail_grad_penalty = 0.0;                // GAIL: D's gradient-penalty weight (DiscriminatorOptions; robot-learning: 10)
     double mpirl_grad_penalty = 0.0;               // MPIRL: D(tau, s, a)'s gradient-penalty weight (MultiTaskDiscriminatorOptions)
@@ -351,9 +351,9 @@ inline const std::vector<Option>& options() {
          {"relabel_passes"}},
         {"--stage1-normalizer", "stage1_normalizer", &S::stage1_normalizer,
          "the PPO-based methods' observation normaliser is fitted on every demo state (all-demos), on the target "
-         "demos alone (target-demos, as BC's) or on the target demos and the pool weighted half each (balanced), "
-         "then frozen",
-         C::one_of({"all-demos", "target-demos", "balanced"}), {"stage1.normalizer"}},
+         "demos alone (target-demos, as BC's), on the target demos and the pool weighted half each (balanced), or "
+         "on every demo state with each feature's scale widened to cover the target demos (covering), then frozen",
+         C::one_of({"all-demos", "target-demos", "balanced", "covering"}), {"stage1.normalizer"}},
         {"--stage1-bc-epochs", "stage1_bc_epochs", &S::stage1_bc_epochs,
          "epochs of the PPO-based methods' stage-1 cloning on the target demos (the BC baseline: 300)",
          C::positive(), {"stage1.bc.epochs"}},

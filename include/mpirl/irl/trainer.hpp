@@ -76,8 +76,12 @@ struct Stage1Options {
     ///   the pool's (RunningMeanStd::mixture). A feature that only the target
     ///   task moves keeps a scale of its own size, where AllDemos gives it the
     ///   pool's near-zero one and clips it; the pool still widens the scale of
-    ///   the rest. Without a pool it is TargetDemos.
-    enum class Normalizer { AllDemos, TargetDemos, Balanced };
+    ///   the rest. Without a pool it is TargetDemos;
+    /// - Covering: AllDemos' centre and scales, each feature's scale widened
+    ///   where needed to cover the target demos' spread about that centre
+    ///   (RunningMeanStd::widened_to_cover): the pool's fit wherever it
+    ///   already covers the target demos, and no target feature clipped.
+    enum class Normalizer { AllDemos, TargetDemos, Balanced, Covering };
     Normalizer normalizer = Normalizer::AllDemos;
     rl::BcOptions bc;                ///< epochs, minibatch, lr of BC
     Index value_warmup_epochs = 10;  ///< on-policy agents: fit the critic on the first rollout before its first update
@@ -397,6 +401,13 @@ protected:
         switch (cfg_.stage1.normalizer) {
             case N::AllDemos: norm.update(all_obs); return;
             case N::TargetDemos: norm.update(t_obs); return;
+            case N::Covering: {
+                nn::RunningMeanStd all_stats(all_obs.rows()), target_stats(t_obs.rows());
+                all_stats.update(all_obs);
+                target_stats.update(t_obs);
+                norm.force_set(nn::RunningMeanStd::widened_to_cover(all_stats, target_stats));
+                return;
+            }
             case N::Balanced: {
                 std::vector<Index> pool;
                 for (Index id : demos_.task_ids())

@@ -76,6 +76,23 @@ public:
         return m;
     }
 
+    /// `base` with each feature's variance raised, where it is smaller, to
+    /// the mean square of `other`'s stream about base's mean (other's
+    /// variance plus its mean's squared offset): a normaliser with these
+    /// statistics keeps base's centre and scales, but no feature of
+    /// other's samples lies more than about one scale unit from the centre
+    /// on average. The counts add.
+    static RunningMeanStd widened_to_cover(const RunningMeanStd& base, const RunningMeanStd& other) {
+        if (base.dim() != other.dim())
+            throw ShapeError("RunningMeanStd::widened_to_cover: dimensions differ (" + std::to_string(base.dim()) +
+                             " and " + std::to_string(other.dim()) + ")");
+        RunningMeanStd m = base;
+        const Eigen::VectorXd second = other.var_ + (other.mean_ - base.mean_).array().square().matrix();
+        m.var_ = base.var_.cwiseMax(second);
+        m.count_ = base.count_ + other.count_;
+        return m;
+    }
+
     void save(ArchiveWriter& w, std::string_view prefix) const {
         const std::string b(prefix);
         w.write_array(b + ".mean", mean_);
