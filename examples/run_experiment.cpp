@@ -66,38 +66,37 @@ using Families = ex::FamilyList<ex::Maze2DFamily, ex::BlockStackingFamily, ex::P
 
 namespace {
 
-/// A CLI11 validator with a plain message ("--steps: must be a number > 0, got '-5'").
-CLI::Validator number_at_least(double lo, bool strict) {
+/// A CLI11 validator with a plain message ("--steps: must be a number > 0, got '-5'"): the text must parse
+/// whole as a finite number that `ok` accepts; `what` completes "must be a number ...".
+template <class Ok>
+CLI::Validator number_where(Ok ok, const std::string& what, const std::string& description) {
     return CLI::Validator(
-        [lo, strict](std::string& in) -> std::string {
+        [ok, what](std::string& in) -> std::string {
             try {
                 std::size_t used = 0;
                 const double v = std::stod(in, &used);
-                if (used == in.size() && std::isfinite(v) && (strict ? v > lo : v >= lo)) return {};
+                if (used == in.size() && std::isfinite(v) && ok(v)) return {};
             } catch (const std::exception&) {
             }
-            char buf[64];
-            std::snprintf(buf, sizeof buf, "must be a number %s %g, got '", strict ? ">" : ">=", lo);
-            return buf + in + "'";
+            return "must be a number " + what + ", got '" + in + "'";
         },
-        strict ? "> " + std::to_string(static_cast<long>(lo)) : ">= " + std::to_string(static_cast<long>(lo)));
+        description);
+}
+
+CLI::Validator number_at_least(double lo, bool strict) {
+    char what[64];
+    std::snprintf(what, sizeof what, "%s %g", strict ? ">" : ">=", lo);
+    return number_where([lo, strict](double v) { return strict ? v > lo : v >= lo; }, what,
+                        strict ? "> " + std::to_string(static_cast<long>(lo))
+                               : ">= " + std::to_string(static_cast<long>(lo)));
 }
 
 /// A number in [lo, hi): CLI11's Range includes its upper end.
 CLI::Validator number_below(double lo, double hi) {
-    return CLI::Validator(
-        [lo, hi](std::string& in) -> std::string {
-            try {
-                std::size_t used = 0;
-                const double v = std::stod(in, &used);
-                if (used == in.size() && std::isfinite(v) && v >= lo && v < hi) return {};
-            } catch (const std::exception&) {
-            }
-            char buf[96];
-            std::snprintf(buf, sizeof buf, "must be a number in [%g, %g), got '", lo, hi);
-            return buf + in + "'";
-        },
-        "[" + ex::detail::num(lo) + ", " + ex::detail::num(hi) + ")");
+    char what[96];
+    std::snprintf(what, sizeof what, "in [%g, %g)", lo, hi);
+    return number_where([lo, hi](double v) { return v >= lo && v < hi; }, what,
+                        "[" + ex::detail::num(lo) + ", " + ex::detail::num(hi) + ")");
 }
 
 /// One row of the settings table as a CLI11 option (a list setting reads

@@ -332,7 +332,8 @@ if(MPIRL_BUILD_EXAMPLES)
     mpirl_expect_error("runner: no worker thread is a clean error"
                        "${limited}|MPIRL_THREAD_LIMIT=0|${r2}|--out|${CMAKE_CURRENT_BINARY_DIR}/runner_no_thread"
                        "cannot start a worker thread .*no run was started")
-    add_test(NAME "runner: fewer worker threads: clean" COMMAND ${CMAKE_COMMAND} -E rm -rf ${CMAKE_CURRENT_BINARY_DIR}/runner_threads)
+    add_test(NAME "runner: fewer worker threads: clean" COMMAND ${CMAKE_COMMAND} -E rm -rf ${CMAKE_CURRENT_BINARY_DIR}/runner_threads
+             ${CMAKE_CURRENT_BINARY_DIR}/runner_no_thread)
     add_test(NAME "runner: fewer worker threads than --jobs still run the sweep"
              COMMAND env LD_PRELOAD=$<TARGET_FILE:mpirl_thread_limit> MPIRL_THREAD_LIMIT=1
                      ${runner} --layout umaze --horizon 100 --pool-demos 5 --eval-episodes 2 --final-eval-episodes 2
@@ -340,6 +341,8 @@ if(MPIRL_BUILD_EXAMPLES)
                      --out ${CMAKE_CURRENT_BINARY_DIR}/runner_threads)
     set_tests_properties("runner: no worker thread is a clean error"
       "runner: fewer worker threads than --jobs still run the sweep" PROPERTIES LABELS runner)
+    # a folder left by an earlier failed run would resume its finished runs and exit 0
+    set_tests_properties("runner: no worker thread is a clean error" PROPERTIES FIXTURES_REQUIRED runner_threads_clean)
     set_tests_properties("runner: fewer worker threads: clean" PROPERTIES FIXTURES_SETUP runner_threads_clean LABELS runner)
     set_tests_properties("runner: fewer worker threads than --jobs still run the sweep" PROPERTIES
       FIXTURES_REQUIRED runner_threads_clean
